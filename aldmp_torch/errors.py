@@ -19,6 +19,7 @@ __all__ = [
     "DataError",
     "DatasetNotFoundError",
     "ConfigError",
+    "ShapeError",
     "KinematicsError",
     "UnreachableTargetError",
     "ModelError",
@@ -95,10 +96,15 @@ class InvalidTrajectoryError(ALDMPError, ValueError):
         more = f"\n  ... and {n - max_listed} more" if n > max_listed else ""
         hint = (
             "\nPass on_error='skip' to process the good trajectories and get these reported "
-            "instead." if n else ""
+            "instead."
+            if n
+            else ""
         )
         super().__init__(
-            f"{n} invalid trajector{'y' if n == 1 else 'ies'}:\n  " + "\n  ".join(lines) + more + hint
+            f"{n} invalid trajector{'y' if n == 1 else 'ies'}:\n  "
+            + "\n  ".join(lines)
+            + more
+            + hint
         )
 
 
@@ -116,6 +122,10 @@ class DatasetNotFoundError(DataError, FileNotFoundError):
 
 class ConfigError(ALDMPError, ValueError):
     """A configuration value is invalid; the message names the key and the allowed values."""
+
+
+class ShapeError(ALDMPError, ValueError):
+    """An array does not have the shape the function documents (e.g. ``(B, K, d)``)."""
 
 
 class KinematicsError(ALDMPError):

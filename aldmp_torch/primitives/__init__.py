@@ -1,0 +1,47 @@
+"""Pure-torch mathematics of AL-DMPs, DMPs and B-splines (no scikit-learn, Hydra or MLflow).
+
+Notation and equation numbers follow Gašpar et al., *Skill learning and action recognition by
+arc-length dynamic movement primitives*. Shape contract: trajectories are ``positions (B, K, d)``
+with optional ``timestamps (B, K)`` and ``lengths (B,)`` for ragged batches; outputs follow the
+dtype and device of ``positions``.
+"""
+
+from .aldmp import ALDMPConfig, ALDMPParams, fit_aldmp
+from .arclength import arc_length, sample_speed
+from .basis import (
+    basis_centers,
+    basis_widths,
+    forcing_term,
+    normalized_basis,
+    phase_of_fraction,
+    speed_profile,
+)
+from .bspline import BSplineConfig, BSplineParams, bspline_basis, evaluate_bspline, fit_bspline
+from .dmp import DMPConfig, DMPParams, fit_dmp
+from .rollout import Rollout, aldmp_to_dmp, rollout_aldmp, rollout_dmp
+
+__all__ = [
+    "ALDMPConfig",
+    "ALDMPParams",
+    "BSplineConfig",
+    "BSplineParams",
+    "DMPConfig",
+    "DMPParams",
+    "Rollout",
+    "aldmp_to_dmp",
+    "arc_length",
+    "basis_centers",
+    "basis_widths",
+    "bspline_basis",
+    "evaluate_bspline",
+    "fit_aldmp",
+    "fit_bspline",
+    "fit_dmp",
+    "forcing_term",
+    "normalized_basis",
+    "phase_of_fraction",
+    "rollout_aldmp",
+    "rollout_dmp",
+    "sample_speed",
+    "speed_profile",
+]

@@ -1,0 +1,340 @@
+"""Internal helpers shared by the fits: batch preparation, validation, compaction, resampling.
+
+Everything here works on the project's one shape contract: ``positions (B, K, d)``,
+``timestamps (B, K)``, ``lengths (B,)``; samples ``k >= lengths[b]`` are padding.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from ..errors import ConfigError, InvalidTrajectoryError, ShapeError, TrajectoryProblem
+
+_TINY = 1e-30
+
+
+@dataclass
+class Batch:
+    """A validated, padded batch; bad trajectories are replaced by a harmless straight line."""
+
+    positions: Tensor  # (B, K, d)
+    timestamps: Tensor  # (B, K)
+    lengths: Tensor  # (B,) long
+    valid: Tensor  # (B,) bool
+    problems: list[TrajectoryProblem]
+
+    @property
+    def mask(self) -> Tensor:
+        k = torch.arange(self.positions.shape[1], device=self.positions.device)
+        return k.unsqueeze(0) < self.lengths.unsqueeze(1)
+
+
+def _gather_last(values: Tensor, lengths: Tensor) -> Tensor:
+    """``values[b, lengths[b] - 1]`` for values of shape (B, K, ...)."""
+    idx = (lengths - 1).clamp_min(0)
+    shape = (values.shape[0], 1) + values.shape[2:]
+    idx = idx.view(-1, *([1] * (values.dim() - 1))).expand(shape)
+    return values.gather(1, idx).squeeze(1)
+
+
+def gather_time(values: Tensor, index: Tensor) -> Tensor:
+    """``out[b, j] = values[b, index[b, j]]`` for values (B, K) or (B, K, d), index (B, J)."""
+    if values.dim() == 2:
+        return values.gather(1, index)
+    return values.gather(1, index.unsqueeze(-1).expand(-1, -1, values.shape[-1]))
+
+
+def prepare_batch(
+    positions,
+    timestamps=None,
+    lengths=None,
+    *,
+    dt: float = 1.0,
+    min_samples: int = 3,
+) -> Batch:
+    """Convert, check and sanitise a batch (padding filled, bad trajectories neutralised).
+
+    Checks each trajectory for: too few samples, non-finite positions or timestamps, and
+    non-increasing timestamps. Problems are collected, not raised; their trajectories are replaced
+    by a straight line so that downstream batched math stays finite for everyone.
+    """
+    if not torch.is_tensor(positions):
+        positions = torch.as_tensor(positions)
+    if not positions.is_floating_point():
+        positions = positions.to(torch.get_default_dtype())
+    if positions.dim() != 3:
+        raise ShapeError(
+            f"positions must have shape (B, K, d), got {tuple(positions.shape)}; "
+            "use positions[None] for a single trajectory"
+        )
+    b, k, d = positions.shape
+    dtype, device = positions.dtype, positions.device
+    if lengths is None:
+        lengths_t = torch.full((b,), k, dtype=torch.long, device=device)
+    else:
+        lengths_t = torch.as_tensor(lengths, device=device).to(torch.long).reshape(-1)
+        if lengths_t.shape[0] != b:
+            raise ShapeError(f"lengths must have shape ({b},), got {tuple(lengths_t.shape)}")
+        if (lengths_t > k).any() or (lengths_t < 0).any():
+            raise ShapeError(f"lengths must lie in [0, {k}], got {lengths_t.tolist()[:10]}...")
+    if timestamps is None:
+        t = (torch.arange(k, dtype=dtype, device=device) * dt).expand(b, k)
+    else:
+        t = torch.as_tensor(timestamps, device=device).to(dtype)
+        if t.shape != (b, k):
+            raise ShapeError(f"timestamps must have shape ({b}, {k}), got {tuple(t.shape)}")
+
+    mask = torch.arange(k, device=device).unsqueeze(0) < lengths_t.unsqueeze(1)
+    problems: list[TrajectoryProblem] = []
+    bad = lengths_t < min_samples
+    for i in torch.nonzero(bad).flatten().tolist():
+        problems.append(
+            TrajectoryProblem(
+                i, f"too few samples ({int(lengths_t[i])}); need at least {min_samples}"
+            )
+        )
+    finite = torch.isfinite(positions).all(-1) & torch.isfinite(t)
+    nonfinite = (~finite) & mask
+    has_nonfinite = nonfinite.any(1) & ~bad
+    if has_nonfinite.any():
+        first = nonfinite.to(torch.int8).argmax(1)
+        for i in torch.nonzero(has_nonfinite).flatten().tolist():
+            problems.append(
+                TrajectoryProblem(i, "NaN or Inf in positions or timestamps", sample=int(first[i]))
+            )
+    bad = bad | has_nonfinite
+    if k > 1:
+        pair_mask = mask[:, 1:] & ~bad.unsqueeze(1)
+        non_increasing = (torch.nan_to_num(t[:, 1:] - t[:, :-1], nan=1.0) <= 0) & pair_mask
+        has_ni = non_increasing.any(1)
+        if has_ni.any():
+            first = non_increasing.to(torch.int8).argmax(1)
+            for i in torch.nonzero(has_ni).flatten().tolist():
+                j = int(first[i]) + 1
+                problems.append(
+                    TrajectoryProblem(
+                        i,
+                        f"timestamps not strictly increasing (t[{j}] = {float(t[i, j]):g} "
+                        f"<= t[{j - 1}] = {float(t[i, j - 1]):g})",
+                        sample=j,
+                    )
+                )
+            bad = bad | has_ni
+    pos, t, lengths_t = _neutralise(positions, t, lengths_t, bad)
+    # Fill padding with the last valid sample (positions) and continue time with unit steps.
+    if (lengths_t < k).any():
+        mask = torch.arange(k, device=device).unsqueeze(0) < lengths_t.unsqueeze(1)
+        last = _gather_last(pos, lengths_t)
+        pos = torch.where(mask.unsqueeze(-1), pos, last.unsqueeze(1))
+        t_last = _gather_last(t, lengths_t)
+        steps = (torch.arange(k, device=device).unsqueeze(0) - lengths_t.unsqueeze(1) + 1).to(dtype)
+        t = torch.where(mask, t, t_last.unsqueeze(1) + steps)
+    problems.sort(key=lambda p: p.index)
+    return Batch(pos, t, lengths_t, ~bad, problems)
+
+
+def _neutralise(pos: Tensor, t: Tensor, lengths: Tensor, bad: Tensor):
+    """Replace the trajectories flagged ``bad`` by a unit straight line over all K samples."""
+    if not bad.any():
+        return pos, t, lengths
+    b, k, d = pos.shape
+    line = torch.linspace(0.0, 1.0, k, dtype=pos.dtype, device=pos.device)
+    dummy = (line.unsqueeze(-1) + torch.arange(d, dtype=pos.dtype, device=pos.device)).expand(k, d)
+    pos = torch.where(bad.view(b, 1, 1), dummy.unsqueeze(0), pos)
+    uniform_t = torch.arange(k, dtype=t.dtype, device=t.device).expand(b, k)
+    t = torch.where(bad.view(b, 1), uniform_t, t)
+    lengths = torch.where(bad, torch.full_like(lengths, k), lengths)
+    return pos, t, lengths
+
+
+def mark_bad(batch: Batch, bad: Tensor, problems: list[TrajectoryProblem]) -> Batch:
+    """Add problems found after preparation and neutralise those trajectories."""
+    if not bad.any():
+        return batch
+    pos, t, lengths = _neutralise(batch.positions, batch.timestamps, batch.lengths, bad)
+    allp = sorted(batch.problems + problems, key=lambda p: p.index)
+    return Batch(pos, t, lengths, batch.valid & ~bad, allp)
+
+
+def raise_or_keep(problems: list[TrajectoryProblem], on_error: str) -> None:
+    if on_error not in ("raise", "skip"):
+        raise ConfigError(f"on_error must be 'raise' or 'skip', got {on_error!r}")
+    if problems and on_error == "raise":
+        raise InvalidTrajectoryError(problems)
+
+
+def chord_arc_length(positions: Tensor, lengths: Tensor) -> tuple[Tensor, Tensor]:
+    """Cumulative chord length ``s`` (B, K) and total length ``L`` (B,) (padding: plateau at L)."""
+    b, k, _ = positions.shape
+    chords = torch.linalg.vector_norm(positions[:, 1:] - positions[:, :-1], dim=-1)
+    valid_pair = torch.arange(1, k, device=positions.device).unsqueeze(0) < lengths.unsqueeze(1)
+    chords = torch.where(valid_pair, chords, torch.zeros_like(chords))
+    s = torch.cat([torch.zeros_like(chords[:, :1]), torch.cumsum(chords, dim=1)], dim=1)
+    return s, _gather_last(s, lengths)
+
+
+def compact(keep: Tensor, lengths: Tensor, *tensors: Tensor) -> tuple[Tensor, list[Tensor]]:
+    """Move the kept samples of each row to the front (order preserved), pad with the last kept.
+
+    Parameters
+    ----------
+    keep : Tensor, shape (B, K) bool
+        Samples to keep (only those ``< lengths`` are considered).
+
+    Returns
+    -------
+    new_lengths : Tensor, shape (B,)
+    tensors : list of Tensor
+        Each of ``tensors`` (B, K) or (B, K, d), compacted.
+    """
+    b, k = keep.shape
+    mask = torch.arange(k, device=keep.device).unsqueeze(0) < lengths.unsqueeze(1)
+    keep = keep & mask
+    new_lengths = keep.sum(1)
+    order = torch.argsort((~keep).to(torch.int8), dim=1, stable=True)
+    out = []
+    for x in tensors:
+        y = gather_time(x, order)
+        last = _gather_last(y, new_lengths.clamp_min(1))
+        m = torch.arange(k, device=keep.device).unsqueeze(0) < new_lengths.unsqueeze(1)
+        if y.dim() == 3:
+            y = torch.where(m.unsqueeze(-1), y, last.unsqueeze(1))
+        else:
+            y = torch.where(m, y, last.unsqueeze(1))
+        out.append(y)
+    return new_lengths, out
+
+
+def bessel_tangents(values: Tensor, param: Tensor, lengths: Tensor) -> Tensor:
+    """Derivatives ``d values / d param`` at the samples from the parabola through 3 neighbours.
+
+    Interior samples use the non-uniform three-point formula; the ends use the one-sided
+    three-point formula. Requires strictly increasing ``param`` on each valid prefix.
+
+    Parameters
+    ----------
+    values : Tensor, shape (B, K, d)
+    param : Tensor, shape (B, K)
+    lengths : Tensor, shape (B,), all >= 2
+
+    Returns
+    -------
+    Tensor, shape (B, K, d)
+    """
+    b, k, d = values.shape
+    h = (param[:, 1:] - param[:, :-1]).clamp_min(_TINY)  # (B, K-1)
+    slopes = (values[:, 1:] - values[:, :-1]) / h.unsqueeze(-1)  # (B, K-1, d)
+    if k == 2:
+        return torch.cat([slopes, slopes], dim=1)
+    h0, h1 = h[:, :-1].unsqueeze(-1), h[:, 1:].unsqueeze(-1)
+    s0, s1 = slopes[:, :-1], slopes[:, 1:]
+    interior = (h1 * s0 + h0 * s1) / (h0 + h1)  # (B, K-2, d)
+    first = ((2 * h0[:, 0] + h1[:, 0]) * s0[:, 0] - h0[:, 0] * s1[:, 0]) / (h0[:, 0] + h1[:, 0])
+    m = torch.cat([first.unsqueeze(1), interior, interior[:, -1:]], dim=1)  # (B, K, d)
+    # Last valid sample: one-sided formula from its two predecessors.
+    n = lengths.clamp_min(3)
+    ia = (n - 3).view(-1, 1)
+    ha = h.gather(1, ia).unsqueeze(-1).squeeze(1)
+    hb = h.gather(1, ia + 1).unsqueeze(-1).squeeze(1)
+    sa = gather_time(slopes, ia).squeeze(1)
+    sb = gather_time(slopes, ia + 1).squeeze(1)
+    last = ((2 * hb + ha) * sb - hb * sa) / (ha + hb)
+    two = lengths == 2
+    if two.any():  # straight segment: both tangents equal the slope
+        last = torch.where(two.unsqueeze(-1), slopes[:, 0], last)
+        m = torch.where(two.view(-1, 1, 1), slopes[:, :1].expand(-1, k, -1), m)
+    idx = (lengths - 1).view(-1, 1, 1).expand(-1, 1, d)
+    return m.scatter(1, idx, last.unsqueeze(1))
+
+
+def hermite_resample(
+    values: Tensor, param: Tensor, lengths: Tensor, targets: Tensor, tangents: Tensor | None = None
+) -> tuple[Tensor, Tensor, Tensor]:
+    """Evaluate the C1 cubic Hermite interpolant of ``values(param)`` and its two derivatives.
+
+    Parameters
+    ----------
+    values : Tensor, shape (B, K, d)
+    param : Tensor, shape (B, K)
+        Strictly increasing on each valid prefix; padding must not decrease (plateau).
+    lengths : Tensor, shape (B,), all >= 2
+    targets : Tensor, shape (B, J)
+        Parameter values to evaluate at, inside ``[param[b, 0], param[b, lengths[b] - 1]]``.
+    tangents : Tensor, shape (B, K, d), optional
+        Derivatives at the samples (default: :func:`bessel_tangents`).
+
+    Returns
+    -------
+    y, dy, d2y : Tensor, each (B, J, d)
+    """
+    if tangents is None:
+        tangents = bessel_tangents(values, param, lengths)
+    idx = torch.searchsorted(param.contiguous(), targets.contiguous(), right=True) - 1
+    hi = (lengths - 2).clamp_min(0).unsqueeze(1)
+    idx = torch.minimum(idx.clamp_min(0), hi)
+    p0, p1 = gather_time(param, idx), gather_time(param, idx + 1)
+    hseg = (p1 - p0).clamp_min(_TINY)
+    tau = ((targets - p0) / hseg).clamp(0.0, 1.0).unsqueeze(-1)
+    hs = hseg.unsqueeze(-1)
+    y0, y1 = gather_time(values, idx), gather_time(values, idx + 1)
+    m0, m1 = gather_time(tangents, idx) * hs, gather_time(tangents, idx + 1) * hs
+    t2, t3 = tau * tau, tau * tau * tau
+    y = (
+        (2 * t3 - 3 * t2 + 1) * y0
+        + (t3 - 2 * t2 + tau) * m0
+        + (-2 * t3 + 3 * t2) * y1
+        + (t3 - t2) * m1
+    )
+    dy = (
+        (6 * t2 - 6 * tau) * (y0 - y1) + (3 * t2 - 4 * tau + 1) * m0 + (3 * t2 - 2 * tau) * m1
+    ) / hs
+    d2y = ((12 * tau - 6) * (y0 - y1) + (6 * tau - 4) * m0 + (6 * tau - 2) * m1) / (hs * hs)
+    return y, dy, d2y
+
+
+def linear_resample(values: Tensor, param: Tensor, lengths: Tensor, targets: Tensor) -> Tensor:
+    """Piecewise-linear interpolation of ``values (B, K)`` over ``param (B, K)`` at ``targets``.
+
+    Outside the valid range the end values are held constant.
+    """
+    idx = torch.searchsorted(param.contiguous(), targets.contiguous(), right=True) - 1
+    hi = (lengths - 2).clamp_min(0).unsqueeze(1)
+    idx = torch.minimum(idx.clamp_min(0), hi)
+    p0, p1 = param.gather(1, idx), param.gather(1, idx + 1)
+    w = ((targets - p0) / (p1 - p0).clamp_min(_TINY)).clamp(0.0, 1.0)
+    v0, v1 = values.gather(1, idx), values.gather(1, idx + 1)
+    return v0 + w * (v1 - v0)
+
+
+def masked_ridge_solve(
+    design: Tensor, targets: Tensor, row_mask: Tensor, regularization: float
+) -> Tensor:
+    """Batched ridge least squares with per-trajectory design matrices and masked rows.
+
+    Solves ``min_b ||M (A b - f)||^2 + lambda ||b||^2`` per trajectory in float64.
+
+    Parameters
+    ----------
+    design : Tensor, shape (B, K, N)
+    targets : Tensor, shape (B, K, d)
+    row_mask : Tensor, shape (B, K) bool
+    regularization : float
+        ``lambda`` relative to ``trace(A^T M A) / N``.
+
+    Returns
+    -------
+    Tensor, shape (B, d, N), in the dtype of ``design``.
+    """
+    a = design.to(torch.float64) * row_mask.unsqueeze(-1)
+    f = targets.to(torch.float64) * row_mask.unsqueeze(-1)
+    gram = a.transpose(1, 2) @ a  # (B, N, N)
+    n = gram.shape[-1]
+    lam = regularization * torch.diagonal(gram, dim1=1, dim2=2).sum(-1) / n
+    lam = lam.clamp_min(1e-12)
+    gram = gram + lam.view(-1, 1, 1) * torch.eye(n, dtype=gram.dtype, device=gram.device)
+    rhs = a.transpose(1, 2) @ f  # (B, N, d)
+    sol = torch.linalg.solve(gram, rhs)  # (B, N, d)
+    return sol.transpose(1, 2).to(design.dtype)
