@@ -19,6 +19,7 @@ from .basis import (
 from .bspline import BSplineConfig, BSplineParams, bspline_basis, evaluate_bspline, fit_bspline
 from .dmp import DMPConfig, DMPParams, fit_dmp
 from .rollout import Rollout, aldmp_to_dmp, rollout_aldmp, rollout_dmp
+from .smoothing import gaussian_smooth
 
 __all__ = [
     "ALDMPConfig",
@@ -38,6 +39,7 @@ __all__ = [
     "fit_bspline",
     "fit_dmp",
     "forcing_term",
+    "gaussian_smooth",
     "normalized_basis",
     "phase_of_fraction",
     "rollout_aldmp",

@@ -67,3 +67,59 @@ def nan_invalid(valid: Tensor, *tensors: Tensor) -> list[Tensor]:
             x = torch.where(valid.view(shape), x, torch.full_like(x, float("nan")))
         out.append(x)
     return out
+
+
+def concat_params(parts: list, offsets: list[int]):
+    """Concatenate parameter objects of consecutive chunks of one batch (problems re-indexed)."""
+    first = parts[0]
+    changes = {
+        name: torch.cat([getattr(p, name) for p in parts], dim=0) for name in first._tensor_fields()
+    }
+    problems = [
+        dataclasses.replace(pr, index=pr.index + off)
+        for p, off in zip(parts, offsets, strict=True)
+        for pr in p.problems
+    ]
+    return dataclasses.replace(first, problems=problems, **changes)
+
+
+def default_chunk_size(device: torch.device) -> int:
+    """Trajectories per chunk: small on CPU (large temporaries page-fault), large on GPUs."""
+    return 8192 if device.type == "cpu" else 131072
+
+
+def run_chunked(fit, positions, timestamps, lengths, chunk_size, **kwargs):
+    """Apply a batched fit to consecutive chunks of the batch and concatenate the results.
+
+    Bad trajectories are collected over all chunks before ``on_error="raise"`` raises, so the
+    error lists every problem of the batch.
+    """
+    from ..errors import InvalidTrajectoryError
+
+    if not torch.is_tensor(positions):
+        positions = torch.as_tensor(positions)
+    if positions.dim() != 3:
+        return fit(positions, timestamps, lengths, **kwargs)  # raises a ShapeError
+    b = positions.shape[0]
+    if chunk_size is None:
+        chunk_size = default_chunk_size(positions.device)
+    if b <= chunk_size:
+        return fit(positions, timestamps, lengths, **kwargs)
+    on_error = kwargs.pop("on_error", "raise")
+    parts, offsets = [], []
+    for start in range(0, b, chunk_size):
+        sl = slice(start, start + chunk_size)
+        parts.append(
+            fit(
+                positions[sl],
+                None if timestamps is None else timestamps[sl],
+                None if lengths is None else lengths[sl],
+                on_error="skip",
+                **kwargs,
+            )
+        )
+        offsets.append(start)
+    out = concat_params(parts, offsets)
+    if on_error == "raise" and out.problems:
+        raise InvalidTrajectoryError(out.problems)
+    return out

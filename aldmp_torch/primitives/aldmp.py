@@ -41,17 +41,13 @@ from torch import Tensor
 from ..errors import ConfigError, TrajectoryProblem
 from ._batch import (
     _gather_last,
-    chord_arc_length,
-    compact,
     gather_time,
-    hermite_resample,
     mark_bad,
     masked_ridge_solve,
     prepare_batch,
     raise_or_keep,
 )
-from ._params import TensorParams, nan_invalid
-from .arclength import sample_speed
+from ._params import TensorParams, nan_invalid, run_chunked
 from .basis import normalized_basis, ridge_projection
 
 __all__ = ["ALDMPConfig", "ALDMPParams", "fit_aldmp", "SCALINGS"]
@@ -230,21 +226,41 @@ def _degenerate_problems(
     return bad, problems
 
 
-def _moving_compaction(batch, stationary_speed: float):
-    """Drop samples reached through a stationary segment; returns compacted arrays and stats."""
-    pos, t, lengths = batch.positions, batch.timestamps, batch.lengths
-    b, k, _ = pos.shape
-    chords = torch.linalg.vector_norm(pos[:, 1:] - pos[:, :-1], dim=-1)
+def _chord_lengths(diffs: Tensor) -> Tensor:
+    """Euclidean norms over dim 1 of (B, d, K-1) chord vectors (faster than a strided norm)."""
+    acc = diffs[:, 0] * diffs[:, 0]
+    for j in range(1, diffs.shape[1]):
+        acc = acc + diffs[:, j] * diffs[:, j]
+    return acc.sqrt()
+
+
+def _moving_segments(chords: Tensor, t: Tensor, lengths: Tensor, stationary_speed: float):
+    """Which samples to keep (reached through a moving segment) and the time spent paused."""
+    k = t.shape[1]
     dts = t[:, 1:] - t[:, :-1]
-    pair = torch.arange(1, k, device=pos.device).unsqueeze(0) < lengths.unsqueeze(1)
-    s_raw_len = torch.where(pair, chords, torch.zeros_like(chords)).sum(1)
+    pair = torch.arange(1, k, device=t.device).unsqueeze(0) < lengths.unsqueeze(1)
+    chords = torch.where(pair, chords, torch.zeros_like(chords))
     duration = _gather_last(t, lengths) - t[:, 0]
-    mean_speed = s_raw_len / duration.clamp_min(1e-300)
+    mean_speed = chords.sum(1) / duration.clamp_min(1e-300)
     moving = (chords > stationary_speed * mean_speed.unsqueeze(1) * dts) & pair
     keep = torch.cat([torch.ones_like(moving[:, :1]), moving], dim=1)
     pause = torch.where(pair & ~moving, dts, torch.zeros_like(dts)).sum(1)
-    n_moving = keep.sum(1)
-    return keep, n_moving, duration, pause
+    return keep, keep.sum(1), duration, pause, chords.sum(1)
+
+
+def _compact_time(keep: Tensor, lengths: Tensor, x: Tensor) -> Tensor:
+    """Move kept samples (last dim of ``x``: time) to the front, pad with the last kept one."""
+    k = keep.shape[1]
+    dest = torch.cumsum(keep, dim=1) - 1
+    dest = torch.where(keep, dest, torch.full_like(dest, k))
+    new_len = keep.sum(1)
+    shape = x.shape[:-1] + (k + 1,)
+    idx = dest.view(dest.shape[0], *([1] * (x.dim() - 2)), k).expand(x.shape)
+    out = x.new_zeros(shape).scatter_(-1, idx, x)[..., :k]
+    last_idx = (new_len - 1).clamp_min(0).view(-1, *([1] * (x.dim() - 1)))
+    last = out.gather(-1, last_idx.expand(x.shape[:-1] + (1,)))
+    valid = torch.arange(k, device=x.device) < new_len.view(-1, *([1] * (x.dim() - 1)))
+    return torch.where(valid, out, last)
 
 
 def fit_aldmp(
@@ -255,6 +271,7 @@ def fit_aldmp(
     *,
     dt: float = 1.0,
     on_error: str = "raise",
+    chunk_size: int | None = None,
     fit_speed: bool = True,
 ) -> ALDMPParams:
     """Estimate AL-DMPs (weights, speed profile, L, g, y0, z0) for a batch of trajectories.
@@ -278,35 +295,83 @@ def fit_aldmp(
         Also fit the speed profile ``v`` (eqs. 27-28; a batched least-squares solve per
         trajectory, the costliest part of the fit). When False, ``speed_weights`` is NaN.
 
+    chunk_size : int, optional
+        Trajectories processed at once (default 8192 on CPU, where large temporaries are slow
+        to allocate, and 131072 on GPUs); results do not depend on it.
+
     Returns
     -------
     ALDMPParams
     """
+    return run_chunked(
+        _fit_aldmp_chunk,
+        positions,
+        timestamps,
+        lengths,
+        chunk_size,
+        on_error=on_error,
+        dt=dt,
+        config=config,
+        fit_speed=fit_speed,
+    )
+
+
+def _fit_aldmp_chunk(
+    positions: Tensor,
+    timestamps: Tensor | None = None,
+    lengths: Tensor | None = None,
+    config: ALDMPConfig | None = None,
+    *,
+    dt: float = 1.0,
+    on_error: str = "raise",
+    fit_speed: bool = True,
+) -> ALDMPParams:
+    """One chunk of :func:`fit_aldmp`."""
     cfg = (config or ALDMPConfig()).check()
     batch = prepare_batch(positions, timestamps, lengths, dt=dt, min_samples=cfg.min_samples)
     for _ in range(2):
-        keep, n_moving, duration, pause = _moving_compaction(batch, cfg.stationary_speed)
-        clen, (cpos, ct) = compact(keep, batch.lengths, batch.positions, batch.timestamps)
-        s, L = chord_arc_length(cpos, clen)
-        start, goal = cpos[:, 0], _gather_last(cpos, clen)
+        # Work in a (B, d, K) layout: time last, so that gathers and the final projection are
+        # contiguous along time.
+        pt = batch.positions.transpose(1, 2)
+        chords = _chord_lengths(pt[:, :, 1:] - pt[:, :, :-1])
+        keep, n_moving, duration, pause, L_raw = _moving_segments(
+            chords, batch.timestamps, batch.lengths, cfg.stationary_speed
+        )
+        start, goal = batch.positions[:, 0], _gather_last(batch.positions, batch.lengths)
         bad, problems = _degenerate_problems(
-            batch, L, start, goal, n_moving, cfg.scaling, cfg.min_samples
+            batch, L_raw, start, goal, n_moving, cfg.scaling, cfg.min_samples
         )
         if not bad.any():
             break
         batch = mark_bad(batch, bad, problems)
     raise_or_keep(batch.problems, on_error)
 
+    mask = torch.arange(keep.shape[1], device=keep.device) < batch.lengths.unsqueeze(1)
+    if bool((keep | ~mask).all()):
+        clen, pt, ct = batch.lengths, pt.contiguous(), batch.timestamps
+    else:
+        clen = (keep & mask).sum(1)
+        pt = _compact_time(keep & mask, batch.lengths, pt)
+        ct = _compact_time(keep & mask, batch.lengths, batch.timestamps)
+    diffs = pt[:, :, 1:] - pt[:, :, :-1]  # (B, d, K-1)
+    seg = _chord_lengths(diffs)
+    pair = torch.arange(1, pt.shape[2], device=pt.device) < clen.unsqueeze(1)
+    seg = torch.where(pair, seg, torch.zeros_like(seg))
+    s = torch.cat([torch.zeros_like(seg[:, :1]), torch.cumsum(seg, dim=1)], dim=1)
+    L = _gather_last(s, clen)
+    start = pt[:, :, 0]
+    goal = pt.gather(2, (clen - 1).view(-1, 1, 1).expand(-1, pt.shape[1], 1)).squeeze(2)
+
     amp = amplitude_of(cfg.scaling, start, goal, L)
     if cfg.method == "uniform":
-        w, z0 = _fit_uniform(cpos, clen, s, L, goal, amp, cfg)
+        w, z0 = _fit_uniform(pt, diffs, seg, s, clen, L, goal, amp, cfg)
     else:
-        w, z0 = _fit_adaptive(cpos, clen, s, L, goal, amp, cfg)
+        w, z0 = _fit_adaptive(pt.transpose(1, 2), clen, s, L, goal, amp, cfg)
     if fit_speed:
-        v = _fit_speed(cpos, ct, clen, s, L, cfg)
+        v = _fit_speed(s, ct, clen, L, cfg)
     else:
         v = torch.full(
-            (cpos.shape[0], cfg.n_speed_basis), float("nan"), dtype=cpos.dtype, device=cpos.device
+            (pt.shape[0], cfg.n_speed_basis), float("nan"), dtype=pt.dtype, device=pt.device
         )
     valid = batch.valid
     w, v, L, goal, start, z0, amp, duration, pause = nan_invalid(
@@ -335,19 +400,81 @@ def _forcing_targets(y, dy, d2y, L, goal, amp, x, cfg: ALDMPConfig) -> Tensor:
     return f / (amp.unsqueeze(1) * x.unsqueeze(-1))
 
 
-def _fit_uniform(cpos, clen, s, L, goal, amp, cfg: ALDMPConfig):
-    b, k, d = cpos.shape
-    dtype, device = cpos.dtype, cpos.device
+def _fit_uniform(pt, diffs, seg, s, clen, L, goal, amp, cfg: ALDMPConfig):
+    """Weights from a cubic Hermite interpolant resampled uniformly in ``s / L``.
+
+    The interpolant uses Bessel tangents (derivative of the parabola through three neighbouring
+    samples; one-sided at the ends). Its value and first two arc-length derivatives at the
+    resampled points are linear in the three chord vectors around each point, so the forcing
+    targets of eq. (23) are assembled directly from per-point scalar coefficients, and all
+    trajectories share the phase grid (eq. 24) and the projection of eqs. (21)-(22).
+
+    Parameters
+    ----------
+    pt : Tensor, shape (B, d, K)
+        Positions, time last (compacted: stationary samples removed).
+    diffs : Tensor, shape (B, d, K-1)
+        Chord vectors ``y_{k+1} - y_k``.
+    seg : Tensor, shape (B, K-1)
+        Chord lengths (0 over the padding); ``s`` their cumulative sum, shape (B, K).
+    """
+    b, d, k = pt.shape
+    dtype, device = pt.dtype, pt.device
     n_out = cfg.resample_size
     u = torch.linspace(0.0, 1.0, n_out, dtype=dtype, device=device)
     targets = u.unsqueeze(0) * L.unsqueeze(1)
-    y, dy, d2y = hermite_resample(cpos, s, clen, targets)
+    hi = (clen - 2).clamp_min(0).unsqueeze(1)
+    idx = torch.searchsorted(s, targets, right=True) - 1
+    idx = torch.minimum(idx.clamp_min(0), hi)  # segment [idx, idx + 1] holds each target
+    im1 = (idx - 1).clamp_min(0)
+    ip1 = torch.minimum(idx + 1, hi)
+    tiny = torch.finfo(dtype).tiny
+    hseg = seg.clamp_min(tiny)
+    h0, hm, hp = hseg.gather(1, idx), hseg.gather(1, im1), hseg.gather(1, ip1)
+    s0 = s.gather(1, idx)
+    tau = ((targets - s0) / h0).clamp(0.0, 1.0)
+    first = idx == 0
+    last = idx == hi
+    # Tangent at the left sample (idx) and right sample (idx + 1) as combinations of the chords
+    # D[idx - 1], D[idx], D[idx + 1] (coefficients a*, b* for m0 and m1).
+    am = torch.where(first, 0.0, h0 / (hm * (hm + h0)))
+    a0 = torch.where(first, (2 * h0 + hp) / (h0 * (h0 + hp)), hm / (h0 * (hm + h0)))
+    ap = torch.where(first, -h0 / (hp * (h0 + hp)), 0.0)
+    bm = torch.where(last, -h0 / (hm * (hm + h0)), 0.0)
+    b0 = torch.where(last, (2 * h0 + hm) / (h0 * (hm + h0)), hp / (h0 * (h0 + hp)))
+    bp = torch.where(last, 0.0, h0 / (hp * (h0 + hp)))
+    # Hermite basis and its derivatives; y = y0 + h01 D0 + h10 hs m0 + h11 hs m1.
+    t2 = tau * tau
+    t3 = t2 * tau
+    h01, h10, h11 = -2 * t3 + 3 * t2, t3 - 2 * t2 + tau, t3 - t2
+    dh01, dh10, dh11 = -6 * t2 + 6 * tau, 3 * t2 - 4 * tau + 1, 3 * t2 - 2 * tau
+    d2h01, d2h10, d2h11 = -12 * tau + 6, 6 * tau - 4, 6 * tau - 2
+    Lc = L.unsqueeze(1)
+    az, ab = cfg.alpha_z, cfg.alpha_z * cfg.beta
+    # f = L^2 y'' + a_z L y' + a_z b_z y - a_z b_z g   (eq. 23 before the division)
+    c_d = Lc * Lc * d2h01 / (h0 * h0) + az * Lc * dh01 / h0 + ab * h01
+    c_m0 = Lc * Lc * d2h10 / h0 + az * Lc * dh10 + ab * h10 * h0
+    c_m1 = Lc * Lc * d2h11 / h0 + az * Lc * dh11 + ab * h11 * h0
+    e_m = c_m0 * am + c_m1 * bm
+    e_0 = c_d + c_m0 * a0 + c_m1 * b0
+    e_p = c_m0 * ap + c_m1 * bp
+    gi = lambda i: i.unsqueeze(1).expand(b, d, n_out)  # noqa: E731
+    f = ab * pt.gather(2, gi(idx))
+    f = f + e_0.unsqueeze(1) * diffs.gather(2, gi(idx))
+    f = f + e_m.unsqueeze(1) * diffs.gather(2, gi(im1))
+    f = f + e_p.unsqueeze(1) * diffs.gather(2, gi(ip1))
     x = torch.exp(-cfg.alpha_x * u)  # eq. (24), shared by the whole batch
-    f = _forcing_targets(y, dy, d2y, L, goal, amp, x.unsqueeze(0), cfg)
-    proj_w = ridge_projection(normalized_basis(x, cfg.n_basis, cfg.alpha_x), cfg.regularization)
-    w = torch.einsum("bjd,jn->bdn", f, proj_w)
-    z0 = L.unsqueeze(-1) * dy[:, 0]
-    return w, z0
+    proj = ridge_projection(normalized_basis(x, cfg.n_basis, cfg.alpha_x), cfg.regularization)
+    proj = proj / x.unsqueeze(1)  # the 1 / x_k of eq. (23)
+    w = (f.reshape(b * d, n_out) @ proj).reshape(b, d, -1)
+    w = w - ab * goal.unsqueeze(-1) * proj.sum(0)
+    w = w / amp.unsqueeze(-1)
+    # z0 = L y'(0): one-sided tangent at the first sample.
+    h_a, h_b = hseg[:, 0:1], hseg[:, 1:2]
+    m_first = ((2 * h_a + h_b) / (h_a * (h_a + h_b))) * diffs[:, :, 0] - (
+        h_a / (h_b * (h_a + h_b))
+    ) * diffs[:, :, 1]
+    return w, L.unsqueeze(-1) * m_first
 
 
 def _fit_adaptive(cpos, clen, s, L, goal, amp, cfg: ALDMPConfig):
@@ -378,17 +505,21 @@ def _fit_adaptive(cpos, clen, s, L, goal, amp, cfg: ALDMPConfig):
     return w, z0
 
 
-def _fit_speed(cpos, ct, clen, s, L, cfg: ALDMPConfig) -> Tensor:
+def _fit_speed(s, ct, clen, L, cfg: ALDMPConfig) -> Tensor:
     """Speed weights ``v`` by eq. (28) at the (moving) measurement times, shape (B, M).
 
     As in the paper the regression runs over the samples in time, which puts more weight on the
     slow parts of the movement than a grid uniform in arc length would; the phase of each sample
-    is that of its arc length (eq. 24).
+    is that of its arc length (eq. 24) and its speed the forward difference of eq. (19).
     """
-    b, k, _ = cpos.shape
-    mask = torch.arange(k, device=cpos.device).unsqueeze(0) < clen.unsqueeze(1)
+    b, k = s.shape
+    mask = torch.arange(k, device=s.device).unsqueeze(0) < clen.unsqueeze(1)
     x = torch.exp(-cfg.alpha_x * s / L.unsqueeze(1))
-    speed = sample_speed(cpos, ct, clen)  # eq. (19)
+    seg_speed = (s[:, 1:] - s[:, :-1]) / (ct[:, 1:] - ct[:, :-1]).clamp_min(1e-300)
+    seg_idx = torch.minimum(
+        torch.arange(k, device=s.device).unsqueeze(0), (clen - 2).clamp_min(0).unsqueeze(1)
+    )
+    speed = seg_speed.gather(1, seg_idx)  # eq. (19); the last sample repeats the last segment
     design_v = normalized_basis(x, cfg.n_speed_basis, cfg.alpha_x)
     return masked_ridge_solve(
         design_v, ((speed - 1.0) / x).unsqueeze(-1), mask, cfg.regularization

@@ -15,7 +15,7 @@ from torch import Tensor
 
 from ..errors import ConfigError, TrajectoryProblem
 from ._batch import _gather_last, hermite_resample, prepare_batch, raise_or_keep
-from ._params import TensorParams, nan_invalid
+from ._params import TensorParams, nan_invalid, run_chunked
 from .basis import ridge_projection
 
 __all__ = ["BSplineConfig", "BSplineParams", "fit_bspline", "evaluate_bspline", "bspline_basis"]
@@ -97,6 +97,7 @@ def fit_bspline(
     *,
     dt: float = 1.0,
     on_error: str = "raise",
+    chunk_size: int | None = None,
 ) -> BSplineParams:
     """Least-squares cubic B-spline control points over normalised time, batched.
 
@@ -109,10 +110,36 @@ def fit_bspline(
     dt : float
     on_error : {"raise", "skip"}
 
+    chunk_size : int, optional
+        Trajectories processed at once (default 8192 on CPU, where large temporaries are slow
+        to allocate, and 131072 on GPUs); results do not depend on it.
+
     Returns
     -------
     BSplineParams
     """
+    return run_chunked(
+        _fit_bspline_chunk,
+        positions,
+        timestamps,
+        lengths,
+        chunk_size,
+        on_error=on_error,
+        dt=dt,
+        config=config,
+    )
+
+
+def _fit_bspline_chunk(
+    positions: Tensor,
+    timestamps: Tensor | None = None,
+    lengths: Tensor | None = None,
+    config: BSplineConfig | None = None,
+    *,
+    dt: float = 1.0,
+    on_error: str = "raise",
+) -> BSplineParams:
+    """One chunk of :func:`fit_bspline`."""
     cfg = (config or BSplineConfig()).check()
     batch = prepare_batch(positions, timestamps, lengths, dt=dt, min_samples=cfg.min_samples)
     raise_or_keep(batch.problems, on_error)

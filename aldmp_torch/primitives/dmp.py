@@ -27,7 +27,7 @@ from ._batch import (
     prepare_batch,
     raise_or_keep,
 )
-from ._params import TensorParams, nan_invalid
+from ._params import TensorParams, nan_invalid, run_chunked
 from .basis import normalized_basis, ridge_projection
 
 __all__ = ["DMPConfig", "DMPParams", "fit_dmp"]
@@ -111,6 +111,7 @@ def fit_dmp(
     *,
     dt: float = 1.0,
     on_error: str = "raise",
+    chunk_size: int | None = None,
 ) -> DMPParams:
     """Estimate standard DMPs for a batch of trajectories (eqs. 1-4, ``tau`` = duration).
 
@@ -125,10 +126,36 @@ def fit_dmp(
     on_error : {"raise", "skip"}
         As in :func:`fit_aldmp`.
 
+    chunk_size : int, optional
+        Trajectories processed at once (default 8192 on CPU, where large temporaries are slow
+        to allocate, and 131072 on GPUs); results do not depend on it.
+
     Returns
     -------
     DMPParams
     """
+    return run_chunked(
+        _fit_dmp_chunk,
+        positions,
+        timestamps,
+        lengths,
+        chunk_size,
+        on_error=on_error,
+        dt=dt,
+        config=config,
+    )
+
+
+def _fit_dmp_chunk(
+    positions: Tensor,
+    timestamps: Tensor | None = None,
+    lengths: Tensor | None = None,
+    config: DMPConfig | None = None,
+    *,
+    dt: float = 1.0,
+    on_error: str = "raise",
+) -> DMPParams:
+    """One chunk of :func:`fit_dmp`."""
     from .aldmp import amplitude_of
 
     cfg = (config or DMPConfig()).check()

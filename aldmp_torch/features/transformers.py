@@ -1,0 +1,450 @@
+"""scikit-learn transformers: trajectories -> AL-DMP, DMP or B-spline feature vectors.
+
+Each transformer is a thin shell over the batched torch fits of :mod:`aldmp_torch.primitives`.
+``transform(X)`` accepts
+
+- a list of ``(T_i, d)`` arrays or tensors (ragged, uniformly sampled with step ``dt``),
+- one ``(n, T, d)`` array of equal-length trajectories (no Python loop over trajectories),
+- a ``(n, T)`` array, read as ``n`` one-dimensional trajectories,
+- a :class:`~aldmp_torch.datasets.TrajectorySet` (its timestamps are used),
+
+and returns an ``(n, n_features)`` float64 array: the forcing-term weights flattened per dimension
+(``d * N`` columns: all N weights of dimension 0, then dimension 1, ...), followed by the optional
+``extra`` descriptors.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+from sklearn.base import BaseEstimator, TransformerMixin
+from sklearn.utils.validation import check_is_fitted
+from tqdm.auto import tqdm
+
+from ..errors import ConfigError, InvalidTrajectoryError, ShapeError, TrajectoryProblem
+from ..primitives import (
+    ALDMPConfig,
+    BSplineConfig,
+    DMPConfig,
+    fit_aldmp,
+    fit_bspline,
+    fit_dmp,
+    gaussian_smooth,
+)
+from ..primitives._batch import chord_arc_length
+from ..primitives._params import default_chunk_size
+from ._convert import to_padded_batch
+
+__all__ = ["ALDMPFeatures", "DMPFeatures", "BSplineFeatures", "NORMALIZATIONS"]
+
+NORMALIZATIONS = ("none", "translation", "length", "translation+length")
+_DTYPES = {"float32": torch.float32, "float64": torch.float64}
+
+
+def _as_batch(X, dtype, device):
+    if isinstance(X, np.ndarray | torch.Tensor) and X.ndim == 2:
+        X = X[:, :, None]  # (n, T): n one-dimensional trajectories
+    return to_padded_batch(X, dtype=dtype, device=device)
+
+
+class _TrajectoryFeatures(TransformerMixin, BaseEstimator):
+    """Shared machinery: input conversion, chunking, progress, error policy, feature names."""
+
+    _extras: tuple[str, ...] = ()
+
+    def _check_common(self) -> None:
+        if self.dtype not in _DTYPES:
+            raise ConfigError(f"dtype must be one of {tuple(_DTYPES)}, got {self.dtype!r}")
+        if self.on_error not in ("raise", "nan"):
+            raise ConfigError(f"on_error must be 'raise' or 'nan', got {self.on_error!r}")
+        if self.normalize not in NORMALIZATIONS:
+            raise ConfigError(f"normalize must be one of {NORMALIZATIONS}, got {self.normalize!r}")
+        extra = tuple(self.extra or ())
+        unknown = sorted(set(extra) - set(self._extras))
+        if unknown:
+            raise ConfigError(
+                f"unknown extra descriptor(s) {unknown} for {type(self).__name__}; "
+                f"allowed: {self._extras}"
+            )
+        if self.smoothing < 0:
+            raise ConfigError("smoothing (Gaussian sigma in samples) must be >= 0")
+
+    def fit(self, X, y=None):
+        """Validate the parameters and record the input dimension; returns ``self``."""
+        self._check_common()
+        self._config()
+        pos, _, _ = _as_batch(X, _DTYPES[self.dtype], "cpu")
+        if pos.shape[0] == 0:
+            raise ShapeError("X contains no trajectories")
+        self.n_dims_ = int(pos.shape[-1])
+        return self
+
+    def transform(self, X) -> np.ndarray:
+        """Feature vectors of the trajectories in ``X``, shape (n, n_features)."""
+        check_is_fitted(self, "n_dims_")
+        features, valid, problems = self.extract(X)
+        if problems and self.on_error == "raise":
+            raise InvalidTrajectoryError(problems)
+        if problems:
+            warnings.warn(
+                f"{len(problems)} trajectories could not be fitted; their feature rows are NaN:\n  "
+                + "\n  ".join(p.describe() for p in problems[:10]),
+                stacklevel=2,
+            )
+        return features
+
+    def extract(self, X) -> tuple[np.ndarray, np.ndarray, list[TrajectoryProblem]]:
+        """Features, validity mask and problems, never raising on bad trajectories.
+
+        Returns
+        -------
+        features : ndarray, shape (n, n_features)
+            NaN rows for the invalid trajectories.
+        valid : ndarray of bool, shape (n,)
+        problems : list of TrajectoryProblem
+        """
+        self._check_common()
+        dtype = _DTYPES[self.dtype]
+        pos, t, lengths = _as_batch(X, dtype, self.device)
+        if hasattr(self, "n_dims_") and pos.shape[-1] != self.n_dims_:
+            raise ShapeError(
+                f"{type(self).__name__} was fitted on {self.n_dims_}-dimensional trajectories, "
+                f"got {pos.shape[-1]} dimensions"
+            )
+        ids = getattr(X, "ids", None)
+        b = pos.shape[0]
+        chunk = self.chunk_size or default_chunk_size(pos.device)
+        rows, valids, problems = [], [], []
+        starts = range(0, b, chunk)
+        for start in tqdm(
+            starts, disable=not self.progress or len(starts) < 2, desc=type(self).__name__
+        ):
+            sl = slice(start, start + chunk)
+            p = pos[sl]
+            ln = None if lengths is None else lengths[sl]
+            if self.smoothing > 0:
+                p = gaussian_smooth(p, self.smoothing, ln)
+            feats, ok, probs = self._features(p, None if t is None else t[sl], ln)
+            rows.append(feats.to(torch.float64).cpu().numpy())
+            valids.append(ok.cpu().numpy())
+            for pr in probs:
+                index = pr.index + start
+                tid = None if ids is None else str(ids[index])
+                problems.append(
+                    TrajectoryProblem(index, pr.reason, pr.sample, tid, pr.source, pr.row)
+                )
+        return np.concatenate(rows), np.concatenate(valids), problems
+
+    def _normalized(self, weights, start, length):
+        """Apply ``normalize`` to (B, d, N) weights or control points."""
+        if self.normalize in ("translation", "translation+length") and self._translates:
+            weights = weights - start.unsqueeze(-1)
+        if self.normalize in ("length", "translation+length"):
+            weights = weights / length.view(-1, 1, 1)
+        return weights
+
+    def _assemble(self, weights, blocks: dict) -> torch.Tensor:
+        cols = [weights.reshape(weights.shape[0], -1)]
+        for name in tuple(self.extra or ()):
+            block = blocks[name]
+            cols.append(block.reshape(block.shape[0], -1))
+        return torch.cat(cols, dim=1)
+
+    def get_feature_names_out(self, input_features=None) -> np.ndarray:
+        """Names of the output columns, e.g. ``w_d0_00`` ... then the extra descriptors."""
+        check_is_fitted(self, "n_dims_")
+        d, n = self.n_dims_, self.n_basis
+        prefix = self._weight_prefix
+        names = [f"{prefix}_d{j}_{i:02d}" for j in range(d) for i in range(n)]
+        for name in tuple(self.extra or ()):
+            if name == "speed":
+                names += [f"v_{i:02d}" for i in range(self.n_speed_basis)]
+            elif name in ("length", "duration"):
+                names.append({"length": "L", "duration": "T"}[name])
+            else:
+                names += [f"{name}_d{j}" for j in range(d)]
+        return np.asarray(names, dtype=object)
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.three_d_array = True
+        tags.input_tags.allow_nan = False
+        tags.requires_fit = True
+        return tags
+
+
+class ALDMPFeatures(_TrajectoryFeatures):
+    """AL-DMP forcing-term weights (eqs. 20-24) as features: invariant to the speed of execution.
+
+    Parameters
+    ----------
+    n_basis : int
+        N, basis functions of the forcing term (weights per dimension).
+    n_speed_basis : int
+        M, basis functions of the speed profile (used by ``extra=("speed",)``).
+    alpha_z, beta_z, alpha_x : float
+        AL-DMP constants (``beta_z=None`` means ``alpha_z / 4``).
+    scaling : {"length", "goal", "none"}
+        Forcing-term amplitude (see :class:`~aldmp_torch.primitives.ALDMPConfig`); ``"goal"`` is the
+        paper's ``g - y0`` and fails on trajectories that end where they start in a coordinate.
+    method : {"uniform", "adaptive"}
+        Arc-length derivatives by uniform resampling (fast) or by the paper's eq. (20).
+    delta : float
+        Arc-length step of eq. (20) as a fraction of L (adaptive method).
+    n_resample : int or None
+        Resampling size of the uniform method.
+    regularization : float
+        Relative ridge term of the least-squares fits.
+    stationary_speed : float
+        Fraction of the mean speed below which a segment is a pause (skipped).
+    normalize : {"none", "translation", "length", "translation+length"}
+        ``"length"`` divides the weights by L. AL-DMP weights are translation invariant by
+        construction, so ``"translation"`` changes nothing for them.
+    extra : sequence of str
+        Descriptors appended after the weights: ``"speed"`` (v, M values), ``"length"`` (L),
+        ``"duration"`` (T), ``"start"`` (y0), ``"goal"`` (g), ``"displacement"`` (g - y0).
+    smoothing : float
+        Gaussian smoothing of the input along time, sigma in samples (0: none).
+    dt : float
+        Sampling step of inputs without timestamps.
+    dtype : {"float32", "float64"}
+        Precision of the computation.
+    device : str
+        Torch device of the computation ("cpu", "cuda", ...).
+    chunk_size : int or None
+        Trajectories per batch (bounds memory; default 8192 on CPU).
+    on_error : {"raise", "nan"}
+        Bad trajectories raise :class:`InvalidTrajectoryError`, or give NaN rows and a warning.
+    progress : bool
+        Show a progress bar over chunks.
+    """
+
+    _extras = ("speed", "length", "duration", "start", "goal", "displacement")
+    _weight_prefix = "w"
+    _translates = False
+
+    def __init__(
+        self,
+        n_basis: int = 20,
+        n_speed_basis: int = 20,
+        alpha_z: float = 48.0,
+        beta_z: float | None = None,
+        alpha_x: float = 2.0,
+        scaling: str = "length",
+        method: str = "uniform",
+        delta: float = 0.01,
+        n_resample: int | None = None,
+        regularization: float = 1e-8,
+        stationary_speed: float = 1e-3,
+        normalize: str = "none",
+        extra: Sequence[str] = (),
+        smoothing: float = 0.0,
+        dt: float = 1.0,
+        dtype: str = "float32",
+        device: str = "cpu",
+        chunk_size: int | None = None,
+        on_error: str = "raise",
+        progress: bool = False,
+    ):
+        self.n_basis = n_basis
+        self.n_speed_basis = n_speed_basis
+        self.alpha_z = alpha_z
+        self.beta_z = beta_z
+        self.alpha_x = alpha_x
+        self.scaling = scaling
+        self.method = method
+        self.delta = delta
+        self.n_resample = n_resample
+        self.regularization = regularization
+        self.stationary_speed = stationary_speed
+        self.normalize = normalize
+        self.extra = extra
+        self.smoothing = smoothing
+        self.dt = dt
+        self.dtype = dtype
+        self.device = device
+        self.chunk_size = chunk_size
+        self.on_error = on_error
+        self.progress = progress
+
+    def _config(self) -> ALDMPConfig:
+        return ALDMPConfig(
+            n_basis=self.n_basis,
+            n_speed_basis=self.n_speed_basis,
+            alpha_z=self.alpha_z,
+            beta_z=self.beta_z,
+            alpha_x=self.alpha_x,
+            scaling=self.scaling,
+            method=self.method,
+            delta=self.delta,
+            n_resample=self.n_resample,
+            regularization=self.regularization,
+            stationary_speed=self.stationary_speed,
+        ).check()
+
+    def _features(self, pos, t, lengths):
+        params = fit_aldmp(
+            pos,
+            t,
+            lengths,
+            self._config(),
+            dt=self.dt,
+            on_error="skip",
+            chunk_size=pos.shape[0],
+            fit_speed="speed" in tuple(self.extra or ()),
+        )
+        w = self._normalized(params.weights, params.start, params.length)
+        blocks = {
+            "speed": params.speed_weights,
+            "length": params.length,
+            "duration": params.duration,
+            "start": params.start,
+            "goal": params.goal,
+            "displacement": params.goal - params.start,
+        }
+        return self._assemble(w, blocks), params.valid, params.problems
+
+
+class DMPFeatures(_TrajectoryFeatures):
+    """Standard DMP forcing-term weights (eqs. 1-4, ``tau`` = duration) as features.
+
+    Parameters are those of :class:`ALDMPFeatures` that apply to a time-parametrised DMP:
+    ``n_basis``, ``alpha_z``, ``beta_z``, ``alpha_x``, ``scaling``, ``n_resample``,
+    ``regularization``, ``normalize``, ``extra`` (``"length"``, ``"duration"``, ``"start"``,
+    ``"goal"``, ``"displacement"``), ``smoothing``, ``dt``, ``dtype``, ``device``, ``chunk_size``,
+    ``on_error``, ``progress``.
+    """
+
+    _extras = ("length", "duration", "start", "goal", "displacement")
+    _weight_prefix = "w"
+    _translates = False
+
+    def __init__(
+        self,
+        n_basis: int = 20,
+        alpha_z: float = 48.0,
+        beta_z: float | None = None,
+        alpha_x: float = 2.0,
+        scaling: str = "length",
+        n_resample: int | None = None,
+        regularization: float = 1e-8,
+        normalize: str = "none",
+        extra: Sequence[str] = (),
+        smoothing: float = 0.0,
+        dt: float = 1.0,
+        dtype: str = "float32",
+        device: str = "cpu",
+        chunk_size: int | None = None,
+        on_error: str = "raise",
+        progress: bool = False,
+    ):
+        self.n_basis = n_basis
+        self.alpha_z = alpha_z
+        self.beta_z = beta_z
+        self.alpha_x = alpha_x
+        self.scaling = scaling
+        self.n_resample = n_resample
+        self.regularization = regularization
+        self.normalize = normalize
+        self.extra = extra
+        self.smoothing = smoothing
+        self.dt = dt
+        self.dtype = dtype
+        self.device = device
+        self.chunk_size = chunk_size
+        self.on_error = on_error
+        self.progress = progress
+
+    def _config(self) -> DMPConfig:
+        return DMPConfig(
+            n_basis=self.n_basis,
+            alpha_z=self.alpha_z,
+            beta_z=self.beta_z,
+            alpha_x=self.alpha_x,
+            scaling=self.scaling,
+            n_resample=self.n_resample,
+            regularization=self.regularization,
+        ).check()
+
+    def _features(self, pos, t, lengths):
+        params = fit_dmp(
+            pos, t, lengths, self._config(), dt=self.dt, on_error="skip", chunk_size=pos.shape[0]
+        )
+        w = self._normalized(params.weights, params.start, params.length)
+        blocks = {
+            "length": params.length,
+            "duration": params.tau,
+            "start": params.start,
+            "goal": params.goal,
+            "displacement": params.goal - params.start,
+        }
+        return self._assemble(w, blocks), params.valid, params.problems
+
+
+class BSplineFeatures(_TrajectoryFeatures):
+    """Cubic B-spline control points over normalised time as features.
+
+    Parameters: ``n_basis`` (control points per dimension), ``degree``, ``n_resample``,
+    ``regularization``, ``normalize`` (``"translation"`` subtracts the start point, ``"length"``
+    divides by the path length), ``extra`` (``"duration"``, ``"length"``), ``smoothing``, ``dt``,
+    ``dtype``, ``device``, ``chunk_size``, ``on_error``, ``progress``.
+    """
+
+    _extras = ("duration", "length")
+    _weight_prefix = "c"
+    _translates = True
+
+    def __init__(
+        self,
+        n_basis: int = 20,
+        degree: int = 3,
+        n_resample: int | None = None,
+        regularization: float = 1e-8,
+        normalize: str = "none",
+        extra: Sequence[str] = (),
+        smoothing: float = 0.0,
+        dt: float = 1.0,
+        dtype: str = "float32",
+        device: str = "cpu",
+        chunk_size: int | None = None,
+        on_error: str = "raise",
+        progress: bool = False,
+    ):
+        self.n_basis = n_basis
+        self.degree = degree
+        self.n_resample = n_resample
+        self.regularization = regularization
+        self.normalize = normalize
+        self.extra = extra
+        self.smoothing = smoothing
+        self.dt = dt
+        self.dtype = dtype
+        self.device = device
+        self.chunk_size = chunk_size
+        self.on_error = on_error
+        self.progress = progress
+
+    def _config(self) -> BSplineConfig:
+        return BSplineConfig(
+            n_basis=self.n_basis,
+            degree=self.degree,
+            n_resample=self.n_resample,
+            regularization=self.regularization,
+        ).check()
+
+    def _features(self, pos, t, lengths):
+        params = fit_bspline(
+            pos, t, lengths, self._config(), dt=self.dt, on_error="skip", chunk_size=pos.shape[0]
+        )
+        n = (
+            lengths
+            if lengths is not None
+            else torch.full((pos.shape[0],), pos.shape[1], device=pos.device)
+        )
+        _, length = chord_arc_length(pos, n)
+        cp = self._normalized(params.control_points, pos[:, 0], length)
+        blocks = {"duration": params.duration, "length": length}
+        return self._assemble(cp, blocks), params.valid, params.problems
