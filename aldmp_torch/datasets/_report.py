@@ -1,0 +1,211 @@
+"""Applying the caller's ``on_error`` policy to what a loader found.
+
+Loaders collect :class:`~aldmp_torch.errors.TrajectoryProblem` records for bad files and bad
+trajectories, then call :func:`apply_policy`: with ``on_error="raise"`` a
+:class:`~aldmp_torch.errors.DataError` lists every problem; with ``"skip"`` one warning
+summarises what was left out, and the records go into ``metadata["skipped"]`` (plain dicts, so
+they survive the Parquet round trip).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from aldmp_torch.errors import DataError, TrajectoryProblem, check_on_error
+
+__all__ = [
+    "SkippedTrajectoriesWarning",
+    "Candidate",
+    "apply_policy",
+    "build_set",
+    "problem_record",
+    "raise_problems",
+]
+
+
+class SkippedTrajectoriesWarning(UserWarning):
+    """A loader left out bad trajectories or files (``on_error="skip"``)."""
+
+
+def problem_record(problem: TrajectoryProblem) -> dict:
+    """A JSON-friendly dict of a problem, with its one-line description."""
+    record = dataclasses.asdict(problem)
+    record["description"] = problem.describe()
+    return record
+
+
+def _listing(problems: Sequence[TrajectoryProblem], max_listed: int) -> str:
+    lines = [p.describe() for p in problems[:max_listed]]
+    more = len(problems) - max_listed
+    tail = f"\n  ... and {more} more" if more > 0 else ""
+    return "\n  " + "\n  ".join(lines) + tail
+
+
+def raise_problems(
+    dataset: str, problems: Sequence[TrajectoryProblem], *, max_listed: int = 20, hint: str = ""
+) -> None:
+    """Raise a :class:`DataError` listing ``problems`` (no-op when empty)."""
+    if not problems:
+        return
+    n = len(problems)
+    raise DataError(
+        f"{dataset}: {n} problem{'s' if n != 1 else ''} in the input:"
+        + _listing(problems, max_listed)
+        + (f"\n{hint}" if hint else ""),
+        problems,
+    )
+
+
+def apply_policy(
+    dataset: str,
+    problems: Sequence[TrajectoryProblem],
+    on_error: str,
+    *,
+    n_good: int,
+    max_listed: int = 10,
+) -> list[dict]:
+    """Raise or warn about ``problems``; return the records for ``metadata["skipped"]``.
+
+    Parameters
+    ----------
+    dataset : str
+        Name used in messages.
+    problems : sequence of TrajectoryProblem
+        Everything that was wrong (files and trajectories).
+    on_error : {"raise", "skip"}
+    n_good : int
+        Number of trajectories that will load. With ``"skip"`` and nothing good left, a
+        :class:`DataError` is raised anyway: an empty data set is never what the caller wants.
+
+    Returns
+    -------
+    records : list of dict
+        One :func:`problem_record` per problem (empty when there were none).
+    """
+    check_on_error(on_error)
+    problems = list(problems)
+    if not problems:
+        return []
+    if on_error == "raise":
+        raise_problems(
+            dataset,
+            problems,
+            hint="Fix the input, or pass on_error='skip' to load the good trajectories "
+            "(the skipped ones are then listed in ts.metadata['skipped']).",
+        )
+    if n_good == 0:
+        raise DataError(
+            f"{dataset}: nothing left to load, every trajectory or file has a problem:"
+            + _listing(problems, max_listed),
+            problems,
+        )
+    n = len(problems)
+    warnings.warn(
+        f"{dataset}: skipped {n} bad item{'s' if n != 1 else ''} (loaded {n_good} "
+        f"trajector{'y' if n_good == 1 else 'ies'}); see metadata['skipped']:"
+        + _listing(problems, max_listed),
+        SkippedTrajectoriesWarning,
+        stacklevel=3,
+    )
+    return [problem_record(p) for p in problems]
+
+
+@dataclass
+class Candidate:
+    """One trajectory as a loader read it, before the checks.
+
+    ``rows[k]`` is the row (or line) of ``source`` holding sample ``k`` (None when the format has
+    no rows); ``problems`` are problems the loader already found (sample, reason), e.g. lost
+    tracking; sample indices refer to the returned positions unless ``rows`` says otherwise.
+    ``check_finite=False`` skips the NaN/Inf check of the positions (when the loader has
+    already reported those samples with a more precise reason).
+    """
+
+    trajectory_id: str
+    positions: np.ndarray
+    timestamps: np.ndarray
+    label: Any = None
+    group: Any = None
+    query: np.ndarray | None = None
+    source: str | None = None
+    rows: np.ndarray | None = None
+    problems: list[tuple[int | None, str]] = field(default_factory=list)
+    check_finite: bool = True
+
+
+def build_set(
+    dataset: str,
+    candidates: Sequence[Candidate],
+    file_problems: Sequence[TrajectoryProblem],
+    on_error: str,
+    *,
+    coord_names: Sequence[str],
+    metadata: dict | None = None,
+    name: str | None = None,
+    min_samples: int = 2,
+    has_labels: bool | None = None,
+    has_groups: bool | None = None,
+    has_queries: bool | None = None,
+):
+    """Check every candidate, apply the ``on_error`` policy and build the :class:`TrajectorySet`.
+
+    Each candidate's samples are checked with :func:`find_sample_problems`; problems name the
+    file, the row of the first bad sample, the trajectory id, its index among the candidates
+    and the sample. Bad candidates are left out with ``on_error="skip"`` (listed in
+    ``metadata["skipped"]``); ``"raise"`` raises a :class:`DataError` listing all problems.
+    """
+    from aldmp_torch.datasets.trajectory_set import TrajectorySet, find_sample_problems
+
+    check_on_error(on_error)
+    if not candidates and not file_problems:
+        raise DataError(f"{dataset}: found no trajectories to load (empty input)")
+    problems = list(file_problems)
+    good: list[Candidate] = []
+    for index, c in enumerate(candidates):
+        found = list(c.problems) + find_sample_problems(
+            c.positions, c.timestamps, min_samples=min_samples, check_finite=c.check_finite
+        )
+        for sample, reason in found:
+            row = None
+            if c.rows is not None and len(c.rows):
+                row = int(c.rows[0] if sample is None else c.rows[min(sample, len(c.rows) - 1)])
+            problems.append(
+                TrajectoryProblem(
+                    index=index,
+                    reason=reason,
+                    sample=sample,
+                    trajectory_id=c.trajectory_id,
+                    source=c.source,
+                    row=row,
+                )
+            )
+        if not found:
+            good.append(c)
+    skipped = apply_policy(dataset, problems, on_error, n_good=len(good))
+    if has_labels is None:
+        has_labels = any(c.label is not None for c in candidates)
+    if has_groups is None:
+        has_groups = any(c.group is not None for c in candidates)
+    if has_queries is None:
+        has_queries = any(c.query is not None for c in candidates)
+    meta = dict(metadata or {})
+    meta["skipped"] = skipped
+    return TrajectorySet(
+        positions=[c.positions for c in good],
+        timestamps=[c.timestamps for c in good],
+        labels=[c.label for c in good] if has_labels else None,
+        groups=[c.group for c in good] if has_groups else None,
+        queries=np.stack([np.asarray(c.query, dtype=np.float64) for c in good])
+        if has_queries
+        else None,
+        ids=[c.trajectory_id for c in good],
+        coord_names=coord_names,
+        metadata=meta,
+        name=dataset if name is None else name,
+    )
