@@ -45,6 +45,22 @@ _DTYPES = {"float32": torch.float32, "float64": torch.float64}
 
 
 def _as_batch(X, dtype, device):
+    if hasattr(X, "toarray") or type(X).__module__.startswith("scipy.sparse"):
+        raise ShapeError("sparse input is not supported: pass dense trajectories")
+    if isinstance(X, np.ndarray) and X.dtype == object:
+        try:
+            X = X.astype(np.float64)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(
+                f"argument must be a string or a number: trajectories must be numeric ({exc})"
+            ) from exc
+    if isinstance(X, np.ndarray | torch.Tensor) and X.dtype in (
+        np.complex64,
+        np.complex128,
+        torch.complex64,
+        torch.complex128,
+    ):
+        raise ShapeError("Complex data not supported: trajectories must be real-valued")
     if isinstance(X, np.ndarray | torch.Tensor) and X.ndim == 2:
         X = X[:, :, None]  # (n, T): n one-dimensional trajectories
     return to_padded_batch(X, dtype=dtype, device=device)
@@ -79,6 +95,16 @@ class _TrajectoryFeatures(TransformerMixin, BaseEstimator):
         pos, _, _ = _as_batch(X, _DTYPES[self.dtype], "cpu")
         if pos.shape[0] == 0:
             raise ShapeError("X contains no trajectories")
+        if pos.shape[1] == 0:
+            raise ShapeError(
+                f"X has 0 feature(s) (shape=({pos.shape[0]}, 0)) while a minimum of 1 is "
+                "required: every trajectory needs samples"
+            )
+        if not bool(torch.isfinite(pos).all()):
+            bad = torch.nonzero(~torch.isfinite(pos).all(-1).all(-1)).flatten().tolist()
+            raise InvalidTrajectoryError(
+                [TrajectoryProblem(i, "NaN or Inf in positions") for i in bad]
+            )
         self.n_dims_ = int(pos.shape[-1])
         return self
 
@@ -198,8 +224,8 @@ class ALDMPFeatures(_TrajectoryFeatures):
         Resampling size of the uniform method.
     regularization : float
         Relative ridge term of the least-squares fits.
-    stationary_speed : float
-        Fraction of the mean speed below which a segment is a pause (skipped).
+    stationary_threshold : float
+        Chords shorter than this fraction of the mean chord are stationary (skipped).
     normalize : {"none", "translation", "length", "translation+length"}
         ``"length"`` divides the weights by L. AL-DMP weights are translation invariant by
         construction, so ``"translation"`` changes nothing for them.
@@ -238,7 +264,7 @@ class ALDMPFeatures(_TrajectoryFeatures):
         delta: float = 0.01,
         n_resample: int | None = None,
         regularization: float = 1e-8,
-        stationary_speed: float = 1e-3,
+        stationary_threshold: float = 0.03,
         normalize: str = "none",
         extra: Sequence[str] = (),
         smoothing: float = 0.0,
@@ -259,7 +285,7 @@ class ALDMPFeatures(_TrajectoryFeatures):
         self.delta = delta
         self.n_resample = n_resample
         self.regularization = regularization
-        self.stationary_speed = stationary_speed
+        self.stationary_threshold = stationary_threshold
         self.normalize = normalize
         self.extra = extra
         self.smoothing = smoothing
@@ -282,7 +308,7 @@ class ALDMPFeatures(_TrajectoryFeatures):
             delta=self.delta,
             n_resample=self.n_resample,
             regularization=self.regularization,
-            stationary_speed=self.stationary_speed,
+            stationary_threshold=self.stationary_threshold,
         ).check()
 
     def _features(self, pos, t, lengths):

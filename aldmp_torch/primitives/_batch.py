@@ -87,6 +87,25 @@ def prepare_batch(
         if t.shape != (b, k):
             raise ShapeError(f"timestamps must have shape ({b}, {k}), got {tuple(t.shape)}")
 
+    if k < max(min_samples, 2):
+        # Every trajectory is too short; pad the time axis so the batched math still runs on the
+        # neutralised placeholders (their results are NaN).
+        pad = max(min_samples, 2) - k
+        positions = (
+            torch.cat([positions, positions[:, -1:].expand(b, pad, d)], 1)
+            if k
+            else (torch.zeros(b, pad, d, dtype=dtype, device=device))
+        )
+        t = torch.cat(
+            [
+                t,
+                (t[:, -1:] if k else t.new_zeros(b, 1))
+                + 1
+                + torch.arange(pad, dtype=dtype, device=device),
+            ],
+            1,
+        )
+        k = positions.shape[1]
     mask = torch.arange(k, device=device).unsqueeze(0) < lengths_t.unsqueeze(1)
     problems: list[TrajectoryProblem] = []
     bad = lengths_t < min_samples

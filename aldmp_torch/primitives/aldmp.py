@@ -25,10 +25,10 @@ Both agree on smooth, densely sampled data (tested); ``"uniform"`` is less sensi
 sample spacing because its derivatives are second-order accurate, while eq. (20) is a first-order
 difference whose error depends on where the samples fall.
 
-Regular curves (Sec. 2): segments slower than ``stationary_speed`` times the mean speed ``L / T``
+Regular curves (Sec. 2): segments shorter than ``stationary_threshold`` times the mean chord
 are pauses (including the still ends of point-to-point movements). They are skipped in the spatial
-fit, their total time is reported as ``pause_duration``, and the speed profile is fitted over the
-moving part.
+fit and their total time is reported as ``pause_duration``; the speed profile (eq. 28) is fitted
+over all samples, pauses included, since they are part of the timing.
 """
 
 from __future__ import annotations
@@ -85,8 +85,13 @@ class ALDMPConfig:
     regularization : float
         Ridge term of the least-squares problems (21) and (28), relative to the mean diagonal of
         the normal matrix.
-    stationary_speed : float
-        Segments slower than this fraction of the mean speed are treated as pauses.
+    stationary_threshold : float
+        Segments shorter than this fraction of the mean chord ``L / (K - 1)`` are stationary
+        (pauses, or the still ends of point-to-point movements) and their end samples are
+        dropped from the spatial fit (no position is lost: the chord between the kept samples
+        spans them). The test is spatial, so re-timing never changes which samples are dropped. Besides real pauses this removes near-duplicate samples at the still ends
+        of point-to-point movements, whose tiny chords carry no reliable derivative information
+        (in float32 they would dominate the error of the weights).
     min_samples : int
         Trajectories with fewer (moving) samples are reported as invalid.
     """
@@ -101,7 +106,7 @@ class ALDMPConfig:
     delta: float = 0.01
     n_resample: int | None = None
     regularization: float = 1e-8
-    stationary_speed: float = 1e-3
+    stationary_threshold: float = 0.03
     min_samples: int = 3
 
     @property
@@ -127,8 +132,8 @@ class ALDMPConfig:
             raise ConfigError(f"delta is a fraction of the path length in (0, 1), got {self.delta}")
         if self.n_resample is not None and self.n_resample < 4:
             raise ConfigError("n_resample must be >= 4")
-        if self.regularization < 0 or self.stationary_speed < 0:
-            raise ConfigError("regularization and stationary_speed must be >= 0")
+        if self.regularization < 0 or self.stationary_threshold < 0:
+            raise ConfigError("regularization and stationary_threshold must be >= 0")
         if self.min_samples < 3:
             raise ConfigError("min_samples must be >= 3")
         return self
@@ -206,7 +211,7 @@ def _degenerate_problems(
             TrajectoryProblem(
                 i,
                 f"only {int(n_moving[i])} samples move (the rest are pauses); need at least "
-                f"{min_samples}. Lower stationary_speed or give a longer recording.",
+                f"{min_samples}. Lower stationary_threshold or give a longer recording.",
             )
         )
     bad = zero | few
@@ -234,18 +239,24 @@ def _chord_lengths(diffs: Tensor) -> Tensor:
     return acc.sqrt()
 
 
-def _moving_segments(chords: Tensor, t: Tensor, lengths: Tensor, stationary_speed: float):
-    """Which samples to keep (reached through a moving segment) and the time spent paused."""
+def _moving_segments(chords: Tensor, t: Tensor, lengths: Tensor, threshold: float):
+    """Which samples to keep (reached through a moving segment) and the time spent paused.
+
+    A segment is stationary when its chord is shorter than ``threshold`` times the mean chord of
+    its trajectory. The test is purely spatial, so re-timing a trajectory without moving its
+    samples never changes which samples are kept.
+    """
     k = t.shape[1]
     dts = t[:, 1:] - t[:, :-1]
     pair = torch.arange(1, k, device=t.device).unsqueeze(0) < lengths.unsqueeze(1)
     chords = torch.where(pair, chords, torch.zeros_like(chords))
     duration = _gather_last(t, lengths) - t[:, 0]
-    mean_speed = chords.sum(1) / duration.clamp_min(1e-300)
-    moving = (chords > stationary_speed * mean_speed.unsqueeze(1) * dts) & pair
+    total = chords.sum(1)
+    mean_chord = total / (lengths - 1).clamp_min(1).to(chords.dtype)
+    moving = (chords > threshold * mean_chord.unsqueeze(1)) & pair
     keep = torch.cat([torch.ones_like(moving[:, :1]), moving], dim=1)
     pause = torch.where(pair & ~moving, dts, torch.zeros_like(dts)).sum(1)
-    return keep, keep.sum(1), duration, pause, chords.sum(1)
+    return keep, keep.sum(1), duration, pause, total
 
 
 def _compact_time(keep: Tensor, lengths: Tensor, x: Tensor) -> Tensor:
@@ -335,7 +346,7 @@ def _fit_aldmp_chunk(
         pt = batch.positions.transpose(1, 2)
         chords = _chord_lengths(pt[:, :, 1:] - pt[:, :, :-1])
         keep, n_moving, duration, pause, L_raw = _moving_segments(
-            chords, batch.timestamps, batch.lengths, cfg.stationary_speed
+            chords, batch.timestamps, batch.lengths, cfg.stationary_threshold
         )
         start, goal = batch.positions[:, 0], _gather_last(batch.positions, batch.lengths)
         bad, problems = _degenerate_problems(
@@ -368,7 +379,10 @@ def _fit_aldmp_chunk(
     else:
         w, z0 = _fit_adaptive(pt.transpose(1, 2), clen, s, L, goal, amp, cfg)
     if fit_speed:
-        v = _fit_speed(s, ct, clen, L, cfg)
+        # Eq. (28) runs over all measurement times, pauses included: only the spatial fit needs
+        # a regular curve, and the slow samples are what the timing of the movement consists of.
+        s_raw = torch.cat([torch.zeros_like(chords[:, :1]), torch.cumsum(chords, dim=1)], dim=1)
+        v = _fit_speed(s_raw, batch.timestamps, batch.lengths, L_raw, cfg)
     else:
         v = torch.full(
             (pt.shape[0], cfg.n_speed_basis), float("nan"), dtype=pt.dtype, device=pt.device
@@ -421,15 +435,18 @@ def _fit_uniform(pt, diffs, seg, s, clen, L, goal, amp, cfg: ALDMPConfig):
     b, d, k = pt.shape
     dtype, device = pt.dtype, pt.device
     n_out = cfg.resample_size
-    u = torch.linspace(0.0, 1.0, n_out, dtype=dtype, device=device)
+    # The per-point coefficients are computed in float64: for float32 input, the position of a
+    # target inside a short segment, (target - s0) / h0, would otherwise lose most of its digits.
+    f64 = torch.float64
+    s, L_in, L = s.to(f64), L, L.to(f64)
+    u = torch.linspace(0.0, 1.0, n_out, dtype=f64, device=device)
     targets = u.unsqueeze(0) * L.unsqueeze(1)
     hi = (clen - 2).clamp_min(0).unsqueeze(1)
     idx = torch.searchsorted(s, targets, right=True) - 1
     idx = torch.minimum(idx.clamp_min(0), hi)  # segment [idx, idx + 1] holds each target
     im1 = (idx - 1).clamp_min(0)
     ip1 = torch.minimum(idx + 1, hi)
-    tiny = torch.finfo(dtype).tiny
-    hseg = seg.clamp_min(tiny)
+    hseg = seg.to(f64).clamp_min(torch.finfo(dtype).tiny)
     h0, hm, hp = hseg.gather(1, idx), hseg.gather(1, im1), hseg.gather(1, ip1)
     s0 = s.gather(1, idx)
     tau = ((targets - s0) / h0).clamp(0.0, 1.0)
@@ -458,11 +475,13 @@ def _fit_uniform(pt, diffs, seg, s, clen, L, goal, amp, cfg: ALDMPConfig):
     e_m = c_m0 * am + c_m1 * bm
     e_0 = c_d + c_m0 * a0 + c_m1 * b0
     e_p = c_m0 * ap + c_m1 * bp
+    e_m, e_0, e_p = e_m.to(dtype), e_0.to(dtype), e_p.to(dtype)
     gi = lambda i: i.unsqueeze(1).expand(b, d, n_out)  # noqa: E731
     f = ab * pt.gather(2, gi(idx))
     f = f + e_0.unsqueeze(1) * diffs.gather(2, gi(idx))
     f = f + e_m.unsqueeze(1) * diffs.gather(2, gi(im1))
     f = f + e_p.unsqueeze(1) * diffs.gather(2, gi(ip1))
+    u = u.to(dtype)
     x = torch.exp(-cfg.alpha_x * u)  # eq. (24), shared by the whole batch
     proj = ridge_projection(normalized_basis(x, cfg.n_basis, cfg.alpha_x), cfg.regularization)
     proj = proj / x.unsqueeze(1)  # the 1 / x_k of eq. (23)
@@ -471,10 +490,10 @@ def _fit_uniform(pt, diffs, seg, s, clen, L, goal, amp, cfg: ALDMPConfig):
     w = w / amp.unsqueeze(-1)
     # z0 = L y'(0): one-sided tangent at the first sample.
     h_a, h_b = hseg[:, 0:1], hseg[:, 1:2]
-    m_first = ((2 * h_a + h_b) / (h_a * (h_a + h_b))) * diffs[:, :, 0] - (
-        h_a / (h_b * (h_a + h_b))
-    ) * diffs[:, :, 1]
-    return w, L.unsqueeze(-1) * m_first
+    c_a = ((2 * h_a + h_b) / (h_a * (h_a + h_b))).to(dtype)
+    c_b = (h_a / (h_b * (h_a + h_b))).to(dtype)
+    m_first = c_a * diffs[:, :, 0] - c_b * diffs[:, :, 1]
+    return w, L_in.unsqueeze(-1) * m_first
 
 
 def _fit_adaptive(cpos, clen, s, L, goal, amp, cfg: ALDMPConfig):
@@ -506,7 +525,7 @@ def _fit_adaptive(cpos, clen, s, L, goal, amp, cfg: ALDMPConfig):
 
 
 def _fit_speed(s, ct, clen, L, cfg: ALDMPConfig) -> Tensor:
-    """Speed weights ``v`` by eq. (28) at the (moving) measurement times, shape (B, M).
+    """Speed weights ``v`` by eq. (28) at the measurement times, shape (B, M).
 
     As in the paper the regression runs over the samples in time, which puts more weight on the
     slow parts of the movement than a grid uniform in arc length would; the phase of each sample
