@@ -359,11 +359,10 @@ def _fit_aldmp_chunk(
 
     mask = torch.arange(keep.shape[1], device=keep.device) < batch.lengths.unsqueeze(1)
     if bool((keep | ~mask).all()):
-        clen, pt, ct = batch.lengths, pt.contiguous(), batch.timestamps
+        clen, pt = batch.lengths, pt.contiguous()
     else:
         clen = (keep & mask).sum(1)
         pt = _compact_time(keep & mask, batch.lengths, pt)
-        ct = _compact_time(keep & mask, batch.lengths, batch.timestamps)
     diffs = pt[:, :, 1:] - pt[:, :, :-1]  # (B, d, K-1)
     seg = _chord_lengths(diffs)
     pair = torch.arange(1, pt.shape[2], device=pt.device) < clen.unsqueeze(1)
