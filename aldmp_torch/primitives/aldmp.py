@@ -48,6 +48,7 @@ from ._batch import (
     raise_or_keep,
 )
 from ._params import TensorParams, nan_invalid, run_chunked
+from ._spline import bessel_tangents, spline_tangents
 from .basis import normalized_basis, ridge_projection
 
 __all__ = ["ALDMPConfig", "ALDMPParams", "fit_aldmp", "SCALINGS"]
@@ -82,6 +83,10 @@ class ALDMPConfig:
     n_resample : int or None
         Uniform method only: samples along ``s / L``; None means ``max(100, 5 N, 5 M)``. It does
         not depend on the input length, so weights of different batches are comparable.
+    interpolation : {"spline", "hermite"}
+        Uniform method only: the interpolant over arc length whose derivatives are used, the C2
+        cubic spline (second derivatives second-order accurate; default) or the C1 Hermite
+        spline with Bessel tangents (local, slightly faster, first-order ``y''``).
     regularization : float
         Ridge term of the least-squares problems (21) and (28), relative to the mean diagonal of
         the normal matrix.
@@ -105,6 +110,7 @@ class ALDMPConfig:
     method: str = "uniform"
     delta: float = 0.01
     n_resample: int | None = None
+    interpolation: str = "spline"
     regularization: float = 1e-8
     stationary_threshold: float = 0.03
     min_samples: int = 3
@@ -132,6 +138,10 @@ class ALDMPConfig:
             raise ConfigError(f"delta is a fraction of the path length in (0, 1), got {self.delta}")
         if self.n_resample is not None and self.n_resample < 4:
             raise ConfigError("n_resample must be >= 4")
+        if self.interpolation not in ("spline", "hermite"):
+            raise ConfigError(
+                f"interpolation must be 'spline' or 'hermite', got {self.interpolation!r}"
+            )
         if self.regularization < 0 or self.stationary_threshold < 0:
             raise ConfigError("regularization and stationary_threshold must be >= 0")
         if self.min_samples < 3:
@@ -414,13 +424,14 @@ def _forcing_targets(y, dy, d2y, L, goal, amp, x, cfg: ALDMPConfig) -> Tensor:
 
 
 def _fit_uniform(pt, diffs, seg, s, clen, L, goal, amp, cfg: ALDMPConfig):
-    """Weights from a cubic Hermite interpolant resampled uniformly in ``s / L``.
+    """Weights from a cubic interpolant over arc length, resampled uniformly in ``s / L``.
 
-    The interpolant uses Bessel tangents (derivative of the parabola through three neighbouring
-    samples; one-sided at the ends). Its value and first two arc-length derivatives at the
-    resampled points are linear in the three chord vectors around each point, so the forcing
-    targets of eq. (23) are assembled directly from per-point scalar coefficients, and all
-    trajectories share the phase grid (eq. 24) and the projection of eqs. (21)-(22).
+    The interpolant is the C2 cubic spline through the samples over their chord-length parameter
+    (``interpolation="spline"``) or the C1 Hermite spline with Bessel tangents (``"hermite"``).
+    Its value and first two arc-length derivatives at the resampled points are linear in the
+    sample, the chord and the two knot tangents around each point, so the forcing targets of
+    eq. (23) are assembled from per-point scalar coefficients, and all trajectories share the phase
+    grid (eq. 24) and the projection of eqs. (21)-(22).
 
     Parameters
     ----------
@@ -434,6 +445,11 @@ def _fit_uniform(pt, diffs, seg, s, clen, L, goal, amp, cfg: ALDMPConfig):
     b, d, k = pt.shape
     dtype, device = pt.dtype, pt.device
     n_out = cfg.resample_size
+    hseg = seg.clamp_min(torch.finfo(dtype).tiny)
+    if cfg.interpolation == "spline":
+        tangents = spline_tangents(diffs, hseg, clen)
+    else:
+        tangents = bessel_tangents(diffs, hseg, clen)
     # The per-point coefficients are computed in float64: for float32 input, the position of a
     # target inside a short segment, (target - s0) / h0, would otherwise lose most of its digits.
     f64 = torch.float64
@@ -443,23 +459,9 @@ def _fit_uniform(pt, diffs, seg, s, clen, L, goal, amp, cfg: ALDMPConfig):
     hi = (clen - 2).clamp_min(0).unsqueeze(1)
     idx = torch.searchsorted(s, targets, right=True) - 1
     idx = torch.minimum(idx.clamp_min(0), hi)  # segment [idx, idx + 1] holds each target
-    im1 = (idx - 1).clamp_min(0)
-    ip1 = torch.minimum(idx + 1, hi)
-    hseg = seg.to(f64).clamp_min(torch.finfo(dtype).tiny)
-    h0, hm, hp = hseg.gather(1, idx), hseg.gather(1, im1), hseg.gather(1, ip1)
-    s0 = s.gather(1, idx)
-    tau = ((targets - s0) / h0).clamp(0.0, 1.0)
-    first = idx == 0
-    last = idx == hi
-    # Tangent at the left sample (idx) and right sample (idx + 1) as combinations of the chords
-    # D[idx - 1], D[idx], D[idx + 1] (coefficients a*, b* for m0 and m1).
-    am = torch.where(first, 0.0, h0 / (hm * (hm + h0)))
-    a0 = torch.where(first, (2 * h0 + hp) / (h0 * (h0 + hp)), hm / (h0 * (hm + h0)))
-    ap = torch.where(first, -h0 / (hp * (h0 + hp)), 0.0)
-    bm = torch.where(last, -h0 / (hm * (hm + h0)), 0.0)
-    b0 = torch.where(last, (2 * h0 + hm) / (h0 * (hm + h0)), hp / (h0 * (h0 + hp)))
-    bp = torch.where(last, 0.0, h0 / (hp * (h0 + hp)))
-    # Hermite basis and its derivatives; y = y0 + h01 D0 + h10 hs m0 + h11 hs m1.
+    h0 = hseg.to(f64).gather(1, idx)
+    tau = ((targets - s.gather(1, idx)) / h0).clamp(0.0, 1.0)
+    # Hermite form: y = y0 + h01 D0 + h10 h0 m0 + h11 h0 m1 and its derivatives in s.
     t2 = tau * tau
     t3 = t2 * tau
     h01, h10, h11 = -2 * t3 + 3 * t2, t3 - 2 * t2 + tau, t3 - t2
@@ -468,18 +470,14 @@ def _fit_uniform(pt, diffs, seg, s, clen, L, goal, amp, cfg: ALDMPConfig):
     Lc = L.unsqueeze(1)
     az, ab = cfg.alpha_z, cfg.alpha_z * cfg.beta
     # f = L^2 y'' + a_z L y' + a_z b_z y - a_z b_z g   (eq. 23 before the division)
-    c_d = Lc * Lc * d2h01 / (h0 * h0) + az * Lc * dh01 / h0 + ab * h01
-    c_m0 = Lc * Lc * d2h10 / h0 + az * Lc * dh10 + ab * h10 * h0
-    c_m1 = Lc * Lc * d2h11 / h0 + az * Lc * dh11 + ab * h11 * h0
-    e_m = c_m0 * am + c_m1 * bm
-    e_0 = c_d + c_m0 * a0 + c_m1 * b0
-    e_p = c_m0 * ap + c_m1 * bp
-    e_m, e_0, e_p = e_m.to(dtype), e_0.to(dtype), e_p.to(dtype)
-    gi = lambda i: i.unsqueeze(1).expand(b, d, n_out)  # noqa: E731
-    f = ab * pt.gather(2, gi(idx))
-    f = f + e_0.unsqueeze(1) * diffs.gather(2, gi(idx))
-    f = f + e_m.unsqueeze(1) * diffs.gather(2, gi(im1))
-    f = f + e_p.unsqueeze(1) * diffs.gather(2, gi(ip1))
+    c_d = (Lc * Lc * d2h01 / (h0 * h0) + az * Lc * dh01 / h0 + ab * h01).to(dtype)
+    c_m0 = (Lc * Lc * d2h10 / h0 + az * Lc * dh10 + ab * h10 * h0).to(dtype)
+    c_m1 = (Lc * Lc * d2h11 / h0 + az * Lc * dh11 + ab * h11 * h0).to(dtype)
+    gi = idx.unsqueeze(1).expand(b, d, n_out)
+    f = ab * pt.gather(2, gi)
+    f = f + c_d.unsqueeze(1) * diffs.gather(2, gi)
+    f = f + c_m0.unsqueeze(1) * tangents.gather(2, gi)
+    f = f + c_m1.unsqueeze(1) * tangents.gather(2, gi + 1)
     u = u.to(dtype)
     x = torch.exp(-cfg.alpha_x * u)  # eq. (24), shared by the whole batch
     proj = ridge_projection(normalized_basis(x, cfg.n_basis, cfg.alpha_x), cfg.regularization)
@@ -487,12 +485,7 @@ def _fit_uniform(pt, diffs, seg, s, clen, L, goal, amp, cfg: ALDMPConfig):
     w = (f.reshape(b * d, n_out) @ proj).reshape(b, d, -1)
     w = w - ab * goal.unsqueeze(-1) * proj.sum(0)
     w = w / amp.unsqueeze(-1)
-    # z0 = L y'(0): one-sided tangent at the first sample.
-    h_a, h_b = hseg[:, 0:1], hseg[:, 1:2]
-    c_a = ((2 * h_a + h_b) / (h_a * (h_a + h_b))).to(dtype)
-    c_b = (h_a / (h_b * (h_a + h_b))).to(dtype)
-    m_first = c_a * diffs[:, :, 0] - c_b * diffs[:, :, 1]
-    return w, L_in.unsqueeze(-1) * m_first
+    return w, L_in.unsqueeze(-1) * tangents[:, :, 0]
 
 
 def _fit_adaptive(cpos, clen, s, L, goal, amp, cfg: ALDMPConfig):

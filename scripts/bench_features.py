@@ -1,0 +1,138 @@
+"""Benchmark of batched feature extraction against the memory floor of the same run.
+
+For B trajectories of K samples x d dimensions (float32, CPU by default) it times
+
+- the memory floor: one copy of the input tensor,
+- AL-DMP weights, fast method (``method="uniform"``) and the paper's eq. (20) (``"adaptive"``),
+- DMP weights and cubic B-spline control points,
+
+and prints trajectories per second and the ratio of each time to the floor, all measured in one
+run (machines here are noisy: compare ratios, not absolute times). ``--million`` also streams
+10^6 trajectories through ``ALDMPFeatures`` in chunks and reports the peak resident memory.
+
+Usage::
+
+    python scripts/bench_features.py                  # B = 100000, K = 200, d = 3, N = 20
+    python scripts/bench_features.py --batch 20000 --repeat 3 --device cuda
+    python scripts/bench_features.py --million
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import time
+
+import torch
+
+from aldmp_torch.features import ALDMPFeatures
+from aldmp_torch.primitives import (
+    ALDMPConfig,
+    BSplineConfig,
+    DMPConfig,
+    fit_aldmp,
+    fit_bspline,
+    fit_dmp,
+)
+
+
+def make_batch(b: int, k: int, d: int, *, seed: int = 0, device="cpu", dtype=torch.float32):
+    """Smooth point-to-point movements with minimum-jerk timing and random shapes."""
+    g = torch.Generator().manual_seed(seed)
+    u = torch.linspace(0, 1, k, dtype=torch.float64)
+    p = 10 * u**3 - 15 * u**4 + 6 * u**5
+    freq = 1.0 + 2.0 * torch.rand(b, 1, d, generator=g, dtype=torch.float64)
+    amp = 0.2 + torch.rand(b, 1, d, generator=g, dtype=torch.float64)
+    goal = torch.randn(b, 1, d, generator=g, dtype=torch.float64)
+    y = goal * p.view(1, k, 1) + amp * torch.sin(torch.pi * freq * p.view(1, k, 1))
+    return y.to(device=device, dtype=dtype).contiguous()
+
+
+def timed(fn, repeat: int, sync) -> float:
+    best = float("inf")
+    for _ in range(repeat):
+        sync()
+        t0 = time.perf_counter()
+        fn()
+        sync()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--batch", type=int, default=100_000)
+    ap.add_argument("--samples", type=int, default=200)
+    ap.add_argument("--dims", type=int, default=3)
+    ap.add_argument("--basis", type=int, default=20)
+    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--dtype", default="float32", choices=["float32", "float64"])
+    ap.add_argument("--threads", type=int, default=None, help="torch.set_num_threads")
+    ap.add_argument("--skip-adaptive", action="store_true", help="skip the slow eq. (20) method")
+    ap.add_argument("--million", action="store_true", help="also stream 10^6 trajectories")
+    args = ap.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    dtype = getattr(torch, args.dtype)
+    device = torch.device(args.device)
+    sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
+    b, n = args.batch, args.basis
+    x = make_batch(b, args.samples, args.dims, device=device, dtype=dtype)
+    print(
+        f"B={b} trajectories x K={args.samples} samples x d={args.dims}, N={n}, {args.dtype}, "
+        f"{device}, torch {torch.__version__}, {torch.get_num_threads()} threads"
+    )
+    floor = timed(lambda: x.clone(), args.repeat + 1, sync)
+    rows = [("memory floor (one copy of the input)", floor)]
+    cases = [
+        (
+            "AL-DMP weights, uniform (fast)",
+            lambda: fit_aldmp(x, config=ALDMPConfig(n_basis=n), fit_speed=False),
+        ),
+        (
+            "AL-DMP weights + speed profile v, uniform",
+            lambda: fit_aldmp(x, config=ALDMPConfig(n_basis=n), fit_speed=True),
+        ),
+        ("DMP weights", lambda: fit_dmp(x, config=DMPConfig(n_basis=n))),
+        ("B-spline control points", lambda: fit_bspline(x, config=BSplineConfig(n_basis=n))),
+    ]
+    if not args.skip_adaptive:
+        small = x[: max(1, b // 10)]
+        cases.append(
+            (
+                "AL-DMP weights, adaptive eq. (20) [on B/10]",
+                lambda: fit_aldmp(
+                    small, config=ALDMPConfig(n_basis=n, method="adaptive"), fit_speed=False
+                ),
+            )
+        )
+    for name, fn in cases:
+        fn_b = b // 10 if "B/10" in name else b
+        t = timed(fn, args.repeat, sync)
+        rows.append((name, t * b / fn_b))
+    print(f"{'':46s} {'seconds':>9s} {'traj/s':>12s} {'x floor':>8s}")
+    for name, t in rows:
+        print(f"{name:46s} {t:9.3f} {b / t:12,.0f} {t / floor:8.1f}")
+
+    if args.million:
+        total, chunk = 1_000_000, 100_000
+        feats = ALDMPFeatures(n_basis=n, device=args.device, dtype=args.dtype).fit(x[:10])
+        rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        t0 = time.perf_counter()
+        rows_out = 0
+        for start in range(0, total, chunk):
+            xb = make_batch(chunk, args.samples, args.dims, seed=start, device=device, dtype=dtype)
+            rows_out += feats.transform(xb).shape[0]
+        dt = time.perf_counter() - t0
+        rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        print(
+            f"10^6 trajectories streamed in chunks of {chunk}: {rows_out} feature rows in "
+            f"{dt:.1f} s ({rows_out / dt:,.0f} traj/s incl. generation); peak RSS "
+            f"{rss1 / 1024:.0f} MiB (was {rss0 / 1024:.0f} MiB before; input of one chunk "
+            f"{xb.numel() * xb.element_size() / 2**20:.0f} MiB)"
+        )
+
+
+if __name__ == "__main__":
+    main()
