@@ -1,0 +1,71 @@
+"""Action recognition from trajectories (Sec. 6 of the paper): the building blocks.
+
+- :mod:`~aldmp_torch.recognition.classifiers`: torch classifiers as scikit-learn estimators,
+  SVMs, tiny-class-safe grid search and calibration, and the :func:`make_classifier` factory;
+- :mod:`~aldmp_torch.recognition.splits`: per-class stratified train-ratio splits, nested across
+  ratios (Fig. 10), and subject-wise protocols;
+- :mod:`~aldmp_torch.recognition.metrics`: flat metric dicts and confusion matrices;
+- :mod:`~aldmp_torch.recognition.peers`: DTW 1-NN and MiniRocket on raw trajectories, the
+  methods a user would choose instead of AL-DMP features.
+
+Feature vectors follow the project's layout ``(n, d*N)`` (dimension-major forcing-term weights);
+raw trajectories are lists of ``(T_i, d)`` arrays.
+"""
+
+from aldmp_torch.recognition.classifiers import (
+    CLASSIFIER_KINDS,
+    SafeCalibratedClassifierCV,
+    SafeGridSearchCV,
+    TorchLogisticRegression,
+    TorchMLPClassifier,
+    make_classifier,
+    resolve_device,
+    resolve_dtype,
+)
+from aldmp_torch.recognition.metrics import (
+    classification_metrics,
+    confusion_matrix,
+    metric_key,
+    plot_confusion_matrix,
+)
+from aldmp_torch.recognition.peers import (
+    DTW1NNClassifier,
+    MiniRocketClassifier,
+    as_trajectory_list,
+    check_trajectories,
+    normalize_trajectories,
+    to_fixed_length,
+)
+from aldmp_torch.recognition.splits import (
+    DEFAULT_RATIOS,
+    cross_subject_split,
+    leave_subjects_out,
+    n_train_per_class,
+    ratio_splits,
+)
+
+__all__ = [
+    "CLASSIFIER_KINDS",
+    "DEFAULT_RATIOS",
+    "DTW1NNClassifier",
+    "MiniRocketClassifier",
+    "SafeCalibratedClassifierCV",
+    "SafeGridSearchCV",
+    "TorchLogisticRegression",
+    "TorchMLPClassifier",
+    "as_trajectory_list",
+    "check_trajectories",
+    "classification_metrics",
+    "confusion_matrix",
+    "cross_subject_split",
+    "leave_subjects_out",
+    "make_classifier",
+    "metric_key",
+    "n_train_per_class",
+    "normalize_trajectories",
+    "plot_confusion_matrix",
+    "ratio_splits",
+    "resolve_device",
+    "resolve_dtype",
+    "to_fixed_length",
+]
