@@ -266,12 +266,6 @@ def test_fitted_constants_of_a_demonstration(demo_bounded_2d):
     assert cos > 0.999
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the stationary-end compaction drops the final slow samples of a point-to-point "
-    "demo, so g is the last KEPT sample (~4e-4 L before the demo's last sample) although "
-    "ALDMPParams documents g as the last sample (paper eq. 1: the final value of y)",
-)
 @pytest.mark.parametrize("method", ["uniform", "adaptive"])
 def test_goal_and_start_are_the_end_samples_of_a_point_to_point_demo(demo_2d, method):
     """Minimum-jerk demo: the still ends are skipped for the derivatives, but g and y0 are
@@ -394,16 +388,7 @@ def test_float32_is_close_to_float64_for_a_minimum_jerk_demo(kit, demo_2d, metho
 @pytest.mark.parametrize(
     "method",
     [
-        pytest.param(
-            "uniform",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="uniform method is unstable at low speed: noise of 1e-6 L changes the "
-                "weights by 20-30 % (second derivatives of the interpolating spline over the "
-                "shortest kept chords, ~1.5e-4 L; no minimal arc-length step like eq. 20's "
-                "delta)",
-            ),
-        ),
+        "uniform",
         "adaptive",
     ],
 )

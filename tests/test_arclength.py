@@ -162,11 +162,6 @@ def test_unknown_method_is_a_config_error(demo_2d):
         arc_length(pos, method="simpson")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="arc_length silently returns the length of the internal placeholder line for a "
-    "trajectory with NaN/Inf (prepare_batch's _neutralise); it should return NaN or raise",
-)
 @pytest.mark.parametrize("method", METHODS)
 def test_non_finite_trajectory_is_not_given_a_made_up_length(demo_2d, method):
     """A NaN sample must give L = NaN (or an InvalidTrajectoryError naming index 1), never the
@@ -183,11 +178,6 @@ def test_non_finite_trajectory_is_not_given_a_made_up_length(demo_2d, method):
     assert not math.isfinite(float(L[1])), f"got L = {float(L[1])} for a NaN trajectory"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="arc_length(method='chord') returns the placeholder line's length for a trajectory "
-    "whose timestamps repeat, although the chord length does not use the timestamps",
-)
 def test_chord_length_with_a_repeated_timestamp_is_still_the_chord_length(demo_2d):
     """The chord method is timing-independent: a bad timestamp must not change L (or, at the
     least, must raise an InvalidTrajectoryError naming index 1)."""

@@ -87,6 +87,11 @@ class ALDMPConfig:
         Uniform method only: the interpolant over arc length whose derivatives are used, the C2
         cubic spline (second derivatives second-order accurate; default) or the C1 Hermite
         spline with Bessel tangents (local, slightly faster, first-order ``y''``).
+    min_step : float or None
+        Uniform method only: samples are thinned to about one per ``min_step * L`` of arc length
+        before the interpolation, so that densely sampled slow stretches (the ends of
+        point-to-point movements) do not amplify measurement noise; None means half the
+        resampling step, ``0.5 / (n_resample - 1)``; 0 disables thinning.
     regularization : float
         Ridge term of the least-squares problems (21) and (28), relative to the mean diagonal of
         the normal matrix.
@@ -111,6 +116,7 @@ class ALDMPConfig:
     delta: float = 0.01
     n_resample: int | None = None
     interpolation: str = "spline"
+    min_step: float | None = None
     regularization: float = 1e-8
     stationary_threshold: float = 0.03
     min_samples: int = 3
@@ -118,6 +124,13 @@ class ALDMPConfig:
     @property
     def beta(self) -> float:
         return self.alpha_z / 4.0 if self.beta_z is None else float(self.beta_z)
+
+    @property
+    def thinning_step(self) -> float:
+        """Minimal arc-length step between kept samples (uniform method), a fraction of L."""
+        if self.min_step is not None:
+            return float(self.min_step)
+        return 0.5 / (self.resample_size - 1)
 
     @property
     def resample_size(self) -> int:
@@ -142,6 +155,8 @@ class ALDMPConfig:
             raise ConfigError(
                 f"interpolation must be 'spline' or 'hermite', got {self.interpolation!r}"
             )
+        if self.min_step is not None and not 0 <= self.min_step < 0.5:
+            raise ConfigError(f"min_step is a fraction of L in [0, 0.5), got {self.min_step}")
         if self.regularization < 0 or self.stationary_threshold < 0:
             raise ConfigError("regularization and stationary_threshold must be >= 0")
         if self.min_samples < 3:
@@ -249,16 +264,24 @@ def _chord_lengths(diffs: Tensor) -> Tensor:
     return acc.sqrt()
 
 
-def _moving_segments(chords: Tensor, t: Tensor, lengths: Tensor, threshold: float):
-    """Which samples to keep (reached through a moving segment) and the time spent paused.
+def _moving_segments(
+    chords: Tensor, t: Tensor, lengths: Tensor, threshold: float, min_step: float = 0.0
+):
+    """Which samples the spatial fit keeps, and the time spent paused.
 
     A segment is stationary when its chord is shorter than ``threshold`` times the mean chord of
-    its trajectory. The test is purely spatial, so re-timing a trajectory without moving its
-    samples never changes which samples are kept.
+    its trajectory (pauses, the still ends of point-to-point movements); the sample it leads to
+    is dropped. With ``min_step > 0`` the moving samples are also thinned to about one per
+    ``min_step * L`` of arc length (the first sample in each such bin), so that densely sampled,
+    slow stretches cannot amplify measurement noise in the second derivatives. The first and the
+    last sample (``y0`` and ``g``) are always kept; the kept sample before the last is dropped
+    when it is closer to it than the step. All tests are spatial, so re-timing a trajectory
+    without moving its samples never changes which samples are kept.
     """
     k = t.shape[1]
     dts = t[:, 1:] - t[:, :-1]
-    pair = torch.arange(1, k, device=t.device).unsqueeze(0) < lengths.unsqueeze(1)
+    idx = torch.arange(k, device=t.device).unsqueeze(0)
+    pair = idx[:, 1:] < lengths.unsqueeze(1)
     chords = torch.where(pair, chords, torch.zeros_like(chords))
     duration = _gather_last(t, lengths) - t[:, 0]
     total = chords.sum(1)
@@ -266,7 +289,27 @@ def _moving_segments(chords: Tensor, t: Tensor, lengths: Tensor, threshold: floa
     moving = (chords > threshold * mean_chord.unsqueeze(1)) & pair
     keep = torch.cat([torch.ones_like(moving[:, :1]), moving], dim=1)
     pause = torch.where(pair & ~moving, dts, torch.zeros_like(dts)).sum(1)
-    return keep, keep.sum(1), duration, pause, total
+    n_moving = keep.sum(1)
+    s_mov = torch.cat(
+        [torch.zeros_like(chords[:, :1]), torch.cumsum(torch.where(moving, chords, 0.0), 1)], 1
+    )
+    gap = threshold * mean_chord
+    if min_step > 0:
+        step = min_step * _gather_last(s_mov, lengths)
+        # Bins are centred on multiples of the step: the ends (s = 0 and s = L, a multiple of
+        # the step by construction) then never sit on a bin edge, where rounding would decide.
+        bins = torch.floor(s_mov / step.clamp_min(torch.finfo(s_mov.dtype).tiny).unsqueeze(1) + 0.5)
+        thin = torch.cat([torch.ones_like(keep[:, :1]), bins[:, 1:] != bins[:, :-1]], 1) & keep
+        enough = thin.sum(1) >= 3
+        keep = torch.where(enough.unsqueeze(1), thin, keep)
+        gap = torch.where(enough, torch.maximum(gap, step), gap)
+    last = (lengths - 1).clamp_min(0).unsqueeze(1)
+    keep = keep | (idx == last)
+    before = torch.where(keep & (idx < last), idx, torch.full_like(idx, -1)).amax(1, keepdim=True)
+    close = (s_mov.gather(1, last) - s_mov.gather(1, before.clamp_min(0))) < gap.unsqueeze(1)
+    drop = close & (before > 0) & (keep.sum(1, keepdim=True) > 3)
+    keep = keep & ~((idx == before) & drop)
+    return keep, n_moving, duration, pause, total, s_mov
 
 
 def _compact_time(keep: Tensor, lengths: Tensor, x: Tensor) -> Tensor:
@@ -355,8 +398,12 @@ def _fit_aldmp_chunk(
         # contiguous along time.
         pt = batch.positions.transpose(1, 2)
         chords = _chord_lengths(pt[:, :, 1:] - pt[:, :, :-1])
-        keep, n_moving, duration, pause, L_raw = _moving_segments(
-            chords, batch.timestamps, batch.lengths, cfg.stationary_threshold
+        keep, n_moving, duration, pause, L_raw, s_mov = _moving_segments(
+            chords,
+            batch.timestamps,
+            batch.lengths,
+            cfg.stationary_threshold,
+            cfg.thinning_step if cfg.method == "uniform" else 0.0,
         )
         start, goal = batch.positions[:, 0], _gather_last(batch.positions, batch.lengths)
         bad, problems = _degenerate_problems(
@@ -378,7 +425,12 @@ def _fit_aldmp_chunk(
     pair = torch.arange(1, pt.shape[2], device=pt.device) < clen.unsqueeze(1)
     seg = torch.where(pair, seg, torch.zeros_like(seg))
     s = torch.cat([torch.zeros_like(seg[:, :1]), torch.cumsum(seg, dim=1)], dim=1)
-    L = _gather_last(s, clen)
+    # L (eq. 18) is the length of the moving polyline through all samples; the kept samples'
+    # chord parameter is rescaled to it (thinning shortens the polyline by a tiny fraction).
+    L = _gather_last(s_mov, batch.lengths)
+    scale = L / _gather_last(s, clen).clamp_min(torch.finfo(s.dtype).tiny)
+    s = s * scale.unsqueeze(1)
+    seg = seg * scale.unsqueeze(1)
     start = pt[:, :, 0]
     goal = pt.gather(2, (clen - 1).view(-1, 1, 1).expand(-1, pt.shape[1], 1)).squeeze(2)
 
@@ -390,8 +442,8 @@ def _fit_aldmp_chunk(
     if fit_speed:
         # Eq. (28) runs over all measurement times, pauses included: only the spatial fit needs
         # a regular curve, and the slow samples are what the timing of the movement consists of.
-        s_raw = torch.cat([torch.zeros_like(chords[:, :1]), torch.cumsum(chords, dim=1)], dim=1)
-        v = _fit_speed(s_raw, batch.timestamps, batch.lengths, L_raw, cfg)
+        # The phase of each sample is that of its arc length along the moving path (eq. 24).
+        v = _fit_speed(s_mov, batch.timestamps, batch.lengths, L, cfg)
     else:
         v = torch.full(
             (pt.shape[0], cfg.n_speed_basis), float("nan"), dtype=pt.dtype, device=pt.device

@@ -6,7 +6,8 @@ import torch
 from torch import Tensor
 
 from ..errors import ConfigError
-from ._batch import _gather_last, chord_arc_length, prepare_batch
+from ._batch import _gather_last, chord_arc_length, prepare_batch, raise_or_keep
+from ._params import nan_invalid
 
 __all__ = ["arc_length", "sample_speed"]
 
@@ -18,6 +19,7 @@ def arc_length(
     *,
     method: str = "chord",
     dt: float = 1.0,
+    on_error: str = "raise",
 ) -> tuple[Tensor, Tensor]:
     """Arc length ``s_k`` at every sample and total length ``L`` of each trajectory.
 
@@ -35,24 +37,33 @@ def arc_length(
         eq. (19), with the true (possibly non-uniform) time steps.
     dt : float
         Time step when ``timestamps`` is None.
+    on_error : {"raise", "skip"}
+        Trajectories with NaN/Inf (or, for ``"trapezoid"``, non-increasing timestamps) raise an
+        :class:`~aldmp_torch.errors.InvalidTrajectoryError` naming them, or get NaN values.
 
     Returns
     -------
     s : Tensor, shape (B, K)
     L : Tensor, shape (B,)
     """
-    batch = prepare_batch(positions, timestamps, lengths, dt=dt, min_samples=1)
-    if method == "chord":
-        return chord_arc_length(batch.positions, batch.lengths)
-    if method != "trapezoid":
+    if method not in ("chord", "trapezoid"):
         raise ConfigError(f"method must be 'chord' or 'trapezoid', got {method!r}")
+    # The chord length does not depend on the timing: its timestamps are not even checked.
+    batch = prepare_batch(
+        positions, timestamps if method == "trapezoid" else None, lengths, dt=dt, min_samples=1
+    )
+    raise_or_keep(batch.problems, on_error)
+    if method == "chord":
+        s, L = chord_arc_length(batch.positions, batch.lengths)
+        return tuple(nan_invalid(batch.valid, s, L))
     speed = sample_speed(batch.positions, batch.timestamps, batch.lengths)
     dts = batch.timestamps[:, 1:] - batch.timestamps[:, :-1]
     k = positions.shape[1]
     pair = torch.arange(1, k, device=positions.device).unsqueeze(0) < batch.lengths.unsqueeze(1)
     incr = torch.where(pair, 0.5 * dts * (speed[:, 1:] + speed[:, :-1]), torch.zeros_like(dts))
     s = torch.cat([torch.zeros_like(incr[:, :1]), torch.cumsum(incr, 1)], 1)
-    return s, _gather_last(s, batch.lengths)
+    s, L = nan_invalid(batch.valid, s, _gather_last(s, batch.lengths))
+    return s, L
 
 
 def sample_speed(positions: Tensor, timestamps: Tensor, lengths: Tensor) -> Tensor:
