@@ -9,21 +9,26 @@ An AL-DMP (eqs. 9-11) replaces time by arc length ``s``:
 so its forcing-term weights ``w`` depend only on the path, and the timing is carried separately by
 the speed profile ``s_dot(x)`` with weights ``v`` (eq. 27).
 
-Two ways to obtain the arc-length derivatives ``y'``, ``y''`` are offered:
+Two ways to obtain the arc-length derivatives ``y'`` and ``y''`` are offered:
 
 ``method="uniform"`` (default, fast)
-    Each trajectory is interpolated by a C1 cubic Hermite spline over its chord-length parameter
-    and resampled at ``n_resample`` points uniformly spaced in ``s / L``; derivatives are those of
-    the spline. All trajectories then share one phase grid (eq. 24) and hence one design matrix
-    (eq. 22), so the weights of the whole batch are one matrix product.
+    The samples are thinned to a minimal arc-length step (half the resampling step), a C2 cubic
+    spline is laid through them over their chord-length parameter, and it is resampled at
+    ``n_resample`` points uniformly spaced in ``s / L``; the derivatives are the spline's. All
+    trajectories then share one phase grid (eq. 24) and hence one design matrix (eq. 22), so the
+    weights of the whole batch are one matrix product.
 ``method="adaptive"`` (the paper's eq. 20)
     Forward/backward differences at the original samples with the smallest index step ``i_k``
     whose arc-length step is at least ``delta``; every trajectory has its own design matrix and a
     (batched, ridge-regularised) least-squares solve.
 
-Both agree on smooth, densely sampled data (tested); ``"uniform"`` is less sensitive to uneven
-sample spacing because its derivatives are second-order accurate, while eq. (20) is a first-order
-difference whose error depends on where the samples fall.
+Both agree on smooth, densely sampled data (tested, within a few percent). Eq. (20) is a
+first-order difference: its error is O(delta), and where the speed is nearly constant the rule
+"smallest ``|i_k|``, positive or negative" alternates between forward and backward steps from
+sample to sample, which leaves an error of the order of delta times the third derivative in the
+second one. The spline derivatives of the uniform method are second-order accurate and depend far
+less on where the samples fall, which is what makes the weights invariant to re-timing (relative
+change about 0.1-0.3 % under the paper's warp, against about 2 % for eq. 20; tests/test_aldmp.py).
 
 Regular curves (Sec. 2): segments shorter than ``stationary_threshold`` times the mean chord
 are pauses (including the still ends of point-to-point movements). They are skipped in the spatial
