@@ -81,6 +81,8 @@ def prepare_batch(
         if (lengths_t > k).any() or (lengths_t < 0).any():
             raise ShapeError(f"lengths must lie in [0, {k}], got {lengths_t.tolist()[:10]}...")
     if timestamps is None:
+        if not dt > 0:
+            raise ConfigError(f"dt must be positive, got {dt}")
         t = (torch.arange(k, dtype=dtype, device=device) * dt).expand(b, k)
     else:
         t = torch.as_tensor(timestamps, device=device).to(dtype)
@@ -115,7 +117,18 @@ def prepare_batch(
                 i, f"too few samples ({int(lengths_t[i])}); need at least {min_samples}"
             )
         )
-    finite = torch.isfinite(positions).all(-1) & torch.isfinite(t)
+    # A sum is NaN/Inf when any term is: one pass over the positions instead of two. Rows that
+    # look non-finite (also a finite sum that overflows) are confirmed elementwise.
+    finite = torch.isfinite(positions.sum(-1))
+    if timestamps is not None:
+        finite = finite & torch.isfinite(t)
+    if not bool(finite.all()):
+        rows = torch.nonzero(~finite.all(1)).flatten()
+        exact = torch.isfinite(positions[rows]).all(-1)
+        if timestamps is not None:
+            exact = exact & torch.isfinite(t[rows])
+        finite = finite.clone()
+        finite[rows] = exact
     nonfinite = (~finite) & mask
     has_nonfinite = nonfinite.any(1) & ~bad
     if has_nonfinite.any():
@@ -125,7 +138,7 @@ def prepare_batch(
                 TrajectoryProblem(i, "NaN or Inf in positions or timestamps", sample=int(first[i]))
             )
     bad = bad | has_nonfinite
-    if k > 1:
+    if k > 1 and timestamps is not None:  # generated timestamps are increasing by construction
         pair_mask = mask[:, 1:] & ~bad.unsqueeze(1)
         non_increasing = (torch.nan_to_num(t[:, 1:] - t[:, :-1], nan=1.0) <= 0) & pair_mask
         has_ni = non_increasing.any(1)

@@ -65,38 +65,66 @@ def spline_tangents(diffs: Tensor, h: Tensor, lengths: Tensor) -> Tensor:
     first, last = end_slopes(diffs, h, lengths)
     if k <= 3:
         return bessel_tangents(diffs, h, lengths)
-    slopes = diffs / h.unsqueeze(1)
     n_last = (lengths - 1).view(-1, 1)
-    # Rows k = 1 .. K-2; rows at or beyond the last valid knot become "m_k = last".
+    # Rows k = 1 .. K-2 (inner numbering 0 .. K-3). Rows at or beyond the last valid knot are
+    # identity rows; their right-hand side is 0 because padding repeats the last sample (their
+    # tangents are never used and are overwritten below).
     ks = torch.arange(1, k - 1, device=h.device).view(1, -1)
     inside = ks < n_last  # (B, K-2)
     hl, hr = h[:, :-1], h[:, 1:]
-    lower = torch.where(inside, hr, torch.zeros_like(hr))
+    zero = torch.zeros_like(hr)
+    lower = torch.where(inside, hr, zero)
     diag = torch.where(inside, 2 * (hl + hr), torch.ones_like(hr))
-    upper = torch.where(inside, hl, torch.zeros_like(hl))
-    rhs = 3 * (hr.unsqueeze(1) * slopes[:, :, :-1] + hl.unsqueeze(1) * slopes[:, :, 1:])
-    rhs = torch.where(inside.unsqueeze(1), rhs, last.unsqueeze(2))
-    # The knot just before the last valid one couples to the clamped last slope.
-    rhs = rhs - torch.where(
-        (ks + 1 == n_last).unsqueeze(1), upper.unsqueeze(1) * last.unsqueeze(2), 0.0
-    )
-    upper = torch.where(ks + 1 == n_last, torch.zeros_like(upper), upper)
-    rhs[:, :, 0] = rhs[:, :, 0] - lower[:, 0:1] * first
-    n = k - 2
-    c_prime = torch.empty_like(diag)
-    d_prime = torch.empty_like(rhs)
-    c_prime[:, 0] = upper[:, 0] / diag[:, 0]
-    d_prime[:, :, 0] = rhs[:, :, 0] / diag[:, 0:1]
-    for i in range(1, n):
-        denom = diag[:, i] - lower[:, i] * c_prime[:, i - 1]
-        c_prime[:, i] = upper[:, i] / denom
-        d_prime[:, :, i] = (
-            rhs[:, :, i] - lower[:, i : i + 1] * d_prime[:, :, i - 1]
-        ) / denom.unsqueeze(1)
-    m_inner = torch.empty_like(d_prime)
-    m_inner[:, :, n - 1] = d_prime[:, :, n - 1]
-    for i in range(n - 2, -1, -1):
-        m_inner[:, :, i] = d_prime[:, :, i] - c_prime[:, i : i + 1] * m_inner[:, :, i + 1]
+    upper = torch.where(inside & (ks + 1 < n_last), hl, zero)
+    # 3 (h_k s_{k-1} + h_{k-1} s_k) with s the chord slopes, as scalar weights of the chords.
+    c_prev = torch.where(inside, 3 * hr / hl, zero).unsqueeze(1)
+    c_next = torch.where(inside, 3 * hl / hr, zero).unsqueeze(1)
+    rhs = torch.addcmul(c_prev * diffs[:, :, :-1], c_next, diffs[:, :, 1:])
+    # Known end tangents move to the right-hand side: m_0 into row 1, m_{n-1} into row n-2.
+    rhs[:, :, 0] -= lower[:, 0:1] * first
+    row = (n_last - 2).clamp_min(0).view(-1, 1, 1).expand(-1, d, 1)
+    coupling = torch.where(n_last > 1, hl.gather(1, (n_last - 2).clamp_min(0)), zero[:, :1])
+    rhs.scatter_add_(2, row, -(coupling.unsqueeze(1) * last.unsqueeze(2)))
+    m_inner = _thomas(lower, diag, upper, rhs)
     m = torch.cat([first.unsqueeze(2), m_inner, last.unsqueeze(2)], dim=2)
     idx = (lengths - 1).view(-1, 1, 1).expand(-1, d, 1)
     return m.scatter(2, idx, last.unsqueeze(2))
+
+
+def _thomas(lower: Tensor, diag: Tensor, upper: Tensor, rhs: Tensor) -> Tensor:
+    """Solve tridiagonal systems (one per row, shared by the d right-hand sides).
+
+    Parameters
+    ----------
+    lower, diag, upper : Tensor, shape (B, n)
+        Sub-, main and super-diagonal (``lower[:, 0]`` and ``upper[:, -1]`` are ignored).
+    rhs : Tensor, shape (B, d, n)
+
+    Returns
+    -------
+    Tensor, shape (B, d, n)
+
+    The sweep runs over the n unknowns in a time-major layout so that every step touches
+    contiguous memory; the scalar recursion (independent of d) is done first.
+    """
+    n = diag.shape[1]
+    lo, di, up = lower.T.contiguous(), diag.T.contiguous(), upper.T.contiguous()  # (n, B)
+    r = rhs.permute(2, 0, 1).contiguous()  # (n, B, d)
+    inv = torch.empty_like(di)
+    cp = torch.empty_like(di)
+    inv[0] = 1.0 / di[0]
+    cp[0] = up[0] * inv[0]
+    tmp = torch.empty_like(di[0])
+    for i in range(1, n):
+        torch.mul(lo[i], cp[i - 1], out=tmp)
+        torch.sub(di[i], tmp, out=inv[i])
+        inv[i].reciprocal_()
+        torch.mul(up[i], inv[i], out=cp[i])
+    lo3, inv3, cp3 = lo.unsqueeze(-1), inv.unsqueeze(-1), cp.unsqueeze(-1)
+    r[0].mul_(inv3[0])
+    for i in range(1, n):
+        torch.addcmul(r[i], lo3[i], r[i - 1], value=-1.0, out=r[i])
+        r[i].mul_(inv3[i])
+    for i in range(n - 2, -1, -1):
+        torch.addcmul(r[i], cp3[i], r[i + 1], value=-1.0, out=r[i])
+    return r.permute(1, 2, 0)

@@ -230,7 +230,7 @@ def _degenerate_problems(
     """Problems that show only after the arc length is known."""
     problems: list[TrajectoryProblem] = []
     valid = batch.valid
-    scale = batch.positions.abs().amax(dim=(1, 2)).clamp_min(1e-30)
+    scale = torch.maximum(start.abs().amax(-1), goal.abs().amax(-1)).clamp_min(1e-30)
     eps = torch.finfo(batch.positions.dtype).eps
     zero = valid & (L <= 100 * eps * scale)
     for i in torch.nonzero(zero).flatten().tolist():
@@ -507,8 +507,8 @@ def _fit_uniform(pt, diffs, seg, s, clen, L, goal, amp, cfg: ALDMPConfig):
         tangents = spline_tangents(diffs, hseg, clen)
     else:
         tangents = bessel_tangents(diffs, hseg, clen)
-    # The per-point coefficients are computed in float64: for float32 input, the position of a
-    # target inside a short segment, (target - s0) / h0, would otherwise lose most of its digits.
+    # The position of each target inside its segment, (target - s0) / h0, is computed in
+    # float64: for float32 input it would otherwise lose most of its digits on short segments.
     f64 = torch.float64
     s, L_in, L = s.to(f64), L, L.to(f64)
     u = torch.linspace(0.0, 1.0, n_out, dtype=f64, device=device)
@@ -516,20 +516,22 @@ def _fit_uniform(pt, diffs, seg, s, clen, L, goal, amp, cfg: ALDMPConfig):
     hi = (clen - 2).clamp_min(0).unsqueeze(1)
     idx = torch.searchsorted(s, targets, right=True) - 1
     idx = torch.minimum(idx.clamp_min(0), hi)  # segment [idx, idx + 1] holds each target
-    h0 = hseg.to(f64).gather(1, idx)
-    tau = ((targets - s.gather(1, idx)) / h0).clamp(0.0, 1.0)
+    h0_64 = hseg.to(f64).gather(1, idx)
+    tau = ((targets - s.gather(1, idx)) / h0_64).clamp(0.0, 1.0).to(dtype)
+    h0 = h0_64.to(dtype)
     # Hermite form: y = y0 + h01 D0 + h10 h0 m0 + h11 h0 m1 and its derivatives in s.
     t2 = tau * tau
     t3 = t2 * tau
     h01, h10, h11 = -2 * t3 + 3 * t2, t3 - 2 * t2 + tau, t3 - t2
     dh01, dh10, dh11 = -6 * t2 + 6 * tau, 3 * t2 - 4 * tau + 1, 3 * t2 - 2 * tau
     d2h01, d2h10, d2h11 = -12 * tau + 6, 6 * tau - 4, 6 * tau - 2
-    Lc = L.unsqueeze(1)
+    Lc = L_in.unsqueeze(1)
     az, ab = cfg.alpha_z, cfg.alpha_z * cfg.beta
     # f = L^2 y'' + a_z L y' + a_z b_z y - a_z b_z g   (eq. 23 before the division)
-    c_d = (Lc * Lc * d2h01 / (h0 * h0) + az * Lc * dh01 / h0 + ab * h01).to(dtype)
-    c_m0 = (Lc * Lc * d2h10 / h0 + az * Lc * dh10 + ab * h10 * h0).to(dtype)
-    c_m1 = (Lc * Lc * d2h11 / h0 + az * Lc * dh11 + ab * h11 * h0).to(dtype)
+    r0 = Lc / h0
+    c_d = r0 * r0 * d2h01 + az * r0 * dh01 + ab * h01
+    c_m0 = Lc * (r0 * d2h10 + az * dh10) + ab * h10 * h0
+    c_m1 = Lc * (r0 * d2h11 + az * dh11) + ab * h11 * h0
     gi = idx.unsqueeze(1).expand(b, d, n_out)
     f = ab * pt.gather(2, gi)
     f = f + c_d.unsqueeze(1) * diffs.gather(2, gi)
