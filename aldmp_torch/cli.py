@@ -1,0 +1,356 @@
+"""Command-line entry points (Hydra apps over ``configs/``).
+
+``aldmp-run``
+    Compose ``configs/train.yaml`` with the given overrides and run ``cfg.task``
+    (``recognition``: :func:`aldmp_torch.recognition.experiment.run`; ``skills``:
+    :func:`aldmp_torch.skills.experiment.run`) inside one MLflow run; ``aldmp-run -m ...`` sweeps,
+    with a parent run over the jobs. Examples::
+
+        aldmp-run                                      # default: small offline run
+        aldmp-run experiment=paper_sim                 # Sec. 6.1 / Fig. 9
+        aldmp-run experiment=paper_real                # Sec. 6.2 / Fig. 10 on MSR Action3D
+        aldmp-run -m experiment=paper_real classifier=[linear_svm],[rbf_svm]
+
+``aldmp-compare``
+    Read finished runs from the tracking store and write ``reports/<name>/report.md`` with
+    tables and figures (:mod:`aldmp_torch.reporting.compare`)::
+
+        aldmp-compare experiments=paper_sim
+        aldmp-compare sweep=<sweep id> name=my_sweep
+
+Bad configuration (unknown data set or feature type, a missing data folder, a ratio outside
+(0, 1), too few samples per class, ...) ends with one line ``error: ...`` on stderr and exit code
+2, never a stack trace.
+
+The config directory is ``$ALDMP_CONFIG_DIR`` when set, else the ``configs/`` folder of the
+source checkout.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from aldmp_torch.errors import ALDMPError, ConfigError
+from aldmp_torch.runlog import NullLogger
+
+__all__ = [
+    "CONFIG_DIR",
+    "CONFIG_GROUPS",
+    "TASKS",
+    "run_main",
+    "compare_main",
+    "run_task",
+    "run_compare",
+    "check_overrides",
+]
+
+#: ``cfg.task`` -> module with ``run(cfg: dict, logger) -> dict[str, float]``.
+TASKS: dict[str, str] = {
+    "recognition": "aldmp_torch.recognition.experiment",
+    "skills": "aldmp_torch.skills.experiment",
+}
+
+#: Config groups whose choices are checked before Hydra composes (folder names in ``configs/``).
+CONFIG_GROUPS = (
+    "dataset",
+    "features",
+    "classifier",
+    "split",
+    "warp",
+    "peers",
+    "tracking",
+    "experiment",
+)
+
+_GROUP_WORDS = {"features": "feature type", "peers": "peer method", "split": "split protocol"}
+_INFO_FLAGS = {"-h", "--help", "--hydra-help", "-c", "--cfg", "-i", "--info", "-sc"}
+_INFO_FLAGS |= {"--shell-completion", "-p", "--package", "--resolve"}
+
+
+def _find_config_dir() -> str:
+    env = os.environ.get("ALDMP_CONFIG_DIR")
+    if env:
+        return str(Path(env).expanduser().resolve())
+    return str(Path(__file__).resolve().parents[1] / "configs")
+
+
+#: Absolute path of the config directory.
+CONFIG_DIR = _find_config_dir()
+
+
+def _fail(message: str) -> NoReturn:
+    print(f"error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+# --------------------------------------------------------------------------------------------
+# checks before composition
+# --------------------------------------------------------------------------------------------
+
+
+def _available(config_dir: Path, group: str) -> list[str]:
+    folder = config_dir / group
+    if not folder.is_dir():
+        return []
+    return sorted(p.stem for p in folder.glob("*.yaml"))
+
+
+def check_overrides(overrides: Sequence[str], config_dir: str | Path = CONFIG_DIR) -> None:
+    """Check the config-group choices among command-line overrides (e.g. ``dataset=foo``).
+
+    Raises
+    ------
+    ConfigError
+        An override that cannot be parsed, or a choice without a YAML file in its group folder
+        (the message lists the available ones).
+    """
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+
+    config_dir = Path(config_dir)
+    try:
+        parsed = OverridesParser.create().parse_overrides(list(overrides))
+    except HydraException as exc:
+        raise ConfigError(f"cannot parse the overrides: {exc}") from None
+    for override in parsed:
+        group = override.key_or_group
+        if group not in CONFIG_GROUPS or override.is_delete():
+            continue
+        if override.is_sweep_override():
+            values = list(override.sweep_iterator())
+        else:
+            values = [override.value()]
+        names: list[str] = []
+        for value in values:
+            names.extend(str(v) for v in (value if isinstance(value, list) else [value]))
+        available = _available(config_dir, group)
+        for name in names:
+            if name in ("null", "None"):
+                continue
+            if name not in available:
+                word = _GROUP_WORDS.get(group, group)
+                raise ConfigError(
+                    f"unknown {word} {name!r} (no {group}/{name}.yaml in {config_dir}); "
+                    f"available: {', '.join(available) or '(none)'}"
+                )
+
+
+def _precompose(overrides: Sequence[str], config_name: str, config_dir: str) -> dict[str, Any]:
+    """Compose once with Hydra's compose API to turn composition errors into one message."""
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import HydraException
+
+    try:
+        with initialize_config_dir(config_dir=config_dir, version_base="1.3"):
+            cfg = compose(config_name, overrides=list(overrides))
+            return OmegaConf.to_container(cfg, resolve=True)  # type: ignore[return-value]
+    except (HydraException, OmegaConfBaseException) as exc:
+        message = str(exc).strip().splitlines()
+        raise ConfigError(" ".join(line.strip() for line in message if line.strip())) from None
+
+
+def _prepare(argv: Sequence[str], config_name: str, *, check_groups: bool = True) -> None:
+    from hydra._internal.utils import get_args_parser
+
+    args, _ = get_args_parser().parse_known_args(list(argv))
+    config_dir = args.config_dir or CONFIG_DIR
+    if any(a in _INFO_FLAGS or a.split("=", 1)[0] in _INFO_FLAGS for a in argv):
+        return
+    try:
+        if check_groups:
+            check_overrides(args.overrides, config_dir)
+        if not args.multirun:
+            plain = _precompose(args.overrides, args.config_name or config_name, config_dir)
+            if check_groups:  # aldmp-run: the task's own checks, before Hydra creates anything
+                check = getattr(
+                    _task_module(plain.get("task", "recognition")), "check_config", None
+                )
+                if check is not None:
+                    check(plain)
+    except ALDMPError as exc:
+        _fail(str(exc))
+
+
+# --------------------------------------------------------------------------------------------
+# aldmp-run
+# --------------------------------------------------------------------------------------------
+
+
+def _task_module(task: Any) -> Any:
+    if task not in TASKS:
+        raise ConfigError(f"task={task!r} is unknown; allowed: {', '.join(TASKS)}")
+    try:
+        return importlib.import_module(TASKS[task])
+    except ImportError as exc:
+        raise ConfigError(f"task={task!r} is not available in this installation ({exc})") from None
+
+
+def _hydra_context() -> dict[str, Any]:
+    """Run mode, sweep dir, overrides and output dir of the running Hydra job ({} outside)."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    if not HydraConfig.initialized():
+        return {}
+    hc = HydraConfig.get()
+    return {
+        "multirun": hc.mode == RunMode.MULTIRUN,
+        "sweep_dir": str(hc.sweep.dir),
+        "output_dir": str(hc.runtime.output_dir),
+        "overrides": list(hc.overrides.task),
+        "override_dirname": str(hc.job.override_dirname),
+        "job_num": hc.job.get("num"),
+    }
+
+
+def run_task(cfg: DictConfig | dict[str, Any], context: dict[str, Any] | None = None) -> Any:
+    """Run one composed configuration: validate, open the MLflow run, call the task.
+
+    Parameters
+    ----------
+    cfg : DictConfig or dict
+        The composed configuration (``train.yaml`` and overrides), without ``hydra``.
+    context : dict, optional
+        Hydra context (:func:`_hydra_context`); taken from the running Hydra job when None.
+
+    Returns
+    -------
+    float or None
+        ``metrics[cfg.objective]`` when ``objective`` is set (for sweepers), else None.
+
+    Raises
+    ------
+    ConfigError, DataError, ALDMPError
+        Bad configuration or data (the CLI turns every ``ALDMPError`` into ``error: ...``).
+    """
+    try:
+        plain = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else cfg
+    except OmegaConfBaseException as exc:
+        raise ConfigError(str(exc).splitlines()[0]) from None
+    plain = {k: v for k, v in dict(plain).items() if k != "hydra"}
+    context = _hydra_context() if context is None else context
+    module = _task_module(plain.get("task", "recognition"))
+    check = getattr(module, "check_config", None)
+    if check is not None:
+        check(plain)
+    tracking = dict(plain.get("tracking") or {})
+    if not tracking.get("enabled", True):
+        metrics = module.run(plain, NullLogger())
+        return _objective(plain, metrics)
+
+    from aldmp_torch import tracking as trk
+
+    parent = None
+    if context.get("multirun"):
+        parent = trk.read_parent_context(context.get("sweep_dir"))
+    name = str(plain.get("name") or "default")
+    run_name = name
+    if context.get("multirun"):
+        run_name = f"{name}#{context.get('job_num')} {context.get('override_dirname', '')}".strip()
+    tags = {trk.TAG_ROLE: "job", trk.TAG_TASK: str(plain.get("task", "recognition"))}
+    tags["aldmp.dataset"] = str((plain.get("dataset") or {}).get("name", ""))
+    if parent:
+        tags[trk.TAG_SWEEP] = parent["sweep_id"]
+    tags.update(trk.code_version())
+    if "git_commit" in tags:
+        tags["mlflow.source.git.commit"] = tags["git_commit"]
+    with trk.mlflow_run(
+        tracking,
+        name,
+        run_name=run_name[:250],
+        parent_run_id=parent["parent_run_id"] if parent else None,
+        tags=tags,
+    ) as logger:
+        params = {k: v for k, v in plain.items() if k != "tracking"}
+        logger.log_params(params)
+        logger.log_text(OmegaConf.to_yaml(OmegaConf.create(plain)), "config/resolved_config.yaml")
+        if context.get("overrides") is not None:
+            logger.log_text("\n".join(context["overrides"]) + "\n", "config/overrides.txt")
+        if context.get("output_dir"):
+            logger.set_tags({"aldmp.output_dir": context["output_dir"]})
+        metrics = module.run(plain, logger)
+    return _objective(plain, metrics)
+
+
+def _objective(cfg: dict[str, Any], metrics: dict[str, float]) -> Any:
+    key = cfg.get("objective")
+    if not key:
+        return None
+    if key not in metrics:
+        raise ConfigError(
+            f"objective={key!r} is not among the final metrics; e.g. {sorted(metrics)[:3]}"
+        )
+    return metrics[key]
+
+
+def _guarded(function: Any, *args: Any) -> Any:
+    try:
+        return function(*args)
+    except ALDMPError as exc:  # ConfigError, DataError, InvalidTrajectoryError, ...
+        _fail(str(exc))
+
+
+@hydra.main(config_path=CONFIG_DIR, config_name="train", version_base="1.3")
+def _hydra_run(cfg: DictConfig) -> Any:
+    return _guarded(run_task, cfg)
+
+
+def run_main(argv: Sequence[str] | None = None) -> None:
+    """Console script ``aldmp-run`` (Hydra app over ``configs/train.yaml``)."""
+    if argv is not None:
+        sys.argv = [sys.argv[0], *argv]
+    _prepare(sys.argv[1:], "train")
+    _hydra_run()
+
+
+# --------------------------------------------------------------------------------------------
+# aldmp-compare
+# --------------------------------------------------------------------------------------------
+
+
+def run_compare(cfg: DictConfig | dict[str, Any]) -> Path:
+    """Write the comparison report of ``configs/compare.yaml`` settings; returns its path."""
+    from aldmp_torch.reporting.compare import compare
+
+    try:
+        plain = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else cfg
+    except OmegaConfBaseException as exc:
+        raise ConfigError(str(exc).splitlines()[0]) from None
+    tracking = dict(plain.get("tracking") or {})
+    path = compare(
+        tracking.get("uri"),
+        experiments=plain.get("experiments"),
+        sweep_id=plain.get("sweep"),
+        filter_string=plain.get("filter"),
+        name=plain.get("name"),
+        output_dir=plain.get("output_dir", "reports"),
+        metric=plain.get("metric", "accuracy"),
+    )
+    print(f"report written to {path}")
+    return path
+
+
+@hydra.main(config_path=CONFIG_DIR, config_name="compare", version_base="1.3")
+def _hydra_compare(cfg: DictConfig) -> Any:
+    return _guarded(run_compare, cfg)
+
+
+def compare_main(argv: Sequence[str] | None = None) -> None:
+    """Console script ``aldmp-compare`` (Hydra app over ``configs/compare.yaml``)."""
+    if argv is not None:
+        sys.argv = [sys.argv[0], *argv]
+    _prepare(sys.argv[1:], "compare", check_groups=False)
+    _hydra_compare()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    run_main()

@@ -1,0 +1,928 @@
+"""The action-recognition experiment of Sec. 6 as one plain function.
+
+:func:`run` takes a plain (already resolved) configuration dict and a
+:class:`~aldmp_torch.runlog.RunLogger` and returns the final metrics. It knows nothing about
+Hydra or MLflow; :mod:`aldmp_torch.cli` composes the configuration and opens the MLflow run.
+
+Protocol (Sec. 6.1 / 6.2):
+
+1. Load the data set (``cfg["dataset"]["loader"]``, a ``_target_`` spec returning a
+   ``TrajectorySet``) and build the time-warped copies configured under ``cfg["warp"]``.
+2. Compute every feature type (``cfg["features"]``: name -> transformer spec) once on the
+   original and on each warped set; trajectories that fail any of them are left out of every
+   split (listed in ``skipped.csv``) so that all methods see the same trajectories.
+3. For each seed and split (``cfg["split"]``: stratified train ratios, or subjects held out),
+   fit every feature x classifier pair (``cfg["classifier"]``) and every peer on raw
+   trajectories (``cfg["peers"]``) on the *unwarped* training set only, and evaluate on the
+   original test set and on each warped copy of the same test trajectories.
+4. Log every result as soon as it exists under :func:`result_key` names, keep the growing
+   result tables as artifacts, and at the end log means and spreads over seeds, confusion
+   matrices, and print a short table.
+
+Metric names
+------------
+``<metric>/<feature>/<classifier>/<split>/s<seed>`` on the original test set and
+``<metric>_<testset>/<feature>/<classifier>/<split>/s<seed>`` on a warped one (``testset`` is
+``warped`` or ``warped<strength>``), e.g. ``accuracy/aldmp/linear_svm/r0.2/s0`` and
+``accuracy_warped/aldmp/linear_svm/r0.2/s0``. ``<split>`` is ``r<ratio>`` for the ratio protocol
+and the protocol's name otherwise. Peers use the feature name ``raw``. Means and standard
+deviations over seeds end in ``/mean`` and ``/std`` instead of ``/s<seed>``;
+:func:`parse_result_key` reads any of them back.
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib
+import inspect
+import json
+import math
+import re
+import sys
+import time
+import warnings
+from collections import OrderedDict
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from tqdm.auto import tqdm
+
+from aldmp_torch.errors import ConfigError, DataError
+from aldmp_torch.runlog import NullLogger, RunLogger
+
+__all__ = [
+    "run",
+    "check_config",
+    "build",
+    "load_dataset",
+    "make_test_sets",
+    "compute_features",
+    "make_splits",
+    "result_key",
+    "parse_result_key",
+    "summarize",
+    "format_table",
+    "clear_cache",
+    "RAW_FEATURE",
+    "ORIGINAL",
+]
+
+#: Feature name under which peers (methods on raw trajectories) are reported.
+RAW_FEATURE = "raw"
+#: Name of the unwarped test set.
+ORIGINAL = "original"
+#: Metrics kept in the result tables (``classification_metrics`` also gives per-class recall).
+TABLE_METRICS = ("accuracy", "balanced_accuracy", "macro_f1")
+
+_PROTOCOLS = ("ratio", "subjects", "cross_subject")
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+_KEY = re.compile(
+    r"^(?P<metric>[^/]+?)(?:_(?P<testset>warped[^/]*))?/(?P<feature>[^/]+)/(?P<classifier>[^/]+)"
+    r"/(?P<split>[^/]+)/(?P<which>s-?\d+|mean|std)$"
+)
+_CACHE_SIZE = 32
+#: Warnings expected when a class has only a few training trajectories (small train ratios):
+#: scikit-learn's "could be a regression" hint and the reduced grid-search folds. Other
+#: warnings of the fits are collected and reported once per run (``fit_warnings.csv``).
+_SMALL_CLASS_WARNINGS = (
+    "The number of unique classes is greater than 50% of the number of samples",
+    "SafeGridSearchCV: the smallest class has",
+)
+_DATA_CACHE: OrderedDict[str, Any] = OrderedDict()
+_FEATURE_CACHE: OrderedDict[str, tuple[np.ndarray, float]] = OrderedDict()
+
+
+# --------------------------------------------------------------------------------------------
+# configuration helpers (pure)
+# --------------------------------------------------------------------------------------------
+
+
+def _import_target(path: str, where: str) -> Any:
+    module_name, _, attr = str(path).rpartition(".")
+    if not module_name:
+        raise ConfigError(f"{where}._target_={path!r} must be a dotted path such as 'pkg.mod.Name'")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ConfigError(
+            f"{where}._target_={path!r}: cannot import {module_name!r} ({exc})"
+        ) from exc
+    try:
+        return getattr(module, attr)
+    except AttributeError:
+        raise ConfigError(
+            f"{where}._target_={path!r}: module {module_name!r} has no attribute {attr!r}"
+        ) from None
+
+
+def _is_spec(value: Any) -> bool:
+    return isinstance(value, Mapping) and "_target_" in value
+
+
+def build(spec: Mapping[str, Any], *args: Any, where: str = "config", **extra: Any) -> Any:
+    """Call the ``_target_`` of a config spec with its keys as keyword arguments.
+
+    A small, Hydra-free counterpart of ``hydra.utils.instantiate`` for plain dicts: nested specs
+    are built first, ``_partial_: true`` returns a :func:`functools.partial`, ``_args_`` gives
+    positional arguments, other keys wrapped in underscores (``_convert_``, ``_recursive_``)
+    are ignored. ``args`` come before ``_args_``; ``extra`` keywords override the spec's.
+
+    Raises
+    ------
+    ConfigError
+        Missing or unimportable ``_target_``, or keywords the target does not accept (the
+        message lists the accepted ones).
+    """
+    if not _is_spec(spec):
+        raise ConfigError(f"{where} must be a mapping with a '_target_' key, got {spec!r}")
+    target = _import_target(spec["_target_"], where)
+    kwargs: dict[str, Any] = {}
+    for key, value in spec.items():
+        if key.startswith("_") and key.endswith("_"):
+            continue
+        kwargs[key] = _build_value(value, f"{where}.{key}")
+    kwargs.update(extra)
+    positional = [*args, *[_build_value(v, f"{where}._args_") for v in spec.get("_args_", [])]]
+    try:
+        signature = inspect.signature(target)
+    except (TypeError, ValueError):
+        signature = None
+    if signature is not None:
+        try:
+            signature.bind_partial(*positional, **kwargs)
+        except TypeError as exc:
+            accepted = [
+                p.name
+                for p in signature.parameters.values()
+                if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
+            ]
+            raise ConfigError(
+                f"{where}: {spec['_target_']} does not accept these arguments ({exc}); "
+                f"accepted: {', '.join(accepted)}"
+            ) from None
+    if spec.get("_partial_", False):
+        import functools
+
+        return functools.partial(target, *positional, **kwargs)
+    return target(*positional, **kwargs)
+
+
+def _build_value(value: Any, where: str) -> Any:
+    if _is_spec(value):
+        return build(value, where=where)
+    if isinstance(value, list):
+        return [_build_value(v, where) for v in value]
+    return value
+
+
+def _spec_key(*parts: Any) -> str:
+    return json.dumps(parts, sort_keys=True, default=str)
+
+
+def _mapping(cfg: Mapping[str, Any], key: str) -> dict[str, Any]:
+    value = cfg.get(key)
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"{key} must be a mapping name -> settings, got {value!r}")
+    return dict(value)
+
+
+def _check_name(name: str, group: str) -> None:
+    if not _NAME.match(str(name)) or "_warped" in str(name):
+        raise ConfigError(
+            f"{group} name {name!r} must start with a letter or digit and contain only letters, "
+            "digits, '_', '-', '.' (and not '_warped'); it becomes part of metric names"
+        )
+
+
+def _split_settings(cfg: Mapping[str, Any]) -> dict[str, Any]:
+    split = dict(cfg.get("split") or {})
+    split.setdefault("protocol", "ratio")
+    split.setdefault("seeds", [int(cfg.get("seed", 0))])
+    if split["protocol"] == "ratio":
+        split.setdefault("ratios", [0.2])
+    return split
+
+
+def check_config(cfg: Mapping[str, Any]) -> None:
+    """Check a recognition configuration before anything is loaded.
+
+    Raises
+    ------
+    ConfigError
+        The first problem found, naming the key and the allowed values.
+    """
+    if not isinstance(cfg, Mapping):
+        raise ConfigError(f"the configuration must be a mapping, got {type(cfg).__name__}")
+    task = cfg.get("task", "recognition")
+    if task != "recognition":
+        raise ConfigError(f"task={task!r}: this experiment runs task=recognition")
+    dataset = cfg.get("dataset")
+    if not isinstance(dataset, Mapping) or not _is_spec(dataset.get("loader")):
+        raise ConfigError(
+            "dataset.loader must be a mapping with a '_target_' (a function returning a "
+            "TrajectorySet); pick a data set with dataset=<name> (see configs/dataset/)"
+        )
+    _import_target(dataset["loader"]["_target_"], "dataset.loader")
+
+    features = _mapping(cfg, "features")
+    peers = _mapping(cfg, "peers")
+    classifiers = _mapping(cfg, "classifier")
+    if not features and not peers:
+        raise ConfigError(
+            "no feature type selected: set features=[aldmp,dmp,bspline] (configs/features/) "
+            "or at least one peer (peers=[dtw_1nn])"
+        )
+    for name, spec in features.items():
+        _check_name(name, "feature")
+        if name == RAW_FEATURE:
+            raise ConfigError(f"feature name {RAW_FEATURE!r} is reserved for the peers")
+        if not _is_spec(spec):
+            raise ConfigError(
+                f"features.{name} must have a '_target_' (a transformer class such as "
+                "aldmp_torch.features.ALDMPFeatures), got "
+                f"{spec!r}; see configs/features/"
+            )
+        _import_target(spec["_target_"], f"features.{name}")
+    if features and not classifiers:
+        raise ConfigError(
+            "no classifier selected: set classifier=[linear_svm] (configs/classifier/: "
+            "linear_svm, rbf_svm, logreg_torch, mlp_torch)"
+        )
+    from aldmp_torch.recognition.classifiers import CLASSIFIER_KINDS
+
+    for name, spec in classifiers.items():
+        _check_name(name, "classifier")
+        if not isinstance(spec, Mapping) or spec.get("kind") not in CLASSIFIER_KINDS:
+            kind = spec.get("kind") if isinstance(spec, Mapping) else spec
+            raise ConfigError(
+                f"classifier.{name}.kind={kind!r} is not a classifier kind; allowed: "
+                f"{', '.join(CLASSIFIER_KINDS)}"
+            )
+    for name, spec in peers.items():
+        _check_name(name, "peer")
+        if not _is_spec(spec):
+            raise ConfigError(f"peers.{name} must have a '_target_' (see configs/peers/)")
+        _import_target(spec["_target_"], f"peers.{name}")
+
+    split = _split_settings(cfg)
+    if split["protocol"] not in _PROTOCOLS:
+        raise ConfigError(
+            f"split.protocol={split['protocol']!r} is unknown; allowed: {', '.join(_PROTOCOLS)}"
+        )
+    seeds = split["seeds"]
+    if (
+        not isinstance(seeds, Sequence)
+        or isinstance(seeds, str)
+        or not seeds
+        or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds)
+    ):
+        raise ConfigError(f"split.seeds must be a non-empty list of integers, got {seeds!r}")
+    if split["protocol"] == "ratio":
+        ratios = split["ratios"]
+        if isinstance(ratios, int | float):
+            ratios = [ratios]
+        if not isinstance(ratios, Sequence) or isinstance(ratios, str) or not ratios:
+            raise ConfigError(f"split.ratios must be a non-empty list, got {ratios!r}")
+        for ratio in ratios:
+            if (
+                isinstance(ratio, bool)
+                or not isinstance(ratio, int | float)
+                or not 0.0 < float(ratio) < 1.0
+            ):
+                raise ConfigError(
+                    f"split.ratios: {ratio!r} is not a train ratio in (0, 1) (exclusive); use "
+                    "e.g. split.ratios=[0.1,0.2,0.3,0.4,0.5]"
+                )
+    _warp_specs(cfg)  # validates the warp section
+
+
+# --------------------------------------------------------------------------------------------
+# data, warps, features, splits
+# --------------------------------------------------------------------------------------------
+
+
+def _remember(cache: OrderedDict, key: str, value: Any) -> Any:
+    cache[key] = value
+    cache.move_to_end(key)
+    while len(cache) > _CACHE_SIZE:
+        cache.popitem(last=False)
+    return value
+
+
+def clear_cache() -> None:
+    """Forget the data sets and features kept in memory between runs of one process."""
+    _DATA_CACHE.clear()
+    _FEATURE_CACHE.clear()
+
+
+def load_dataset(dataset_cfg: Mapping[str, Any]) -> Any:
+    """Load the data set of ``dataset_cfg["loader"]`` (cached per loader spec in this process).
+
+    Returns
+    -------
+    TrajectorySet
+        With labels.
+
+    Raises
+    ------
+    DataError
+        The loader's errors (missing folder, bad files), or a data set without labels.
+    """
+    spec = dataset_cfg["loader"]
+    key = _spec_key(spec)
+    if key in _DATA_CACHE:
+        _DATA_CACHE.move_to_end(key)
+        return _DATA_CACHE[key]
+    ts = build(spec, where="dataset.loader")
+    if not hasattr(ts, "positions") or not hasattr(ts, "subset"):
+        raise ConfigError(
+            f"dataset.loader._target_={spec['_target_']!r} returned {type(ts).__name__}, not a "
+            "TrajectorySet"
+        )
+    if ts.labels is None:
+        raise DataError(
+            f"data set {dataset_cfg.get('name', ts.name)!r} has no labels; recognition needs "
+            "one class label per trajectory"
+        )
+    return _remember(_DATA_CACHE, key, ts)
+
+
+@dataclass
+class _WarpSpec:
+    name: str
+    spec: dict[str, Any]
+    strength: float | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _warp_specs(cfg: Mapping[str, Any]) -> list[_WarpSpec]:
+    warp = cfg.get("warp") or {}
+    if not isinstance(warp, Mapping):
+        raise ConfigError(f"warp must be a mapping (see configs/warp/), got {warp!r}")
+    out: list[_WarpSpec] = []
+    for name, spec in dict(warp.get("tests") or {}).items():
+        if not str(name).startswith("warped"):
+            raise ConfigError(f"warp.tests.{name}: test set names must start with 'warped'")
+        _check_name(name, "warp test set")
+        if not _is_spec(spec):
+            raise ConfigError(f"warp.tests.{name} must have a '_target_' (a warp function)")
+        out.append(_WarpSpec(str(name), dict(spec)))
+    sweep = warp.get("sweep")
+    if sweep:
+        if not _is_spec(sweep):
+            raise ConfigError("warp.sweep must have a '_target_' (a warp function)")
+        sweep = dict(sweep)
+        strengths = sweep.pop("strengths", None)
+        param = sweep.pop("strength_param", "strength")
+        if not isinstance(strengths, Sequence) or isinstance(strengths, str) or not strengths:
+            raise ConfigError(f"warp.sweep.strengths must be a non-empty list, got {strengths!r}")
+        for s in strengths:
+            if isinstance(s, bool) or not isinstance(s, int | float) or s < 0:
+                raise ConfigError(f"warp.sweep.strengths: {s!r} is not a strength >= 0")
+            out.append(_WarpSpec(f"warped{float(s):g}", sweep, float(s), {param: s}))
+    names = [w.name for w in out]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"warp: duplicate test set names {names}")
+    return out
+
+
+def make_test_sets(ts: Any, cfg: Mapping[str, Any]) -> dict[str, tuple[Any, np.ndarray]]:
+    """The original set and each configured time-warped copy of it, by test-set name.
+
+    Every warp function takes the TrajectorySet first and returns one with the same
+    trajectories (ids, labels) at a different timing; the whole set is warped once and the
+    test indices of every split are taken from it. A warp may leave out trajectories it cannot
+    warp (``on_error="skip"``); they are matched back by id.
+
+    Returns
+    -------
+    dict of str -> (TrajectorySet, rows)
+        ``rows[j]`` is the index in ``ts`` of trajectory ``j`` of the warped set.
+    """
+    sets: dict[str, tuple[Any, np.ndarray]] = {ORIGINAL: (ts, np.arange(len(ts)))}
+    position = {str(tid): i for i, tid in enumerate(ts.ids)}
+    for warp in _warp_specs(cfg):
+        key = _spec_key(ts.fingerprint(), warp.spec, warp.extra)
+        if key in _DATA_CACHE:
+            sets[warp.name] = _DATA_CACHE[key]
+            continue
+        warped = build(warp.spec, ts, where=f"warp.{warp.name}", **warp.extra)
+        try:
+            rows = np.array([position[str(tid)] for tid in warped.ids], dtype=np.int64)
+        except KeyError as exc:
+            raise DataError(
+                f"warp {warp.name}: returned trajectory id {exc.args[0]!r}, which is not in the "
+                "data set; a warp must keep the ids"
+            ) from None
+        sets[warp.name] = _remember(_DATA_CACHE, key, (warped, rows))
+    return sets
+
+
+def compute_features(spec: Mapping[str, Any], ts: Any, *, where: str = "features") -> tuple:
+    """Features of every trajectory of ``ts`` for one transformer spec (cached in memory).
+
+    Returns
+    -------
+    X : ndarray, shape (n, n_features)
+        Rows of trajectories the transformer could not encode are NaN.
+    seconds : float
+        Extraction time (of the first computation when cached).
+    cached : bool
+    """
+    key = _spec_key(ts.fingerprint(), spec)
+    if key in _FEATURE_CACHE:
+        _FEATURE_CACHE.move_to_end(key)
+        X, seconds = _FEATURE_CACHE[key]
+        return X, seconds, True
+    transformer = build(spec, where=where)
+    start = time.perf_counter()
+    X = np.asarray(transformer.fit_transform(ts), dtype=np.float64)
+    seconds = time.perf_counter() - start
+    if X.ndim != 2 or X.shape[0] != len(ts):
+        raise DataError(
+            f"{where}: transformer returned shape {X.shape} for {len(ts)} trajectories; expected "
+            "(n, n_features)"
+        )
+    _remember(_FEATURE_CACHE, key, (X, seconds))
+    return X, seconds, False
+
+
+def make_splits(
+    split: Mapping[str, Any], labels: np.ndarray, groups: np.ndarray | None, seed: int
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Train/test index arrays by split name (``r<ratio>`` or the protocol name) for one seed."""
+    from aldmp_torch.recognition import splits as sp
+
+    protocol = split.get("protocol", "ratio")
+    if protocol == "ratio":
+        ratios = split.get("ratios", [0.2])
+        ratios = [ratios] if isinstance(ratios, int | float) else list(ratios)
+        parts = sp.ratio_splits(
+            labels, ratios, seed, on_singleton=split.get("on_singleton", "raise")
+        )
+        return {f"r{float(r):g}": idx for r, idx in parts.items()}
+    if groups is None:
+        raise DataError(
+            f"split.protocol={protocol!r} needs the subject of each trajectory, but the data set "
+            "has no groups; use split=ratio"
+        )
+    if protocol == "subjects":
+        train, test = sp.leave_subjects_out(
+            groups,
+            labels,
+            split.get("test_subjects"),
+            n_test_subjects=int(split.get("n_test_subjects", 1)),
+            seed=seed,
+        )
+        return {"subjects": (train, test)}
+    train, test = sp.cross_subject_split(
+        groups,
+        labels,
+        split.get("train_subjects", "odd"),
+        split.get("test_subjects"),
+    )
+    return {"xsub": (train, test)}
+
+
+def _check_class_counts(labels: np.ndarray, split: Mapping[str, Any]) -> None:
+    classes, counts = np.unique(labels, return_counts=True)
+    if classes.shape[0] < 2:
+        raise DataError(
+            f"the data set has {classes.shape[0]} class(es) after loading; recognition needs at "
+            "least 2"
+        )
+    if split.get("protocol", "ratio") == "ratio" and split.get("on_singleton", "raise") == "raise":
+        single = classes[counts < 2]
+        if single.size:
+            raise DataError(
+                f"{labels.shape[0]} trajectories for {classes.shape[0]} classes: class(es) "
+                f"{single.tolist()!r} have fewer than 2 trajectories, so they cannot be in both "
+                "the training and the test set; use a larger data set, drop those classes, or "
+                "set split.on_singleton=train|drop"
+            )
+
+
+# --------------------------------------------------------------------------------------------
+# result names and tables (pure)
+# --------------------------------------------------------------------------------------------
+
+
+def result_key(
+    metric: str, feature: str, classifier: str, split: str, seed: int | str, testset: str = ORIGINAL
+) -> str:
+    """Metric name of one result (see the module docstring); ``seed`` may be "mean" / "std"."""
+    which = seed if isinstance(seed, str) else f"s{int(seed)}"
+    head = metric if testset == ORIGINAL else f"{metric}_{testset}"
+    return f"{head}/{feature}/{classifier}/{split}/{which}"
+
+
+def parse_result_key(key: str) -> dict[str, Any] | None:
+    """Inverse of :func:`result_key`; None for other metric names.
+
+    Returns
+    -------
+    dict or None
+        ``metric, testset, feature, classifier, split, ratio (float or NaN), strength (float or
+        NaN; 0 for the original, NaN for an unnamed warp), seed (int or None), stat
+        ("value", "mean" or "std")``.
+    """
+    match = _KEY.match(key)
+    if match is None:
+        return None
+    parts = match.groupdict()
+    testset = parts["testset"] or ORIGINAL
+    split = parts["split"]
+    ratio = float("nan")
+    if split.startswith("r"):
+        try:
+            ratio = float(split[1:])
+        except ValueError:
+            pass
+    strength = 0.0 if testset == ORIGINAL else float("nan")
+    if testset.startswith("warped") and len(testset) > len("warped"):
+        try:
+            strength = float(testset[len("warped") :])
+        except ValueError:
+            pass
+    which = parts["which"]
+    per_seed = which not in ("mean", "std")
+    return {
+        "metric": parts["metric"],
+        "testset": testset,
+        "feature": parts["feature"],
+        "classifier": parts["classifier"],
+        "split": split,
+        "ratio": ratio,
+        "strength": strength,
+        "seed": int(which[1:]) if per_seed else None,
+        "stat": "value" if per_seed else which,
+    }
+
+
+def summarize(results: pd.DataFrame, metrics: Sequence[str] = TABLE_METRICS) -> pd.DataFrame:
+    """Mean and standard deviation over seeds.
+
+    Parameters
+    ----------
+    results : DataFrame
+        One row per (seed, split, feature, classifier, testset) with the metric columns.
+
+    Returns
+    -------
+    DataFrame
+        One row per (feature, classifier, split, testset): ``n_seeds``, ``<metric>_mean``,
+        ``<metric>_std`` (0 for a single seed) for each metric present.
+    """
+    keys = ["feature", "classifier", "split", "testset"]
+    present = [m for m in metrics if m in results.columns]
+    if results.empty:
+        return pd.DataFrame(columns=[*keys, "n_seeds"])
+    grouped = results.groupby(keys, sort=False, dropna=False)
+    out = grouped.size().rename("n_seeds").to_frame()
+    for metric in present:
+        out[f"{metric}_mean"] = grouped[metric].mean()
+        out[f"{metric}_std"] = grouped[metric].std(ddof=0).fillna(0.0)
+    return out.reset_index()
+
+
+def _cell(mean: float, std: float, n: int) -> str:
+    if not np.isfinite(mean):
+        return "-"
+    return f"{100 * mean:5.1f}" + (f" ± {100 * std:4.1f}" if n > 1 else "")
+
+
+def format_table(summary: pd.DataFrame, metric: str = "accuracy") -> str:
+    """A short text table: one row per feature x classifier x split, one column per test set,
+    ``mean ± std`` of ``metric`` in percent."""
+    if summary.empty or f"{metric}_mean" not in summary.columns:
+        return "(no results)"
+    testsets = list(dict.fromkeys(summary["testset"]))
+    rows = []
+    for (feature, classifier, split), part in summary.groupby(
+        ["feature", "classifier", "split"], sort=False
+    ):
+        row = {"feature": feature, "classifier": classifier, "split": split}
+        for _, r in part.iterrows():
+            row[r["testset"]] = _cell(r[f"{metric}_mean"], r[f"{metric}_std"], int(r["n_seeds"]))
+        rows.append(row)
+    table = pd.DataFrame(rows, columns=["feature", "classifier", "split", *testsets]).fillna("-")
+    header = f"{metric} (%), mean ± std over seeds"
+    return header + "\n" + table.to_string(index=False)
+
+
+# --------------------------------------------------------------------------------------------
+# the experiment
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Model:
+    feature: str
+    classifier: str
+    make: Callable[[int], Any]
+    is_peer: bool
+
+
+def _classifier_factory(spec: Mapping[str, Any]) -> Callable[[int], Any]:
+    from aldmp_torch.recognition.classifiers import make_classifier
+
+    spec = dict(spec)
+    params = dict(spec.get("params") or {})
+    options = {k: spec[k] for k in ("grid", "cv", "scale", "with_proba", "n_jobs") if k in spec}
+
+    def make(seed: int) -> Any:
+        return make_classifier(spec["kind"], random_state=seed, **options, **params)
+
+    make(0)  # fail early on unknown parameters
+    return make
+
+
+def _peer_factory(name: str, spec: Mapping[str, Any]) -> Callable[[int], Any]:
+    spec = dict(spec)
+
+    def make(seed: int) -> Any:
+        model = build(spec, where=f"peers.{name}")
+        if "random_state" in model.get_params() and "random_state" not in spec:
+            model.set_params(random_state=seed)
+        return model
+
+    make(0)
+    return make
+
+
+def _dataset_params(cfg: Mapping[str, Any], ts: Any) -> dict[str, Any]:
+    classes, counts = np.unique(ts.labels, return_counts=True)
+    lengths = np.array([len(p) for p in ts.positions])
+    return {
+        "dataset.fingerprint": ts.fingerprint(),
+        "dataset.n_trajectories": len(ts),
+        "dataset.n_classes": int(classes.shape[0]),
+        "dataset.dim": int(ts.positions[0].shape[1]) if len(ts) else 0,
+        "dataset.min_class_size": int(counts.min()),
+        "dataset.length_min": int(lengths.min()),
+        "dataset.length_median": float(np.median(lengths)),
+        "dataset.length_max": int(lengths.max()),
+        "dataset.loaded_name": ts.name or str(cfg["dataset"].get("name", "")),
+    }
+
+
+def _log_confusions(
+    logger: RunLogger,
+    confusions: dict[tuple[str, str, str, str], np.ndarray],
+    classes: np.ndarray,
+    last_split: str,
+) -> None:
+    from aldmp_torch.recognition.metrics import plot_confusion_matrix
+
+    for (feature, classifier, split, testset), matrix in confusions.items():
+        if split != last_split or re.match(r"^warped\d", testset):
+            continue  # figures for the last split and the named test sets; the CSV has all
+        title = f"{feature} / {classifier} / {split} / {testset} (summed over seeds)"
+        figure = plot_confusion_matrix(matrix, classes, title)
+        logger.log_figure(figure, f"confusion/{feature}_{classifier}_{split}_{testset}.png")
+
+
+def run(cfg: Mapping[str, Any], logger: RunLogger | None = None) -> dict[str, float]:
+    """Run the recognition experiment of a configuration and log every result.
+
+    Parameters
+    ----------
+    cfg : mapping
+        Plain, resolved configuration: ``dataset`` (``name``, ``loader``), ``features``
+        (name -> transformer spec), ``classifier`` (name -> ``kind``, ``params``, ``grid``,
+        ``cv``, ``scale``), ``peers`` (name -> estimator spec on raw trajectories, optional),
+        ``split`` (``protocol``, ``ratios``, ``seeds``, ...), ``warp`` (``tests``: name ->
+        warp spec; ``sweep``: warp spec with ``strengths``), ``progress`` (bool),
+        ``print_table`` (bool).
+    logger : RunLogger, optional
+        Where results go (default: a :class:`~aldmp_torch.runlog.NullLogger`).
+
+    Returns
+    -------
+    dict of str -> float
+        Mean and standard deviation over seeds of accuracy, balanced accuracy and macro-F1 for
+        every feature x classifier x split x test set (:func:`result_key` names ending in
+        ``/mean`` and ``/std``).
+
+    Raises
+    ------
+    ConfigError
+        Invalid configuration (checked before any data is loaded).
+    DataError
+        Missing or unusable data.
+    """
+    from aldmp_torch.recognition.metrics import classification_metrics, confusion_matrix
+
+    cfg = copy.deepcopy(dict(cfg))
+    check_config(cfg)
+    logger = logger if logger is not None else NullLogger()
+    show = bool(cfg.get("progress", True))
+    split_cfg = _split_settings(cfg)
+    features = _mapping(cfg, "features")
+    classifier_specs = _mapping(cfg, "classifier")
+    peers = _mapping(cfg, "peers")
+
+    # 1. data and warped copies ------------------------------------------------------------
+    t0 = time.perf_counter()
+    if show:
+        print(f"loading {cfg['dataset'].get('name', 'the data set')} ...", file=sys.stderr)
+    ts = load_dataset(cfg["dataset"])
+    labels_all = np.asarray(ts.labels)
+    _check_class_counts(labels_all, split_cfg)
+    logger.log_params(_dataset_params(cfg, ts))
+    logger.set_tags({"aldmp.dataset_fingerprint": ts.fingerprint()})
+    test_sets = make_test_sets(ts, cfg)
+    logger.log_metrics({"time/load_and_warp": time.perf_counter() - t0})
+
+    # 2. features, once per feature type and test set ----------------------------------------
+    X: dict[tuple[str, str], np.ndarray] = {}
+    jobs = [(f, t) for f in features for t in test_sets]
+    for feature, testset in tqdm(jobs, desc="features", disable=not show, leave=False):
+        tset, set_rows = test_sets[testset]
+        values, seconds, cached = compute_features(
+            features[feature], tset, where=f"features.{feature}"
+        )
+        full = np.full((len(ts), values.shape[1]), np.nan)
+        full[set_rows] = values
+        X[feature, testset] = full
+        suffix = "" if testset == ORIGINAL else f"_{testset}"
+        logger.log_metrics(
+            {
+                f"time/features{suffix}/{feature}": seconds,
+                f"time/features_per_trajectory{suffix}/{feature}": seconds / max(len(tset), 1),
+            }
+        )
+        if cached:
+            logger.set_tags({f"aldmp.features_cached.{feature}": "true"})
+    valid = np.ones(len(ts), dtype=bool)
+    for _, set_rows in test_sets.values():
+        present = np.zeros(len(ts), dtype=bool)
+        present[set_rows] = True
+        valid &= present
+    for (feature, testset), values in X.items():
+        good = np.isfinite(values).all(axis=1)
+        if not good.all():
+            bad = np.flatnonzero(~good)
+            logger.log_metrics({f"n_invalid/{feature}/{testset}": float(bad.size)})
+        valid &= good
+    skipped = np.flatnonzero(~valid)
+    if skipped.size:
+        logger.log_table(
+            pd.DataFrame(
+                {
+                    "index": skipped,
+                    "id": np.asarray(ts.ids)[skipped],
+                    "label": labels_all[skipped],
+                    "reason": [
+                        ", ".join(
+                            f"{f}/{t}" for (f, t), v in X.items() if not np.isfinite(v[i]).all()
+                        )
+                        for i in skipped
+                    ],
+                }
+            ),
+            "skipped.csv",
+        )
+        print(
+            f"note: {skipped.size} of {len(ts)} trajectories could not be encoded by every feature "
+            "type and are left out of every split (see skipped.csv)"
+        )
+    logger.log_params({"dataset.n_used": int(valid.sum()), "dataset.n_skipped": int(skipped.size)})
+    used = np.flatnonzero(valid)
+    labels = labels_all[used]
+    groups = None if ts.groups is None else np.asarray(ts.groups)[used]
+    _check_class_counts(labels, split_cfg)
+    classes = np.unique(labels)
+
+    # 3. models ------------------------------------------------------------------------------
+    models: list[_Model] = []
+    for cname, spec in classifier_specs.items():
+        make = _classifier_factory(spec)
+        models.extend(_Model(f, cname, make, False) for f in features)
+    for pname, spec in peers.items():
+        models.append(_Model(RAW_FEATURE, pname, _peer_factory(pname, spec), True))
+
+    # 4. seeds x splits x models ---------------------------------------------------------------
+    seeds = [int(s) for s in split_cfg["seeds"]]
+    rows: list[dict[str, Any]] = []
+    confusion_rows: list[dict[str, Any]] = []
+    confusions: dict[tuple[str, str, str, str], np.ndarray] = {}
+    split_names: list[str] = []
+    fit_warnings: dict[str, int] = {}
+    bar = None
+    for seed in seeds:
+        splits = make_splits(split_cfg, labels, groups, seed)
+        if bar is None:
+            bar = tqdm(
+                total=len(seeds) * len(splits) * len(models),
+                desc="fit+evaluate",
+                disable=not show,
+            )
+        for split_name, (train_local, test_local) in splits.items():
+            if split_name not in split_names:
+                split_names.append(split_name)
+            train, test = used[train_local], used[test_local]
+            for model in models:
+                bar.set_postfix_str(f"s{seed} {split_name} {model.feature}/{model.classifier}")
+                estimator = model.make(seed)
+                start = time.perf_counter()
+                with warnings.catch_warnings(record=True) as caught:
+                    warnings.simplefilter("always")
+                    if model.is_peer:
+                        estimator.fit(ts.subset(train), labels_all[train])
+                    else:
+                        estimator.fit(X[model.feature, ORIGINAL][train], labels_all[train])
+                fit_time = time.perf_counter() - start
+                for w in caught:  # reported once per run at the end, not once per fit
+                    text = f"{w.category.__name__}: {w.message}"
+                    if not any(m in text for m in _SMALL_CLASS_WARNINGS):
+                        fit_warnings[text] = fit_warnings.get(text, 0) + 1
+                key_args = (model.feature, model.classifier, split_name, seed)
+                logged = {result_key("time_fit", *key_args): fit_time}
+                for testset, (tset, set_rows) in test_sets.items():
+                    start = time.perf_counter()
+                    if model.is_peer:
+                        where_in_set = np.empty(len(ts), dtype=np.int64)
+                        where_in_set[set_rows] = np.arange(set_rows.size)
+                        pred = estimator.predict(tset.subset(where_in_set[test]))
+                    else:
+                        pred = estimator.predict(X[model.feature, testset][test])
+                    predict_time = time.perf_counter() - start
+                    y_true = labels_all[test]
+                    scores = classification_metrics(y_true, pred, labels=classes)
+                    for name, value in scores.items():
+                        name = name.replace("/", ".")  # recall/<class> -> recall.<class>
+                        logged[result_key(name, *key_args, testset)] = value
+                    logged[result_key("time_predict", *key_args, testset)] = predict_time
+                    rows.append(
+                        {
+                            "seed": seed,
+                            "split": split_name,
+                            "feature": model.feature,
+                            "classifier": model.classifier,
+                            "testset": testset,
+                            "n_train": int(train.size),
+                            "n_test": int(test.size),
+                            **{m: scores[m] for m in TABLE_METRICS},
+                            "fit_time": fit_time,
+                            "predict_time": predict_time,
+                        }
+                    )
+                    matrix, _ = confusion_matrix(y_true, pred, labels=classes)
+                    ckey = (model.feature, model.classifier, split_name, testset)
+                    confusions[ckey] = confusions.get(ckey, 0) + matrix
+                    nz_true, nz_pred = np.nonzero(matrix)
+                    confusion_rows.extend(
+                        {
+                            "feature": model.feature,
+                            "classifier": model.classifier,
+                            "split": split_name,
+                            "seed": seed,
+                            "testset": testset,
+                            "true": classes[i],
+                            "predicted": classes[j],
+                            "count": int(matrix[i, j]),
+                        }
+                        for i, j in zip(nz_true, nz_pred, strict=True)
+                    )
+                logger.log_metrics(logged)
+                bar.update()
+            # the growing tables after every split: a run that dies keeps what it finished
+            logger.log_table(pd.DataFrame(rows), "results.csv")
+            logger.log_table(pd.DataFrame(confusion_rows), "confusion_matrices.csv")
+    if bar is not None:
+        bar.close()
+    if fit_warnings:
+        logger.log_table(
+            pd.DataFrame({"warning": list(fit_warnings), "fits": list(fit_warnings.values())}),
+            "fit_warnings.csv",
+        )
+        for text, count in fit_warnings.items():
+            print(f"warning ({count} fits): {text}", file=sys.stderr)
+
+    # 5. aggregates --------------------------------------------------------------------------
+    results = pd.DataFrame(rows)
+    summary = summarize(results)
+    logger.log_table(summary, "summary.csv")
+    final: dict[str, float] = {}
+    for _, r in summary.iterrows():
+        for metric in TABLE_METRICS:
+            for stat in ("mean", "std"):
+                value = float(r[f"{metric}_{stat}"])
+                key = result_key(
+                    metric, r["feature"], r["classifier"], r["split"], stat, r["testset"]
+                )
+                final[key] = value
+    logger.log_metrics(final)
+    if confusions:
+        _log_confusions(logger, confusions, classes, split_names[-1])
+    if cfg.get("print_table", True):
+        name = cfg.get("name") or cfg["dataset"].get("name", "")
+        print(f"\n[{name}] {len(used)} trajectories, {len(classes)} classes, seeds {seeds}")
+        print(format_table(summary))
+    return {k: v for k, v in final.items() if not (isinstance(v, float) and math.isnan(v))}

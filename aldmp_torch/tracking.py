@@ -1,0 +1,600 @@
+"""MLflow tracking: the :class:`~aldmp_torch.runlog.RunLogger` protocol on an MLflow store.
+
+This module (with :mod:`aldmp_torch.cli`) is the only one importing MLflow, and it imports it
+lazily (``import mlflow`` costs seconds). Conventions:
+
+- The tracking URI comes from the ``tracking`` config group (``configs/tracking/*.yaml``), whose
+  default falls back to ``$MLFLOW_TRACKING_URI`` and then to MLflow 3's embedded default, a SQLite
+  store ``sqlite:///mlflow.db`` with local artifacts beside it. The deprecated file store
+  (``./mlruns`` or any plain path / ``file:`` URI as *backend*) is refused.
+- Telemetry is off unless the configuration asks for it (``MLFLOW_DISABLE_TELEMETRY=true`` is set
+  before MLflow is imported).
+- One Hydra job is one MLflow run. A Hydra multirun gets a *parent* run from
+  :class:`MlflowMultirunCallback`; its id and the sweep id are handed to the jobs explicitly,
+  through the environment (:data:`PARENT_RUN_ENV`, :data:`SWEEP_ID_ENV`) and through a file
+  :data:`PARENT_RUN_FILE` in the sweep directory, because jobs may run in other processes.
+- Tags: :data:`TAG_EXPERIMENT` (the experiment's name), :data:`TAG_SWEEP` (the sweep id),
+  :data:`TAG_ROLE` (``"parent"`` / ``"job"``) and :data:`TAG_TASK`.
+
+Reading runs back (for :mod:`aldmp_torch.reporting`) goes through :func:`load_runs`, which returns
+plain pandas DataFrames.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import re
+import subprocess
+import tempfile
+import time
+import uuid
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from hydra.experimental.callback import Callback
+
+from aldmp_torch.errors import ConfigError
+
+__all__ = [
+    "PARENT_RUN_ENV",
+    "SWEEP_ID_ENV",
+    "PARENT_RUN_FILE",
+    "TAG_EXPERIMENT",
+    "TAG_SWEEP",
+    "TAG_ROLE",
+    "TAG_TASK",
+    "MlflowRunLogger",
+    "MlflowMultirunCallback",
+    "import_mlflow",
+    "resolve_tracking_uri",
+    "make_client",
+    "default_artifact_location",
+    "get_or_create_experiment",
+    "start_run",
+    "mlflow_run",
+    "read_parent_context",
+    "flatten_params",
+    "code_version",
+    "load_runs",
+]
+
+#: Environment variable carrying the parent run id of a multirun to its jobs.
+PARENT_RUN_ENV = "ALDMP_MLFLOW_PARENT_RUN_ID"
+#: Environment variable carrying the sweep id of a multirun to its jobs.
+SWEEP_ID_ENV = "ALDMP_SWEEP_ID"
+#: File in the sweep directory with ``{"parent_run_id", "sweep_id", "tracking_uri"}``.
+PARENT_RUN_FILE = "mlflow_parent_run.json"
+
+TAG_EXPERIMENT = "aldmp.experiment"
+TAG_SWEEP = "aldmp.sweep_id"
+TAG_ROLE = "aldmp.role"
+TAG_TASK = "aldmp.task"
+_TAG_PARENT = "mlflow.parentRunId"
+_TAG_RUN_NAME = "mlflow.runName"
+
+_MAX_PARAMS_PER_BATCH = 100
+_MAX_METRICS_PER_BATCH = 1000
+_MAX_PARAM_VALUE = 6000
+_MAX_TAG_VALUE = 8000
+_REMOTE_SCHEMES = ("sqlite", "postgresql", "mysql", "mssql", "http", "https", "databricks")
+
+
+# --------------------------------------------------------------------------------------------
+# MLflow import and store
+# --------------------------------------------------------------------------------------------
+
+
+def import_mlflow(telemetry: bool = False) -> Any:
+    """Import MLflow with telemetry off unless ``telemetry`` is True.
+
+    ``MLFLOW_DISABLE_TELEMETRY`` is only set when the user has not set it; it has to be in the
+    environment before MLflow is imported for the first time.
+    """
+    if not telemetry:
+        os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+    import mlflow
+
+    for name in ("mlflow.store.db.utils", "alembic.runtime.migration"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+    return mlflow
+
+
+def resolve_tracking_uri(uri: str | None = None) -> str:
+    """The tracking URI to use: ``uri``, else ``$MLFLOW_TRACKING_URI``, else MLflow's default.
+
+    Relative SQLite paths (``sqlite:///mlflow.db``) are made absolute against the current
+    directory, so that every process of a multirun writes to the same file.
+
+    Raises
+    ------
+    ConfigError
+        For the deprecated file store (a plain path or a ``file:`` URI) and unknown schemes.
+    """
+    uri = (uri or os.environ.get("MLFLOW_TRACKING_URI") or "").strip()
+    if not uri:
+        uri = import_mlflow().get_tracking_uri()
+    scheme = uri.split(":", 1)[0].lower() if ":" in uri else ""
+    if scheme.split("+", 1)[0] not in _REMOTE_SCHEMES:
+        raise ConfigError(
+            f"tracking.uri={uri!r} is not supported: the MLflow file store (a path such as "
+            "./mlruns or a file: URI) is deprecated. Use a database such as "
+            "'sqlite:///mlflow.db' (the default) or a tracking server 'http://127.0.0.1:5000' "
+            "(tracking=server)."
+        )
+    if scheme == "sqlite" and uri.startswith("sqlite:///") and not uri.startswith("sqlite:////"):
+        path = uri[len("sqlite:///") :]
+        if path and path != ":memory:":
+            uri = "sqlite:///" + str(Path(path).expanduser().resolve())
+    return uri
+
+
+def make_client(uri: str | None = None, *, telemetry: bool = False) -> Any:
+    """An ``mlflow.tracking.MlflowClient`` on :func:`resolve_tracking_uri` ``(uri)``."""
+    import_mlflow(telemetry)
+    from mlflow.tracking import MlflowClient
+
+    return MlflowClient(tracking_uri=resolve_tracking_uri(uri))
+
+
+def default_artifact_location(tracking_uri: str, experiment: str) -> str | None:
+    """Artifact folder of a new experiment: ``<folder of the SQLite file>/mlruns/<experiment>``.
+
+    Keeps the artifacts beside the store wherever the process runs (MLflow's own default is
+    ``./mlruns`` relative to the current directory). None for servers and other databases,
+    which have their own artifact root.
+    """
+    if not tracking_uri.startswith("sqlite:///"):
+        return None
+    db_path = Path(tracking_uri[len("sqlite:///") :])
+    if str(db_path) in ("", ":memory:"):
+        return None
+    slug = re.sub(r"[^A-Za-z0-9_.-]+", "_", experiment).strip("._") or "experiment"
+    return (db_path.parent / "mlruns" / slug).as_uri()
+
+
+def get_or_create_experiment(client: Any, name: str, artifact_location: str | None = None) -> str:
+    """Id of the MLflow experiment ``name``, created (or restored if deleted) when needed."""
+    from mlflow.exceptions import MlflowException
+
+    experiment = client.get_experiment_by_name(name)
+    if experiment is None:
+        try:
+            return client.create_experiment(name, artifact_location=artifact_location)
+        except MlflowException:  # another process created it in the meantime
+            experiment = client.get_experiment_by_name(name)
+            if experiment is None:
+                raise
+    if experiment.lifecycle_stage == "deleted":
+        client.restore_experiment(experiment.experiment_id)
+    return experiment.experiment_id
+
+
+# --------------------------------------------------------------------------------------------
+# pure helpers
+# --------------------------------------------------------------------------------------------
+
+
+def flatten_params(params: Mapping[str, Any], prefix: str = "", sep: str = ".") -> dict[str, Any]:
+    """Flatten nested mappings into dotted keys: ``{"a": {"b": 1}} -> {"a.b": 1}``.
+
+    Lists, tuples and other values are kept as they are (the logger turns them into strings).
+    An empty mapping becomes ``{prefix: "{}"}`` so that it stays visible.
+    """
+    out: dict[str, Any] = {}
+    for key, value in params.items():
+        full = f"{prefix}{sep}{key}" if prefix else str(key)
+        if isinstance(value, Mapping):
+            if value:
+                out.update(flatten_params(value, full, sep))
+            else:
+                out[full] = "{}"
+        else:
+            out[full] = value
+    return out
+
+
+def _param_value(value: Any) -> str:
+    text = (
+        json.dumps(value) if isinstance(value, (list, tuple, bool)) or value is None else str(value)
+    )
+    return text[:_MAX_PARAM_VALUE]
+
+
+def _chunks(items: Sequence[Any], size: int) -> Iterator[Sequence[Any]]:
+    for start in range(0, len(items), size):
+        yield items[start : start + size]
+
+
+def code_version(repo_dir: str | Path | None = None) -> dict[str, str]:
+    """Package version and, when the code is a git checkout, the commit and whether it is dirty.
+
+    Returns
+    -------
+    dict
+        ``{"package_version": ..., "git_commit": ..., "git_dirty": "true"/"false"}``; the git
+        keys are absent outside a git checkout or without a ``git`` executable.
+    """
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        out = {"package_version": version("aldmp_torch")}
+    except PackageNotFoundError:
+        out = {"package_version": "unknown"}
+    repo = Path(repo_dir) if repo_dir is not None else Path(__file__).resolve().parents[1]
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(repo), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+        status = subprocess.run(
+            ["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return out
+    out["git_commit"] = commit
+    out["git_dirty"] = "true" if status else "false"
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# the run logger
+# --------------------------------------------------------------------------------------------
+
+
+class MlflowRunLogger:
+    """A :class:`~aldmp_torch.runlog.RunLogger` writing to one MLflow run.
+
+    Every call is written to the store at once (nothing is buffered), so a run that dies part way
+    keeps every result logged before.
+
+    Parameters
+    ----------
+    client : mlflow.tracking.MlflowClient
+    run_id : str
+    """
+
+    def __init__(self, client: Any, run_id: str) -> None:
+        self.client = client
+        self.run_id = run_id
+
+    @property
+    def tracking_uri(self) -> str:
+        return self.client.tracking_uri
+
+    def log_params(self, params: Mapping[str, Any]) -> None:
+        from mlflow.entities import Param
+
+        items = [Param(str(k), _param_value(v)) for k, v in flatten_params(params).items()]
+        for chunk in _chunks(items, _MAX_PARAMS_PER_BATCH):
+            self.client.log_batch(self.run_id, params=list(chunk))
+
+    def log_metrics(self, metrics: Mapping[str, float], step: int | None = None) -> None:
+        from mlflow.entities import Metric
+
+        now = int(time.time() * 1000)
+        items = []
+        for key, value in metrics.items():
+            value = float(value)
+            if math.isinf(value):  # the SQL stores cannot hold infinities
+                value = math.copysign(1.7976931348623157e308, value)
+            items.append(Metric(str(key), value, now, int(step or 0)))
+        for chunk in _chunks(items, _MAX_METRICS_PER_BATCH):
+            self.client.log_batch(self.run_id, metrics=list(chunk))
+
+    def log_figure(self, figure: Any, name: str) -> None:
+        self.client.log_figure(self.run_id, figure, name)
+
+    def log_table(self, table: Any, name: str) -> None:
+        path = Path(name)
+        with tempfile.TemporaryDirectory() as tmp:
+            local = Path(tmp) / path.name
+            if path.suffix == ".json":
+                table.to_json(local, orient="records", indent=1)
+            elif path.suffix == ".csv":
+                table.to_csv(local, index=False)
+            else:
+                raise ConfigError(f"log_table: name must end in .csv or .json, got {name!r}")
+            parent = path.parent.as_posix()
+            self.client.log_artifact(self.run_id, str(local), None if parent == "." else parent)
+
+    def log_artifact(self, path: str | Path, artifact_path: str | None = None) -> None:
+        self.client.log_artifact(self.run_id, str(path), artifact_path)
+
+    def log_text(self, text: str, name: str) -> None:
+        """Record ``text`` as the artifact file ``name`` (e.g. ``"config/resolved.yaml"``)."""
+        self.client.log_text(self.run_id, text, name)
+
+    def set_tags(self, tags: Mapping[str, str]) -> None:
+        from mlflow.entities import RunTag
+
+        items = [RunTag(str(k), str(v)[:_MAX_TAG_VALUE]) for k, v in tags.items()]
+        for chunk in _chunks(items, _MAX_PARAMS_PER_BATCH):
+            self.client.log_batch(self.run_id, tags=list(chunk))
+
+
+def start_run(
+    tracking: Mapping[str, Any] | None,
+    experiment: str,
+    *,
+    run_name: str | None = None,
+    parent_run_id: str | None = None,
+    tags: Mapping[str, str] | None = None,
+) -> MlflowRunLogger:
+    """Create an MLflow run and return its logger (end it with ``set_terminated``).
+
+    Parameters
+    ----------
+    tracking : mapping or None
+        The ``tracking`` config group: ``uri`` (None: ``$MLFLOW_TRACKING_URI`` / MLflow's
+        default), ``artifact_location`` (None: MLflow's default beside the store),
+        ``telemetry`` (bool, default False).
+    experiment : str
+        MLflow experiment name (created when missing). Ignored when ``parent_run_id`` is given:
+        children live in their parent's experiment.
+    run_name, parent_run_id, tags
+        Name shown in the UI, the parent run of a multirun job, extra tags.
+    """
+    tracking = dict(tracking or {})
+    client = make_client(tracking.get("uri"), telemetry=bool(tracking.get("telemetry", False)))
+    all_tags = {TAG_EXPERIMENT: experiment, **dict(tags or {})}
+    if parent_run_id:
+        experiment_id = client.get_run(parent_run_id).info.experiment_id
+        all_tags[_TAG_PARENT] = parent_run_id
+    else:
+        artifact_location = tracking.get("artifact_location") or default_artifact_location(
+            client.tracking_uri, experiment
+        )
+        experiment_id = get_or_create_experiment(client, experiment, artifact_location)
+    run = client.create_run(
+        experiment_id, tags={k: str(v) for k, v in all_tags.items()}, run_name=run_name
+    )
+    return MlflowRunLogger(client, run.info.run_id)
+
+
+@contextmanager
+def mlflow_run(
+    tracking: Mapping[str, Any] | None,
+    experiment: str,
+    *,
+    run_name: str | None = None,
+    parent_run_id: str | None = None,
+    tags: Mapping[str, str] | None = None,
+) -> Iterator[MlflowRunLogger]:
+    """Context manager around :func:`start_run`: the run ends FINISHED, FAILED (exception) or
+    KILLED (Ctrl-C / SystemExit with an error code); the exception propagates."""
+    logger = start_run(
+        tracking, experiment, run_name=run_name, parent_run_id=parent_run_id, tags=tags
+    )
+    status = "FINISHED"
+    try:
+        yield logger
+    except KeyboardInterrupt:
+        status = "KILLED"
+        raise
+    except SystemExit as exc:
+        status = "FINISHED" if exc.code in (0, None) else "FAILED"
+        raise
+    except BaseException as exc:
+        status = "FAILED"
+        logger.set_tags({"aldmp.error": f"{type(exc).__name__}: {exc}"})
+        raise
+    finally:
+        logger.client.set_terminated(logger.run_id, status)
+
+
+# --------------------------------------------------------------------------------------------
+# multiruns: a parent run per sweep
+# --------------------------------------------------------------------------------------------
+
+
+def read_parent_context(sweep_dir: str | Path | None = None) -> dict[str, str] | None:
+    """The parent run of the current multirun job, or None outside a multirun.
+
+    Looks at :data:`PARENT_RUN_ENV` / :data:`SWEEP_ID_ENV` first, then at
+    ``<sweep_dir>/`` :data:`PARENT_RUN_FILE` (jobs started on other machines or by launchers that
+    do not pass the environment on).
+
+    Returns
+    -------
+    dict or None
+        ``{"parent_run_id": ..., "sweep_id": ...}``.
+    """
+    parent = os.environ.get(PARENT_RUN_ENV)
+    if parent:
+        return {"parent_run_id": parent, "sweep_id": os.environ.get(SWEEP_ID_ENV, "")}
+    if sweep_dir is not None:
+        path = Path(sweep_dir) / PARENT_RUN_FILE
+        if path.is_file():
+            data = json.loads(path.read_text())
+            return {"parent_run_id": data["parent_run_id"], "sweep_id": data.get("sweep_id", "")}
+    return None
+
+
+def _plain(config: Any) -> dict[str, Any]:
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_container(config, resolve=True)  # type: ignore[return-value]
+
+
+class MlflowMultirunCallback(Callback):
+    """Hydra callback creating one MLflow parent run per multirun.
+
+    ``on_multirun_start`` (in the launching process, before any job) creates the parent run in
+    the experiment ``cfg.name`` on the store of ``cfg.tracking``, exports its id and a fresh
+    sweep id through the environment and writes them to ``<sweep dir>/`` :data:`PARENT_RUN_FILE`.
+    ``on_multirun_end`` ends the parent run (FAILED when a child failed).
+
+    Registered in ``configs/hydra/default.yaml``::
+
+        callbacks:
+          mlflow_parent:
+            _target_: aldmp_torch.tracking.MlflowMultirunCallback
+    """
+
+    def __init__(self) -> None:
+        self._logger: MlflowRunLogger | None = None
+
+    def on_multirun_start(self, config: Any, **kwargs: Any) -> None:
+        tracking = _plain(config.tracking) if "tracking" in config else {}
+        name = str(config.get("name", "default"))
+        sweep_dir = Path(str(config.hydra.sweep.dir))
+        sweep_id = time.strftime("%Y%m%d-%H%M%S") + "-" + uuid.uuid4().hex[:6]
+        overrides = list(config.hydra.overrides.task)
+        self._logger = start_run(
+            tracking,
+            name,
+            run_name=f"{name}-sweep-{sweep_id}",
+            tags={TAG_SWEEP: sweep_id, TAG_ROLE: "parent", TAG_TASK: str(config.get("task", ""))},
+        )
+        self._logger.log_params({"sweep.overrides": " ".join(overrides), "sweep.dir": sweep_dir})
+        self._logger.set_tags(code_version())
+        os.environ[PARENT_RUN_ENV] = self._logger.run_id
+        os.environ[SWEEP_ID_ENV] = sweep_id
+        sweep_dir.mkdir(parents=True, exist_ok=True)
+        (sweep_dir / PARENT_RUN_FILE).write_text(
+            json.dumps(
+                {
+                    "parent_run_id": self._logger.run_id,
+                    "sweep_id": sweep_id,
+                    "tracking_uri": self._logger.tracking_uri,
+                },
+                indent=1,
+            )
+        )
+
+    def on_multirun_end(self, config: Any, **kwargs: Any) -> None:
+        if self._logger is None:
+            return
+        logger, self._logger = self._logger, None
+        experiment_id = logger.client.get_run(logger.run_id).info.experiment_id
+        children = logger.client.search_runs(
+            [experiment_id], filter_string=f"tags.`{_TAG_PARENT}` = '{logger.run_id}'"
+        )
+        failed = [c.info.run_id for c in children if c.info.status != "FINISHED"]
+        logger.set_tags({"aldmp.n_jobs": str(len(children)), "aldmp.n_failed": str(len(failed))})
+        logger.client.set_terminated(logger.run_id, "FAILED" if failed else "FINISHED")
+        for var in (PARENT_RUN_ENV, SWEEP_ID_ENV):
+            os.environ.pop(var, None)
+
+
+# --------------------------------------------------------------------------------------------
+# reading runs back
+# --------------------------------------------------------------------------------------------
+
+
+def load_runs(
+    tracking_uri: str | None = None,
+    *,
+    experiments: Sequence[str] | str | None = None,
+    sweep_id: str | None = None,
+    filter_string: str | None = None,
+    include_parents: bool = False,
+) -> tuple[Any, Any]:
+    """Runs of a tracking store as two pandas DataFrames.
+
+    Parameters
+    ----------
+    tracking_uri : str or None
+        See :func:`resolve_tracking_uri`.
+    experiments : str or list of str or None
+        MLflow experiment names (None: all active experiments).
+    sweep_id : str or None
+        Only the jobs of this multirun (tag :data:`TAG_SWEEP`).
+    filter_string : str or None
+        Extra MLflow search filter, e.g. ``"params.`dataset.name` = 'msr_action3d'"``.
+    include_parents : bool
+        Keep the parent runs of multiruns (they hold no results).
+
+    Returns
+    -------
+    runs : DataFrame
+        One row a run: ``run_id, run_name, experiment, status, start_time, parent_run_id,
+        sweep_id, role`` plus one ``params.<key>`` column per parameter.
+    metrics : DataFrame
+        Long format, one row per (run, metric): ``run_id, key, value, step``.
+    """
+    import pandas as pd
+
+    client = make_client(tracking_uri)
+    if isinstance(experiments, str):
+        experiments = [experiments]
+    if experiments:
+        found = {}
+        for name in experiments:
+            exp = client.get_experiment_by_name(name)
+            if exp is None:
+                known = sorted(e.name for e in client.search_experiments())
+                raise ConfigError(
+                    f"no MLflow experiment named {name!r} in {client.tracking_uri}; "
+                    f"known experiments: {known}"
+                )
+            found[exp.experiment_id] = exp.name
+    else:
+        found = {e.experiment_id: e.name for e in client.search_experiments()}
+    clauses = []
+    if sweep_id:
+        clauses.append(f"tags.`{TAG_SWEEP}` = '{sweep_id}'")
+    if filter_string:
+        clauses.append(f"({filter_string})" if " or " in filter_string.lower() else filter_string)
+    query = " and ".join(clauses)
+
+    run_rows: list[dict[str, Any]] = []
+    metric_rows: list[dict[str, Any]] = []
+    token = None
+    while found:
+        page = client.search_runs(
+            list(found), filter_string=query, max_results=1000, page_token=token
+        )
+        for run in page:
+            tags = run.data.tags
+            role = tags.get(TAG_ROLE, "job")
+            if role == "parent" and not include_parents:
+                continue
+            row = {
+                "run_id": run.info.run_id,
+                "run_name": run.info.run_name,
+                "experiment": found.get(run.info.experiment_id, run.info.experiment_id),
+                "status": run.info.status,
+                "start_time": pd.to_datetime(run.info.start_time, unit="ms"),
+                "parent_run_id": tags.get(_TAG_PARENT, ""),
+                "sweep_id": tags.get(TAG_SWEEP, ""),
+                "role": role,
+            }
+            row.update({f"params.{k}": v for k, v in run.data.params.items()})
+            run_rows.append(row)
+            metric_rows.extend(
+                {"run_id": run.info.run_id, "key": k, "value": float(v), "step": 0}
+                for k, v in run.data.metrics.items()
+            )
+        token = page.token
+        if not token:
+            break
+    runs = pd.DataFrame(
+        run_rows,
+        columns=None
+        if run_rows
+        else [
+            "run_id",
+            "run_name",
+            "experiment",
+            "status",
+            "start_time",
+            "parent_run_id",
+            "sweep_id",
+            "role",
+        ],
+    )
+    metrics = pd.DataFrame(metric_rows, columns=["run_id", "key", "value", "step"])
+    return runs, metrics

@@ -1,0 +1,3 @@
+# No warped test set: evaluate on the original test set only.
+tests: {}
+sweep: null

@@ -1,0 +1,215 @@
+"""Tests of the command-line layer: every config file composes, bad configs give one message."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from aldmp_torch import cli
+from aldmp_torch.errors import ConfigError
+from aldmp_torch.recognition.experiment import build, check_config
+
+CONFIG_DIR = Path(cli.CONFIG_DIR)
+LIST_GROUPS = ("features", "classifier", "peers")
+GROUPS = ("dataset", "features", "classifier", "peers", "split", "warp", "tracking")
+
+
+def _options(group: str) -> list[str]:
+    return sorted(p.stem for p in (CONFIG_DIR / group).glob("*.yaml"))
+
+
+def _compose(overrides=(), name="train", hydra_cfg=False):
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose(name, overrides=list(overrides), return_hydra_config=hydra_cfg)
+    return cfg
+
+
+def _plain(cfg) -> dict:
+    out = OmegaConf.to_container(cfg, resolve=True)
+    out.pop("hydra", None)
+    return out
+
+
+def test_every_config_file_is_covered_by_a_test():
+    covered = {"train.yaml", "compare.yaml", "hydra/default.yaml", "hydra/job_logging/quiet.yaml"}
+    covered |= {f"{g}/{o}.yaml" for g in GROUPS for o in _options(g)}
+    covered |= {f"experiment/{o}.yaml" for o in _options("experiment")}
+    covered |= {f"skill/{o}.yaml" for o in _options("skill")}
+    files = {p.relative_to(CONFIG_DIR).as_posix() for p in CONFIG_DIR.rglob("*.yaml")}
+    assert files == covered
+
+
+def test_default_config_composes_and_is_valid():
+    cfg = _plain(_compose())
+    check_config(cfg)
+    assert cfg["task"] == "recognition"
+    assert set(cfg["features"]) == {"aldmp", "dmp", "bspline"}
+    assert cfg["tracking"]["enabled"] is True
+
+
+@pytest.mark.parametrize(
+    "group,option", [(g, o) for g in GROUPS for o in _options(g)], ids=lambda v: str(v)
+)
+def test_every_group_option_composes(group, option):
+    override = f"{group}=[{option}]" if group in LIST_GROUPS else f"{group}={option}"
+    cfg = _plain(_compose([override]))
+    if group in LIST_GROUPS:
+        assert list(cfg[group]) == [option]  # each file holds exactly its own entry
+    if group == "peers":
+        cfg["features"] = {}
+    check_config(cfg)
+    if group in ("features", "peers"):  # every parameter in the file is one the class accepts
+        build(cfg[group][option], where=f"{group}.{option}")
+
+
+@pytest.mark.parametrize("experiment", _options("experiment"))
+def test_every_experiment_composes(experiment):
+    cfg = _plain(_compose([f"experiment={experiment}"]))
+    module = cli._task_module(cfg["task"])  # recognition or skills
+    module.check_config(cfg)
+    assert cfg["name"] == experiment
+
+
+@pytest.mark.parametrize("option", _options("skill"))
+def test_every_skill_option_composes(option):
+    from aldmp_torch.skills.experiment import skill_settings
+
+    cfg = _plain(_compose([f"+skill={option}", "task=skills", "dataset=sim_skill"]))
+    assert skill_settings(cfg)  # every key is a known skill option
+
+
+def test_paper_sim_is_the_papers_protocol():
+    cfg = _plain(_compose(["experiment=paper_sim"]))
+    assert cfg["dataset"]["name"] == "sim_recognition"
+    assert cfg["split"]["ratios"] == [0.2]
+    assert list(cfg["classifier"]) == ["linear_svm"]
+    assert all(cfg["features"][f]["n_basis"] == 20 for f in ("aldmp", "dmp", "bspline"))
+    assert cfg["warp"]["tests"]["warped"]["warp"] == "paper"
+
+
+def test_paper_real_is_the_papers_protocol():
+    cfg = _plain(_compose(["experiment=paper_real"]))
+    assert cfg["dataset"]["name"] == "msr_action3d"
+    assert cfg["split"]["ratios"] == [0.1, 0.2, 0.3, 0.4, 0.5]
+    assert set(cfg["classifier"]) == {"linear_svm", "rbf_svm"}
+    assert len(cfg["split"]["seeds"]) >= 3
+    lasa = _plain(_compose(["experiment=paper_real_lasa"]))
+    assert lasa["dataset"]["name"] == "lasa" and lasa["split"] == cfg["split"]
+
+
+def test_hydra_settings():
+    cfg = _compose(hydra_cfg=True)
+    hydra_cfg = cfg.hydra
+    assert (
+        hydra_cfg.callbacks.mlflow_parent._target_ == "aldmp_torch.tracking.MlflowMultirunCallback"
+    )
+    assert hydra_cfg.job.chdir is False
+    assert hydra_cfg.job_logging.handlers.console.level == "WARNING"
+    assert str(hydra_cfg.run.dir).startswith("outputs/")
+    assert str(hydra_cfg.sweep.dir).startswith("outputs/")
+
+
+def test_tracking_uri_lives_in_the_tracking_group(monkeypatch):
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    assert _plain(_compose())["tracking"]["uri"] == "sqlite:///mlflow.db"
+    assert _plain(_compose(["tracking=server"]))["tracking"]["uri"].startswith("http://127.0.0.1")
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", "http://example:5000")
+    assert _plain(_compose())["tracking"]["uri"] == "http://example:5000"
+
+
+def test_compare_config_composes():
+    cfg = _plain(_compose(["experiments=paper_sim"], name="compare"))
+    assert cfg["experiments"] == "paper_sim" and cfg["output_dir"] == "reports"
+    assert "uri" in cfg["tracking"]
+
+
+# --------------------------------------------------------------------------------------------
+# bad configuration: one clear message, exit code 2
+# --------------------------------------------------------------------------------------------
+
+
+def _run_main_in_process(capsys, argv):
+    """`aldmp-run argv` in this process (the caller has moved into a temporary directory)."""
+    with pytest.raises(SystemExit) as exc:
+        cli.run_main(argv)
+    err = capsys.readouterr().err
+    return exc.value.code, err
+
+
+@pytest.mark.parametrize(
+    "argv,expected",
+    [
+        (["dataset=no_such_set"], "unknown dataset 'no_such_set'"),
+        (["features=[aldmp,no_such_feature]"], "unknown feature type 'no_such_feature'"),
+        (["classifier=[svm9]"], "unknown classifier 'svm9'"),
+        (["-m", "dataset=tiny,nope"], "unknown dataset 'nope'"),
+        (["split.ratio=0.2"], "split.ratio"),
+    ],
+)
+def test_bad_choice_is_one_message(capsys, monkeypatch, tmp_path, argv, expected):
+    monkeypatch.chdir(tmp_path)
+    code, err = _run_main_in_process(capsys, argv)
+    assert code == 2
+    assert err.startswith("error: ") and expected in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_unknown_dataset_lists_the_available_ones():
+    with pytest.raises(ConfigError, match="available: .*tiny"):
+        cli.check_overrides(["dataset=nope"])
+    cli.check_overrides(["dataset=tiny", "features=[aldmp,dmp]", "split.ratios=[0.1]", "~peers"])
+
+
+@pytest.mark.parametrize(
+    "argv,expected",
+    [
+        (["split.ratios=[0.0,0.5]"], "not a train ratio in (0, 1)"),
+        (["split.ratios=[1.5]"], "not a train ratio in (0, 1)"),
+        (["features=[]", "peers=[]"], "no feature type selected"),
+        (["split.seeds=[]"], "split.seeds"),
+        (["task=dance"], "task='dance'"),
+    ],
+)
+def test_invalid_values_are_one_message(capsys, monkeypatch, tmp_path, argv, expected):
+    monkeypatch.chdir(tmp_path)
+    code, err = _run_main_in_process(capsys, ["dataset=tiny", "tracking=none", *argv])
+    assert code == 2, err
+    assert err.startswith("error: ") and expected in err
+    assert "Traceback" not in err
+
+
+def _run_cli(args, tmp_path):
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    return subprocess.run(
+        [sys.executable, "-m", "aldmp_torch.cli", *args],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def test_missing_data_path_is_one_message(tmp_path):
+    proc = _run_cli(
+        ["dataset=msr_action3d", f"dataset.loader.path={tmp_path}/nowhere", "tracking=none"],
+        tmp_path,
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert "error: " in proc.stderr and "nowhere" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_fewer_samples_than_classes_is_one_message(capsys, monkeypatch, tmp_path):
+    monkeypatch.chdir(tmp_path)
+    argv = ["dataset=tiny", "dataset.loader.n_per_class=1", "tracking=none", "progress=false"]
+    code, err = _run_main_in_process(capsys, argv)
+    assert code == 2
+    assert err.startswith("error: ") and "fewer than 2 trajectories" in err
+    assert "Traceback" not in err

@@ -1,0 +1,189 @@
+"""Tests of the comparison reports: DataFrame layer, figures, and the command on a temporary store."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from aldmp_torch import cli
+from aldmp_torch.errors import ConfigError, DataError
+from aldmp_torch.recognition.experiment import result_key
+from aldmp_torch.reporting import compare as rc
+
+
+def _fake_metrics() -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Runs and long metrics as tracking.load_runs returns them (two runs, two data sets)."""
+    runs = pd.DataFrame(
+        {
+            "run_id": ["r1", "r2"],
+            "run_name": ["a", "b"],
+            "experiment": ["e", "e"],
+            "status": ["FINISHED", "FINISHED"],
+            "start_time": pd.to_datetime([0, 1], unit="s"),
+            "parent_run_id": ["", ""],
+            "sweep_id": ["s", "s"],
+            "role": ["job", "job"],
+            "params.dataset.name": ["sim", "msr"],
+        }
+    )
+    rows = []
+    rng = np.random.default_rng(0)
+    for run_id, feature, clf, ratio, seed, testset in itertools.product(
+        ["r1", "r2"],
+        ["aldmp", "dmp"],
+        ["linear_svm", "rbf_svm"],
+        [0.1, 0.3],
+        [0, 1, 2],
+        ["original", "warped", "warped0.5", "warped1"],
+    ):
+        base = 0.9 if feature == "aldmp" else 0.7
+        drop = 0.0 if feature == "aldmp" or testset == "original" else 0.3
+        value = base - drop + 0.05 * ratio + 0.01 * rng.standard_normal()
+        split = f"r{ratio:g}"
+        rows.append((run_id, result_key("accuracy", feature, clf, split, seed, testset), value))
+        rows.append((run_id, result_key("time_fit", feature, clf, split, seed), 0.01))
+    rows.append(("r1", "accuracy/aldmp/linear_svm/r0.1/mean", 0.123))  # aggregates are ignored
+    rows.append(("r1", "time/features_per_trajectory/aldmp", 0.002))
+    metrics = pd.DataFrame(rows, columns=["run_id", "key", "value"])
+    metrics["step"] = 0
+    return runs, metrics
+
+
+def test_results_from_metrics_parses_per_seed_values():
+    runs, metrics = _fake_metrics()
+    results = rc.results_from_metrics(runs, metrics)
+    assert list(results.columns) == rc.RESULT_COLUMNS
+    acc = results[results["metric"] == "accuracy"]
+    assert len(acc) == 2 * 2 * 2 * 2 * 3 * 4
+    assert set(acc["dataset"]) == {"sim", "msr"}
+    assert 0.123 not in set(acc["value"])
+    assert set(acc["strength"].dropna()) == {0.0, 0.5, 1.0}
+    times = rc.feature_times_from_metrics(runs, metrics)
+    assert times["seconds"].tolist() == [0.002] and times["feature"].tolist() == ["aldmp"]
+
+
+def test_summary_mean_std_over_seeds():
+    runs, metrics = _fake_metrics()
+    summary = rc.summarize_results(rc.results_from_metrics(runs, metrics))
+    row = summary[
+        (summary.dataset == "sim")
+        & (summary.feature == "dmp")
+        & (summary.classifier == "rbf_svm")
+        & (summary.split == "r0.3")
+        & (summary.testset == "warped")
+    ].iloc[0]
+    assert row["n"] == 3
+    assert row["mean"] == pytest.approx(0.7 - 0.3 + 0.015, abs=0.03)
+    assert 0 <= row["std"] < 0.05
+    assert list(dict.fromkeys(summary["feature"])) == ["aldmp", "dmp"]  # first-seen order kept
+    table = rc.markdown_table(summary, "sim")
+    assert table.splitlines()[0] == "| feature | classifier | test set | r0.1 | r0.3 |"
+    assert "(n=3)" in table and "| dmp | rbf_svm | warped |" in table
+
+
+def test_figures():
+    runs, metrics = _fake_metrics()
+    summary = rc.summarize_results(rc.results_from_metrics(runs, metrics))
+    fig9 = rc.plot_original_vs_warped(summary, "sim", "r0.1")
+    # 4 groups (feature x classifier) x 2 test sets (strength sweeps are not in Fig. 9)
+    assert len(fig9.axes[0].patches) == 8
+    fig10 = rc.plot_accuracy_vs_ratio(summary, "sim")
+    assert len(fig10.axes[0].get_lines()) == 4
+    sweep = rc.plot_accuracy_vs_strength(summary, "msr", "r0.3")
+    line = sweep.axes[0].get_lines()[0]
+    assert list(line.get_xdata()) == [0.0, 0.5, 1.0]
+    with pytest.raises(DataError):
+        rc.plot_accuracy_vs_ratio(summary, "nope")
+
+
+def test_write_report(tmp_path):
+    runs, metrics = _fake_metrics()
+    results = rc.results_from_metrics(runs, metrics)
+    path = rc.write_report(results, tmp_path / "rep", title="T", runs=runs)
+    text = path.read_text()
+    assert text.startswith("# T")
+    assert "## sim" in text and "## msr" in text
+    for png in ("fig9_sim_r0.1.png", "fig10_sim_original.png", "warp_sweep_msr_r0.3.png"):
+        assert (tmp_path / "rep" / png).stat().st_size > 1000
+        assert f"]({png})" in text
+    assert (tmp_path / "rep" / "summary.csv").is_file()
+    with pytest.raises(DataError, match="no 'macro_f1' results"):
+        rc.write_report(results, tmp_path / "x", metric="macro_f1")
+
+
+def test_compare_command_on_a_temporary_store(tmp_path, capsys, monkeypatch):
+    """A real tiny experiment into a temporary SQLite store, then `aldmp-compare` over it."""
+    store = f"sqlite:///{tmp_path}/mlflow.db"
+    cfg = {
+        "task": "recognition",
+        "name": "cmp_test",
+        "progress": False,
+        "print_table": False,
+        "tracking": {"enabled": True, "uri": store},
+        "dataset": {
+            "name": "tiny",
+            "loader": {
+                "_target_": "aldmp_torch.datasets.simulated.make_recognition_set",
+                "n_per_class": 6,
+                "n_classes": 3,
+                "rate": 50.0,
+            },
+        },
+        "features": {
+            "aldmp": {"_target_": "aldmp_torch.features.ALDMPFeatures", "n_basis": 8},
+            "bspline": {"_target_": "aldmp_torch.features.BSplineFeatures", "n_basis": 8},
+        },
+        "classifier": {"linear_svm": {"kind": "linear_svm", "params": {}}},
+        "split": {"ratios": [0.3, 0.5], "seeds": [0, 1]},
+        "warp": {
+            "tests": {
+                "warped": {"_target_": "aldmp_torch.datasets.warps.warp_set", "warp": "paper"}
+            }
+        },
+    }
+    cli.run_task(cfg, context={})
+    monkeypatch.chdir(tmp_path)
+    cli.compare_main(["experiments=cmp_test", f"tracking.uri={store}", "name=my report"])
+    assert "report written to" in capsys.readouterr().out
+    report = tmp_path / "reports" / "my_report" / "report.md"
+    text = report.read_text()
+    assert "| aldmp | linear_svm | original |" in text
+    assert "| bspline | linear_svm | warped |" in text
+    assert "(n=2)" in text
+    assert (report.parent / "fig9_tiny_r0.3.png").is_file()
+    assert (report.parent / "fig10_tiny_original.png").is_file()
+
+    with pytest.raises(ConfigError, match="known experiments: .*cmp_test"):
+        rc.compare(store, experiments="nope", output_dir=tmp_path)
+    with pytest.raises(DataError, match="no recognition results"):
+        rc.compare(store, experiments="cmp_test", sweep_id="no-such-sweep", output_dir=tmp_path)
+    with pytest.raises(SystemExit) as exc:
+        cli.compare_main(["experiments=nope", f"tracking.uri={store}"])
+    assert exc.value.code == 2
+    assert capsys.readouterr().err.startswith("error: no MLflow experiment named 'nope'")
+
+
+def test_run_variants_pool_seeds_and_separate_other_differences():
+    runs = pd.DataFrame(
+        {
+            "run_id": ["a", "b", "c"],
+            "experiment": ["e"] * 3,
+            "params.split.seeds": ["[0]", "[1]", "[2]"],
+            "params.dataset.fingerprint": ["x", "x", "y"],
+            "params.features.aldmp.n_basis": ["20", "20", "10"],
+            "params.features.dmp.n_basis": ["20", None, None],  # absent is no difference
+        }
+    )
+    assert rc.run_variants(runs) == {
+        "a": "features.aldmp.n_basis=20",
+        "b": "features.aldmp.n_basis=20",
+        "c": "features.aldmp.n_basis=10",
+    }
+    assert set(rc.run_variants(runs.iloc[:2]).values()) == {""}
+    # different data sets are told apart by name: their loader settings are no variant
+    runs["params.dataset.name"] = ["msr", "msr", "lasa"]
+    runs["params.dataset.loader._target_"] = ["load_msr", "load_msr", "load_lasa"]
+    assert set(rc.run_variants(runs).values()) == {""}
