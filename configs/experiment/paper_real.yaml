@@ -4,7 +4,7 @@
 # DMP and B-spline features; 5 seeds (mean and spread). Peers on the same splits: 1-NN DTW and
 # MiniRocket on the raw trajectories. A second test set re-times every test trajectory by a
 # random monotone warp (training stays unwarped).
-#   aldmp-run experiment=paper_real && aldmp-compare experiment=paper_real
+#   aldmp-run experiment=paper_real && aldmp-compare experiments=paper_real
 #   LASA instead: aldmp-run experiment=paper_real_lasa
 defaults:
   - override /dataset: msr_action3d

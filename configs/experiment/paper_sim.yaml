@@ -3,7 +3,7 @@
 # trains a linear one-vs-one SVM on AL-DMP / DMP / B-spline features (N = 20, 2 joints: 40
 # dimensions); tested on the original and on the time-warped test set (the paper's warp, speed
 # times 2(t+1)e^{(t+1)^2-2}); the classifiers never see warped data.
-#   aldmp-run experiment=paper_sim && aldmp-compare experiment=paper_sim
+#   aldmp-run experiment=paper_sim && aldmp-compare experiments=paper_sim
 defaults:
   - override /dataset: sim_recognition
   - override /features: [aldmp, dmp, bspline]

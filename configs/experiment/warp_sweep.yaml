@@ -2,7 +2,7 @@
 # Time-warp robustness on real data: accuracy vs the strength of a random monotone warp of the
 # test trajectories (0 = original timing), per feature type and for the peers, 30 % of each
 # class training (unwarped). MSR Action3D by default; LASA with `dataset=lasa`.
-#   aldmp-run experiment=warp_sweep && aldmp-compare experiment=warp_sweep
+#   aldmp-run experiment=warp_sweep && aldmp-compare experiments=warp_sweep
 defaults:
   - override /dataset: msr_action3d
   - override /features: [aldmp, dmp, bspline]
