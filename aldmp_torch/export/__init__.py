@@ -1,0 +1,72 @@
+"""Trained trajectory classifiers for use elsewhere: MLflow models, a registry, standalone export.
+
+- :class:`TrajectoryClassifier` (:mod:`~aldmp_torch.export.model`): feature transformer +
+  classifier whose input is raw trajectories (ragged, optional timestamps) and whose output is
+  labels and per-class probabilities or scores;
+- :mod:`~aldmp_torch.export.mlflow_model`: pickle-free save / load and
+  :func:`log_trajectory_classifier` (an MLflow ``python_function`` model with a long-format
+  input signature);
+- :mod:`~aldmp_torch.export.registry`: register a run's model, aliases such as ``champion``,
+  ``aldmp-register``;
+- :mod:`~aldmp_torch.export.standalone`: ``aldmp-export``, an ONNX folder that needs only numpy
+  and onnxruntime at inference (:mod:`~aldmp_torch.export.runtime` is its runtime);
+- :mod:`~aldmp_torch.export.predict`: ``aldmp-predict`` on CSV / Parquet / C3D files.
+
+MLflow, onnx, skl2onnx and onnxruntime are imported only inside the functions that need them.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from aldmp_torch.export.model import (
+    FEATURE_CLASSES,
+    Prediction,
+    TrajectoryClassifier,
+    as_trajectory_input,
+    build_features,
+    feature_spec,
+    trajectories_from_long,
+)
+
+__all__ = [
+    "FEATURE_CLASSES",
+    "Prediction",
+    "TrajectoryClassifier",
+    "as_trajectory_input",
+    "build_features",
+    "feature_spec",
+    "trajectories_from_long",
+    "save_model",
+    "load_model",
+    "log_trajectory_classifier",
+    "log_recognition_model",
+    "register_model",
+    "set_alias",
+    "export_standalone",
+    "load_export",
+]
+
+_LAZY = {
+    "save_model": "aldmp_torch.export.mlflow_model",
+    "load_model": "aldmp_torch.export.mlflow_model",
+    "log_trajectory_classifier": "aldmp_torch.export.mlflow_model",
+    "log_recognition_model": "aldmp_torch.export.mlflow_model",
+    "register_model": "aldmp_torch.export.registry",
+    "set_alias": "aldmp_torch.export.registry",
+    "export_standalone": "aldmp_torch.export.standalone",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name == "load_export":
+        from aldmp_torch.export.runtime import load
+
+        return load
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
