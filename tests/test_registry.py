@@ -291,3 +291,25 @@ def test_tracking_server_alias_flow(tmp_path, test_set):
     finally:
         server.terminate()
         server.wait(timeout=30)
+
+
+def test_register_with_an_explicit_store_other_than_the_global_one(tmp_path, monkeypatch, test_set):
+    """--tracking-uri must be enough: MLflow resolves models:/ sources through its global URI,
+    which here points at another (empty) store."""
+    import mlflow
+
+    uri = f"sqlite:///{tmp_path / 'explicit.db'}"
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    monkeypatch.chdir(tmp_path)
+    model = TrajectoryClassifier(DMPFeatures(n_basis=5), make_classifier("linear_svm")).fit(
+        test_set
+    )
+    info = _log(model, "explicit", uri)
+    mlflow.set_tracking_uri(f"sqlite:///{tmp_path / 'other.db'}")
+    try:
+        out = register_model(info["run_id"], "explicit-model", alias="champion", tracking_uri=uri)
+        loaded = load_registered("explicit-model", "champion", tracking_uri=uri)
+    finally:
+        mlflow.set_tracking_uri(None)
+    assert out["version"] == "1"
+    assert list(loaded.predict(test_set)) == list(model.predict(test_set))

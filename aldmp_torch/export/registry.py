@@ -106,13 +106,19 @@ def register_model(
             client.create_registered_model(name, description=description)
         except MlflowException:  # created by another process meanwhile
             client.get_registered_model(name)
-    version = client.create_model_version(
-        name,
-        source=uri,
-        run_id=run_id,
-        tags={str(k): str(v) for k, v in (tags or {}).items()},
-        model_id=model_id,
-    )
+    import mlflow
+
+    from .mlflow_model import _tracking
+
+    # MLflow resolves a models:/ source through its global tracking URI: point it at the store.
+    with _tracking(mlflow, store):
+        version = client.create_model_version(
+            name,
+            source=uri,
+            run_id=run_id,
+            tags={str(k): str(v) for k, v in (tags or {}).items()},
+            model_id=model_id,
+        )
     if alias:
         client.set_registered_model_alias(name, alias, version.version)
     return {

@@ -515,6 +515,11 @@ def read_long_csv(
         ``problems`` are ``(id, reason)`` for rows with unreadable numbers; those trajectories
         are left out.
     """
+    if str(path).lower().endswith((".parquet", ".pq", ".c3d")):
+        raise ValueError(
+            f"{path}: the standalone runtime reads long-format CSV only (it needs nothing but "
+            "numpy and onnxruntime); convert the file, or use aldmp-predict"
+        )
     with open(path, newline="", encoding="utf-8") as fh:
         reader = csv.DictReader(fh)
         header = reader.fieldnames or []
@@ -561,7 +566,7 @@ def main(argv=None) -> int:
         model = load(args.export)
         ids, positions, times, read_problems = read_long_csv(args.data, model.coord_names)
         result = model.predict(positions, times, ids)
-    except ModelError as exc:
+    except (ModelError, ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     rows = result.rows() + [

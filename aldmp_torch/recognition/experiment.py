@@ -905,6 +905,23 @@ def run(cfg: Mapping[str, Any], logger: RunLogger | None = None) -> dict[str, fl
         for text, count in fit_warnings.items():
             print(f"warning ({count} fits): {text}", file=sys.stderr)
 
+    # trained models, refitted on every usable trajectory (opt out: model_logging: false)
+    if cfg.get("model_logging", True):
+        from aldmp_torch.export.mlflow_model import log_recognition_model
+
+        for model in models:
+            if model.is_peer:  # methods on raw trajectories are not exported
+                continue
+            estimator = model.make(seeds[0]).fit(X[model.feature, ORIGINAL][used], labels)
+            log_recognition_model(
+                logger,
+                f"{model.feature}-{model.classifier}",
+                build(features[model.feature], where=f"features.{model.feature}"),
+                estimator,
+                ts,
+                tags={"aldmp.dataset_fingerprint": ts.fingerprint()},
+            )
+
     # 5. aggregates --------------------------------------------------------------------------
     results = pd.DataFrame(rows)
     summary = summarize(results)
