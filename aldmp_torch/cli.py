@@ -68,6 +68,7 @@ CONFIG_GROUPS = (
     "warp",
     "peers",
     "tracking",
+    "skill",
     "experiment",
 )
 

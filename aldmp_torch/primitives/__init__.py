@@ -6,7 +6,7 @@ with optional ``timestamps (B, K)`` and ``lengths (B,)`` for ragged batches; out
 dtype and device of ``positions``.
 """
 
-from .aldmp import ALDMPConfig, ALDMPParams, fit_aldmp
+from .aldmp import ALDMPConfig, ALDMPParams, amplitude_of, fit_aldmp
 from .arclength import arc_length, sample_speed
 from .basis import (
     basis_centers,
@@ -30,6 +30,7 @@ __all__ = [
     "DMPParams",
     "Rollout",
     "aldmp_to_dmp",
+    "amplitude_of",
     "arc_length",
     "basis_centers",
     "basis_widths",
