@@ -91,6 +91,12 @@ def main(argv=None) -> None:
             lambda: fit_aldmp(x, config=ALDMPConfig(n_basis=n), fit_speed=False),
         ),
         (
+            "AL-DMP weights, uniform, Hermite interpolation",
+            lambda: fit_aldmp(
+                x, config=ALDMPConfig(n_basis=n, interpolation="hermite"), fit_speed=False
+            ),
+        ),
+        (
             "AL-DMP weights + speed profile v, uniform",
             lambda: fit_aldmp(x, config=ALDMPConfig(n_basis=n), fit_speed=True),
         ),

@@ -44,6 +44,8 @@ def to_padded_batch(
         pos, t, lengths = X.to_padded(dtype=dtype, device=device)
         return pos, t, lengths
     if isinstance(X, Tensor | np.ndarray):
+        if isinstance(X, np.ndarray) and not X.flags.writeable:
+            X = X.copy()  # torch cannot wrap read-only memory (e.g. memory-mapped files)
         arr = torch.as_tensor(X, device=device)
         if arr.dim() != 3:
             raise ShapeError(
