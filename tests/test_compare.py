@@ -158,7 +158,7 @@ def test_compare_command_on_a_temporary_store(tmp_path, capsys, monkeypatch):
 
     with pytest.raises(ConfigError, match="known experiments: .*cmp_test"):
         rc.compare(store, experiments="nope", output_dir=tmp_path)
-    with pytest.raises(DataError, match="no recognition results"):
+    with pytest.raises(DataError, match="no recognition or skill-learning results"):
         rc.compare(store, experiments="cmp_test", sweep_id="no-such-sweep", output_dir=tmp_path)
     with pytest.raises(SystemExit) as exc:
         cli.compare_main(["experiments=nope", f"tracking.uri={store}"])
@@ -187,3 +187,32 @@ def test_run_variants_pool_seeds_and_separate_other_differences():
     runs["params.dataset.name"] = ["msr", "msr", "lasa"]
     runs["params.dataset.loader._target_"] = ["load_msr", "load_msr", "load_lasa"]
     assert set(rc.run_variants(runs).values()) == {""}
+
+
+def test_skill_runs_get_their_own_report(tmp_path):
+    """Skill-learning metrics (<metric>/<primitive>/<dataset>/<subset>) are tabulated."""
+    import pandas as pd
+
+    from aldmp_torch.reporting.compare import (
+        skill_results_from_metrics,
+        skill_table,
+        write_skill_report,
+    )
+
+    metrics = pd.DataFrame(
+        [
+            {"run_id": "r1", "key": "mse_median/aldmp/sim_skill/all", "value": 1e-5, "step": 0},
+            {"run_id": "r1", "key": "mse_median/dmp/sim_skill/all", "value": 2e-3, "step": 0},
+            {"run_id": "r1", "key": "mse_p90/aldmp/sim_skill/all", "value": 5e-5, "step": 0},
+            {"run_id": "r1", "key": "mse_p90/dmp/sim_skill/all", "value": 6e-3, "step": 0},
+            {"run_id": "r1", "key": "win_rate/aldmp/sim_skill/all", "value": 1.0, "step": 0},
+            {"run_id": "r1", "key": "accuracy/aldmp/linear_svm/r0.2/s0", "value": 0.9, "step": 0},
+        ]
+    )
+    res = skill_results_from_metrics(metrics)
+    assert len(res) == 5 and set(res.primitive) == {"aldmp", "dmp"}
+    table = skill_table(res, "sim_skill")
+    assert "| all | mse_median | 1e-05 | 0.002 |" in table
+    path = write_skill_report(res, tmp_path / "rep", title="t")
+    text = path.read_text()
+    assert "## sim_skill" in text and (tmp_path / "rep" / "mse_sim_skill.png").exists()

@@ -673,16 +673,33 @@ def compare(
         tracking_uri, experiments=experiments, sweep_id=sweep_id, filter_string=filter_string
     )
     if results.empty:
+        from aldmp_torch.tracking import load_runs, resolve_tracking_uri
+
+        _, metrics = load_runs(
+            tracking_uri, experiments=experiments, sweep_id=sweep_id, filter_string=filter_string
+        )
+        skills = skill_results_from_metrics(metrics)
+        if not skills.empty:
+            if name is None:
+                name = _report_name(experiments, sweep_id)
+            return write_skill_report(
+                skills,
+                Path(output_dir) / _slug(name),
+                title=f"Skill learning: {name}",
+                sources={
+                    "tracking store": resolve_tracking_uri(tracking_uri),
+                    "experiments": experiments,
+                    "sweep": sweep_id,
+                    "filter": filter_string,
+                },
+            )
         raise DataError(
-            "no recognition results among the selected runs "
+            "no recognition or skill-learning results among the selected runs "
             f"(experiment={experiments!r}, sweep={sweep_id!r}, filter={filter_string!r}, "
             f"{len(runs)} runs found)"
         )
     if name is None:
-        if experiments:
-            name = "_".join([experiments] if isinstance(experiments, str) else list(experiments))
-        else:
-            name = f"sweep_{sweep_id}" if sweep_id else "all"
+        name = _report_name(experiments, sweep_id)
     title = f"Comparison: {name}"
     from aldmp_torch.tracking import resolve_tracking_uri
 
@@ -700,3 +717,118 @@ def compare(
             "filter": filter_string,
         },
     )
+
+
+def _report_name(experiments, sweep_id) -> str:
+    if experiments:
+        return "_".join([experiments] if isinstance(experiments, str) else list(experiments))
+    return f"sweep_{sweep_id}" if sweep_id else "all"
+
+
+# --------------------------------------------------------------------------------------------
+# skill-learning runs (Sec. 5)
+# --------------------------------------------------------------------------------------------
+
+_SKILL_PRIMITIVES = ("aldmp", "dmp", "demo", "data")
+
+
+def skill_results_from_metrics(metrics: pd.DataFrame) -> pd.DataFrame:
+    """Skill-learning metrics ``<metric>/<primitive>/<dataset>/<subset>`` in long format.
+
+    Returns
+    -------
+    DataFrame with columns ``run_id, metric, primitive, dataset, subset, value``.
+    """
+    from aldmp_torch.skills.experiment import parse_result_key
+
+    rows = []
+    for run_id, key, value in metrics[["run_id", "key", "value"]].itertuples(index=False):
+        parts = parse_result_key(str(key))
+        if parts and parts["primitive"] in _SKILL_PRIMITIVES:
+            rows.append({"run_id": run_id, **parts, "value": float(value)})
+    return pd.DataFrame(
+        rows, columns=["run_id", "metric", "primitive", "dataset", "subset", "value"]
+    )
+
+
+def skill_table(results: pd.DataFrame, dataset: str) -> str:
+    """Markdown table, one row per (subset, metric), AL-DMP and DMP side by side (mean over runs)."""
+    part = results[(results.dataset == dataset) & results.primitive.isin(["aldmp", "dmp", "demo"])]
+    wanted = [m for m in ("mse_median", "mse_p90", "mse_mean", "win_rate", "repro_mse_median")]
+    wanted += sorted(m for m in part.metric.unique() if m.startswith("via_distance"))
+    part = part[part.metric.isin(wanted)]
+    table = part.pivot_table(
+        index=["subset", "metric"], columns="primitive", values="value", aggfunc="mean"
+    )
+    cols = [c for c in ("aldmp", "dmp", "demo") if c in table.columns]
+    lines = ["| subset | metric | " + " | ".join(cols) + " |", "|---|---|" + "---|" * len(cols)]
+    for (subset, metric), row in table.iterrows():
+        cells = ["" if pd.isna(row.get(c)) else f"{row[c]:.3g}" for c in cols]
+        lines.append(f"| {subset} | {metric} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def plot_skill_mse(results: pd.DataFrame, dataset: str) -> Figure:
+    """Median and 90th-percentile leave-one-out MSE per subset, AL-DMP vs DMP (log scale)."""
+    part = results[(results.dataset == dataset) & results.metric.isin(["mse_median", "mse_p90"])]
+    part = part[part.primitive.isin(["aldmp", "dmp"])]
+    table = part.pivot_table(
+        index="subset", columns=["metric", "primitive"], values="value", aggfunc="mean"
+    )
+    subsets = list(table.index)
+    fig, ax = _figure(max(5.0, 0.9 * len(subsets) + 2.0), 3.6)
+    width = 0.2
+    x = np.arange(len(subsets))
+    styles = [
+        ("mse_median", "aldmp", "AL-DMP median", "black"),
+        ("mse_median", "dmp", "DMP median", "tab:green"),
+        ("mse_p90", "aldmp", "AL-DMP 90th pct", "0.5"),
+        ("mse_p90", "dmp", "DMP 90th pct", "yellowgreen"),
+    ]
+    for i, (metric, prim, label, color) in enumerate(styles):
+        if (metric, prim) in table.columns:
+            ax.bar(
+                x + (i - 1.5) * width,
+                table[(metric, prim)].to_numpy(),
+                width,
+                label=label,
+                color=color,
+            )
+    ax.set_yscale("log")
+    ax.set_xticks(x, subsets, rotation=30, ha="right")
+    ax.set_ylabel("leave-one-out MSE (eq. 46)")
+    ax.set_title(f"{dataset}: generalization error, AL-DMP vs DMP")
+    ax.legend(fontsize=8)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def write_skill_report(
+    results: pd.DataFrame, out_dir: Path, *, title: str, sources: dict | None = None
+) -> Path:
+    """Write ``report.md`` (tables per data set) and one MSE figure per data set."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    lines = [f"# {title}", ""]
+    for key, value in (sources or {}).items():
+        if value:
+            lines.append(f"- {key}: `{value}`")
+    lines += [
+        f"- runs: {results.run_id.nunique()}",
+        "",
+        "Leave-one-out generalization over the internal queries (Sec. 5.2): MSE along arc length "
+        "(eq. 46) of the generalized AL-DMP and DMP against the held-out demonstration; "
+        "`win_rate` is the share of queries where AL-DMP is closer; `repro_mse` is each "
+        "method's error on its own demonstrations; `via_distance` (simulated set) the distance "
+        "of the generalized hand path from the via point. Values are means over runs.",
+        "",
+    ]
+    for dataset in sorted(results.dataset.unique()):
+        fig = plot_skill_mse(results, dataset)
+        png = f"mse_{_slug(dataset)}.png"
+        fig.savefig(out_dir / png, dpi=120)
+        lines += [f"## {dataset}", "", skill_table(results, dataset), "", f"![MSE]({png})", ""]
+    results.to_csv(out_dir / "summary.csv", index=False)
+    path = out_dir / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
