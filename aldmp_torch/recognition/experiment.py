@@ -33,8 +33,6 @@ deviations over seeds end in ``/mean`` and ``/std`` instead of ``/s<seed>``;
 from __future__ import annotations
 
 import copy
-import importlib
-import inspect
 import json
 import math
 import re
@@ -50,6 +48,7 @@ import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
+from aldmp_torch._specs import build, import_target, is_spec
 from aldmp_torch.errors import ConfigError, DataError
 from aldmp_torch.runlog import NullLogger, RunLogger
 
@@ -100,84 +99,6 @@ _FEATURE_CACHE: OrderedDict[str, tuple[np.ndarray, float]] = OrderedDict()
 # --------------------------------------------------------------------------------------------
 
 
-def _import_target(path: str, where: str) -> Any:
-    module_name, _, attr = str(path).rpartition(".")
-    if not module_name:
-        raise ConfigError(f"{where}._target_={path!r} must be a dotted path such as 'pkg.mod.Name'")
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise ConfigError(
-            f"{where}._target_={path!r}: cannot import {module_name!r} ({exc})"
-        ) from exc
-    try:
-        return getattr(module, attr)
-    except AttributeError:
-        raise ConfigError(
-            f"{where}._target_={path!r}: module {module_name!r} has no attribute {attr!r}"
-        ) from None
-
-
-def _is_spec(value: Any) -> bool:
-    return isinstance(value, Mapping) and "_target_" in value
-
-
-def build(spec: Mapping[str, Any], *args: Any, where: str = "config", **extra: Any) -> Any:
-    """Call the ``_target_`` of a config spec with its keys as keyword arguments.
-
-    A small, Hydra-free counterpart of ``hydra.utils.instantiate`` for plain dicts: nested specs
-    are built first, ``_partial_: true`` returns a :func:`functools.partial`, ``_args_`` gives
-    positional arguments, other keys wrapped in underscores (``_convert_``, ``_recursive_``)
-    are ignored. ``args`` come before ``_args_``; ``extra`` keywords override the spec's.
-
-    Raises
-    ------
-    ConfigError
-        Missing or unimportable ``_target_``, or keywords the target does not accept (the
-        message lists the accepted ones).
-    """
-    if not _is_spec(spec):
-        raise ConfigError(f"{where} must be a mapping with a '_target_' key, got {spec!r}")
-    target = _import_target(spec["_target_"], where)
-    kwargs: dict[str, Any] = {}
-    for key, value in spec.items():
-        if key.startswith("_") and key.endswith("_"):
-            continue
-        kwargs[key] = _build_value(value, f"{where}.{key}")
-    kwargs.update(extra)
-    positional = [*args, *[_build_value(v, f"{where}._args_") for v in spec.get("_args_", [])]]
-    try:
-        signature = inspect.signature(target)
-    except (TypeError, ValueError):
-        signature = None
-    if signature is not None:
-        try:
-            signature.bind_partial(*positional, **kwargs)
-        except TypeError as exc:
-            accepted = [
-                p.name
-                for p in signature.parameters.values()
-                if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
-            ]
-            raise ConfigError(
-                f"{where}: {spec['_target_']} does not accept these arguments ({exc}); "
-                f"accepted: {', '.join(accepted)}"
-            ) from None
-    if spec.get("_partial_", False):
-        import functools
-
-        return functools.partial(target, *positional, **kwargs)
-    return target(*positional, **kwargs)
-
-
-def _build_value(value: Any, where: str) -> Any:
-    if _is_spec(value):
-        return build(value, where=where)
-    if isinstance(value, list):
-        return [_build_value(v, where) for v in value]
-    return value
-
-
 def _spec_key(*parts: Any) -> str:
     return json.dumps(parts, sort_keys=True, default=str)
 
@@ -222,12 +143,12 @@ def check_config(cfg: Mapping[str, Any]) -> None:
     if task != "recognition":
         raise ConfigError(f"task={task!r}: this experiment runs task=recognition")
     dataset = cfg.get("dataset")
-    if not isinstance(dataset, Mapping) or not _is_spec(dataset.get("loader")):
+    if not isinstance(dataset, Mapping) or not is_spec(dataset.get("loader")):
         raise ConfigError(
             "dataset.loader must be a mapping with a '_target_' (a function returning a "
             "TrajectorySet); pick a data set with dataset=<name> (see configs/dataset/)"
         )
-    _import_target(dataset["loader"]["_target_"], "dataset.loader")
+    import_target(dataset["loader"]["_target_"], "dataset.loader")
 
     features = _mapping(cfg, "features")
     peers = _mapping(cfg, "peers")
@@ -241,13 +162,13 @@ def check_config(cfg: Mapping[str, Any]) -> None:
         _check_name(name, "feature")
         if name == RAW_FEATURE:
             raise ConfigError(f"feature name {RAW_FEATURE!r} is reserved for the peers")
-        if not _is_spec(spec):
+        if not is_spec(spec):
             raise ConfigError(
                 f"features.{name} must have a '_target_' (a transformer class such as "
                 "aldmp_torch.features.ALDMPFeatures), got "
                 f"{spec!r}; see configs/features/"
             )
-        _import_target(spec["_target_"], f"features.{name}")
+        import_target(spec["_target_"], f"features.{name}")
     if features and not classifiers:
         raise ConfigError(
             "no classifier selected: set classifier=[linear_svm] (configs/classifier/: "
@@ -265,9 +186,9 @@ def check_config(cfg: Mapping[str, Any]) -> None:
             )
     for name, spec in peers.items():
         _check_name(name, "peer")
-        if not _is_spec(spec):
+        if not is_spec(spec):
             raise ConfigError(f"peers.{name} must have a '_target_' (see configs/peers/)")
-        _import_target(spec["_target_"], f"peers.{name}")
+        import_target(spec["_target_"], f"peers.{name}")
 
     split = _split_settings(cfg)
     if split["protocol"] not in _PROTOCOLS:
@@ -369,12 +290,12 @@ def _warp_specs(cfg: Mapping[str, Any]) -> list[_WarpSpec]:
         if not str(name).startswith("warped"):
             raise ConfigError(f"warp.tests.{name}: test set names must start with 'warped'")
         _check_name(name, "warp test set")
-        if not _is_spec(spec):
+        if not is_spec(spec):
             raise ConfigError(f"warp.tests.{name} must have a '_target_' (a warp function)")
         out.append(_WarpSpec(str(name), dict(spec)))
     sweep = warp.get("sweep")
     if sweep:
-        if not _is_spec(sweep):
+        if not is_spec(sweep):
             raise ConfigError("warp.sweep must have a '_target_' (a warp function)")
         sweep = dict(sweep)
         strengths = sweep.pop("strengths", None)

@@ -32,7 +32,6 @@ pooled subset is called ``all``.
 from __future__ import annotations
 
 import copy
-import importlib
 import math
 import re
 import time
@@ -42,6 +41,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from aldmp_torch._specs import build
 from aldmp_torch.errors import ConfigError, DataError
 from aldmp_torch.runlog import NullLogger, RunLogger
 
@@ -222,23 +222,8 @@ def parse_result_key(key: str) -> dict[str, str] | None:
 # --------------------------------------------------------------------------------------------
 
 
-def _build(spec: Mapping[str, Any], where: str) -> Any:
-    """Call ``spec["_target_"]`` with the other keys (a Hydra-free ``instantiate``)."""
-    path = str(spec["_target_"])
-    module_name, _, attr = path.rpartition(".")
-    try:
-        target = getattr(importlib.import_module(module_name), attr)
-    except (ImportError, AttributeError, ValueError) as exc:
-        raise ConfigError(f"{where}._target_={path!r} cannot be imported ({exc})") from None
-    kwargs = {k: v for k, v in spec.items() if not (k.startswith("_") and k.endswith("_"))}
-    try:
-        return target(**kwargs)
-    except TypeError as exc:
-        raise ConfigError(f"{where}: {path} does not accept these arguments ({exc})") from None
-
-
 def _load(name: str, ds: Mapping[str, Any]) -> Any:
-    ts = _build(ds["loader"], f"skill.datasets.{name}.loader")
+    ts = build(ds["loader"], where=f"skill.datasets.{name}.loader")
     if not hasattr(ts, "positions") or not hasattr(ts, "subset"):
         raise ConfigError(f"the loader of data set {name!r} returned {type(ts).__name__}")
     if ts.queries is None:
