@@ -208,80 +208,6 @@ def chord_arc_length(positions: Tensor, lengths: Tensor) -> tuple[Tensor, Tensor
     return s, _gather_last(s, lengths)
 
 
-def compact(keep: Tensor, lengths: Tensor, *tensors: Tensor) -> tuple[Tensor, list[Tensor]]:
-    """Move the kept samples of each row to the front (order preserved), pad with the last kept.
-
-    Parameters
-    ----------
-    keep : Tensor, shape (B, K) bool
-        Samples to keep (only those ``< lengths`` are considered).
-
-    Returns
-    -------
-    new_lengths : Tensor, shape (B,)
-    tensors : list of Tensor
-        Each of ``tensors`` (B, K) or (B, K, d), compacted.
-    """
-    b, k = keep.shape
-    mask = torch.arange(k, device=keep.device).unsqueeze(0) < lengths.unsqueeze(1)
-    keep = keep & mask
-    new_lengths = keep.sum(1)
-    order = torch.argsort((~keep).to(torch.int8), dim=1, stable=True)
-    out = []
-    for x in tensors:
-        y = gather_time(x, order)
-        last = _gather_last(y, new_lengths.clamp_min(1))
-        m = torch.arange(k, device=keep.device).unsqueeze(0) < new_lengths.unsqueeze(1)
-        if y.dim() == 3:
-            y = torch.where(m.unsqueeze(-1), y, last.unsqueeze(1))
-        else:
-            y = torch.where(m, y, last.unsqueeze(1))
-        out.append(y)
-    return new_lengths, out
-
-
-def bessel_tangents(values: Tensor, param: Tensor, lengths: Tensor) -> Tensor:
-    """Derivatives ``d values / d param`` at the samples from the parabola through 3 neighbours.
-
-    Interior samples use the non-uniform three-point formula; the ends use the one-sided
-    three-point formula. Requires strictly increasing ``param`` on each valid prefix.
-
-    Parameters
-    ----------
-    values : Tensor, shape (B, K, d)
-    param : Tensor, shape (B, K)
-    lengths : Tensor, shape (B,), all >= 2
-
-    Returns
-    -------
-    Tensor, shape (B, K, d)
-    """
-    b, k, d = values.shape
-    h = (param[:, 1:] - param[:, :-1]).clamp_min(_TINY)  # (B, K-1)
-    slopes = (values[:, 1:] - values[:, :-1]) / h.unsqueeze(-1)  # (B, K-1, d)
-    if k == 2:
-        return torch.cat([slopes, slopes], dim=1)
-    h0, h1 = h[:, :-1].unsqueeze(-1), h[:, 1:].unsqueeze(-1)
-    s0, s1 = slopes[:, :-1], slopes[:, 1:]
-    interior = (h1 * s0 + h0 * s1) / (h0 + h1)  # (B, K-2, d)
-    first = ((2 * h0[:, 0] + h1[:, 0]) * s0[:, 0] - h0[:, 0] * s1[:, 0]) / (h0[:, 0] + h1[:, 0])
-    m = torch.cat([first.unsqueeze(1), interior, interior[:, -1:]], dim=1)  # (B, K, d)
-    # Last valid sample: one-sided formula from its two predecessors.
-    n = lengths.clamp_min(3)
-    ia = (n - 3).view(-1, 1)
-    ha = h.gather(1, ia).unsqueeze(-1).squeeze(1)
-    hb = h.gather(1, ia + 1).unsqueeze(-1).squeeze(1)
-    sa = gather_time(slopes, ia).squeeze(1)
-    sb = gather_time(slopes, ia + 1).squeeze(1)
-    last = ((2 * hb + ha) * sb - hb * sa) / (ha + hb)
-    two = lengths == 2
-    if two.any():  # straight segment: both tangents equal the slope
-        last = torch.where(two.unsqueeze(-1), slopes[:, 0], last)
-        m = torch.where(two.view(-1, 1, 1), slopes[:, :1].expand(-1, k, -1), m)
-    idx = (lengths - 1).view(-1, 1, 1).expand(-1, 1, d)
-    return m.scatter(1, idx, last.unsqueeze(1))
-
-
 def hermite_resample(
     values: Tensor, param: Tensor, lengths: Tensor, targets: Tensor, tangents: Tensor | None = None
 ) -> tuple[Tensor, Tensor, Tensor]:
@@ -296,14 +222,19 @@ def hermite_resample(
     targets : Tensor, shape (B, J)
         Parameter values to evaluate at, inside ``[param[b, 0], param[b, lengths[b] - 1]]``.
     tangents : Tensor, shape (B, K, d), optional
-        Derivatives at the samples (default: :func:`bessel_tangents`).
+        Derivatives at the samples (default: Bessel tangents, the derivative of the parabola
+        through each sample and its two neighbours).
 
     Returns
     -------
     y, dy, d2y : Tensor, each (B, J, d)
     """
     if tangents is None:
-        tangents = bessel_tangents(values, param, lengths)
+        from ._spline import bessel_tangents
+
+        vt = values.transpose(1, 2)
+        h = (param[:, 1:] - param[:, :-1]).clamp_min(_TINY)
+        tangents = bessel_tangents(vt[:, :, 1:] - vt[:, :, :-1], h, lengths).transpose(1, 2)
     idx = torch.searchsorted(param.contiguous(), targets.contiguous(), right=True) - 1
     hi = (lengths - 2).clamp_min(0).unsqueeze(1)
     idx = torch.minimum(idx.clamp_min(0), hi)
@@ -325,20 +256,6 @@ def hermite_resample(
     ) / hs
     d2y = ((12 * tau - 6) * (y0 - y1) + (6 * tau - 4) * m0 + (6 * tau - 2) * m1) / (hs * hs)
     return y, dy, d2y
-
-
-def linear_resample(values: Tensor, param: Tensor, lengths: Tensor, targets: Tensor) -> Tensor:
-    """Piecewise-linear interpolation of ``values (B, K)`` over ``param (B, K)`` at ``targets``.
-
-    Outside the valid range the end values are held constant.
-    """
-    idx = torch.searchsorted(param.contiguous(), targets.contiguous(), right=True) - 1
-    hi = (lengths - 2).clamp_min(0).unsqueeze(1)
-    idx = torch.minimum(idx.clamp_min(0), hi)
-    p0, p1 = param.gather(1, idx), param.gather(1, idx + 1)
-    w = ((targets - p0) / (p1 - p0).clamp_min(_TINY)).clamp(0.0, 1.0)
-    v0, v1 = values.gather(1, idx), values.gather(1, idx + 1)
-    return v0 + w * (v1 - v0)
 
 
 def masked_ridge_solve(
