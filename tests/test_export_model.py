@@ -6,9 +6,10 @@ import json
 import warnings
 from pathlib import Path
 
+import export_samples
 import numpy as np
-import pandas as pd
 import pytest
+from export_samples import CLASSES, long_frame
 
 from aldmp_torch.datasets import TrajectorySet
 from aldmp_torch.errors import ConfigError, InvalidTrajectoryError, ModelError
@@ -18,32 +19,16 @@ from aldmp_torch.export.runtime import manifest_digest, sha256_file
 from aldmp_torch.features import ALDMPFeatures, BSplineFeatures, DMPFeatures
 from aldmp_torch.recognition import make_classifier
 
-CLASSES = ("reach", "wave", "circle")
-
 
 def tiny_set(n_per_class: int = 10, seed: int = 0, d: int = 2) -> TrajectorySet:
-    """3 classes of planar movements, ragged lengths (25-60 samples), jittered timestamps."""
-    rng = np.random.default_rng(seed)
-    pos, times, labels, ids = [], [], [], []
-    for c, name in enumerate(CLASSES):
-        for i in range(n_per_class):
-            k = int(rng.integers(25, 60))
-            u = np.linspace(0.0, 1.0, k) ** rng.uniform(0.7, 1.4)
-            if c == 0:
-                p = np.stack([u, np.sin(np.pi * u)], 1)
-            elif c == 1:
-                p = np.stack([u, -0.5 * np.sin(2 * np.pi * u)], 1)
-            else:
-                p = np.stack([np.cos(np.pi * u), np.sin(np.pi * u)], 1)
-            if d == 3:
-                p = np.concatenate([p, 0.1 * u[:, None]], 1)
-            pos.append(p * rng.uniform(0.8, 1.2) + rng.normal(0, 0.003, p.shape))
-            times.append(np.cumsum(rng.uniform(0.5, 1.5, k)))
-            labels.append(name)
-            ids.append(f"{name}_{seed}_{i}")
-    names = ["hand_x", "hand_y", "hand_z"][:d]
-    return TrajectorySet(
-        pos, timestamps=times, labels=labels, ids=ids, coord_names=names, metadata={"units": "m"}
+    """The shared set with hand coordinates in metres."""
+    return export_samples.tiny_set(
+        n_per_class,
+        seed,
+        d=d,
+        names=["hand_x", "hand_y", "hand_z"][:d],
+        z_slope=0.1,
+        metadata={"units": "m"},
     )
 
 
@@ -60,17 +45,6 @@ def test_set():
 @pytest.fixture(scope="module")
 def svm_model(train):
     return TrajectoryClassifier(DMPFeatures(n_basis=6), make_classifier("linear_svm")).fit(train)
-
-
-def long_frame(ts: TrajectorySet, with_time: bool = True) -> pd.DataFrame:
-    rows = []
-    for tid, p, t in zip(ts.ids, ts.positions, ts.timestamps, strict=True):
-        for k in range(len(p)):
-            row = {"trajectory_id": tid, **{c: p[k, j] for j, c in enumerate(ts.coord_names)}}
-            if with_time:
-                row["t"] = t[k]
-            rows.append(row)
-    return pd.DataFrame(rows)
 
 
 # --------------------------------------------------------------------------------------------

@@ -11,6 +11,7 @@ import zipfile
 import numpy as np
 import pytest
 import torch
+from export_samples import tiny_set
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -31,28 +32,7 @@ from aldmp_torch.features import ALDMPFeatures, BSplineFeatures, DMPFeatures
 from aldmp_torch.primitives._spline import spline_tangents
 from aldmp_torch.recognition import make_classifier
 
-CLASSES = ("reach", "wave", "circle")
 DTYPES = (torch.float32, torch.float64)
-
-
-def tiny_set(n_per_class: int = 10, seed: int = 0) -> TrajectorySet:
-    """3 classes of planar movements, ragged lengths (25-60 samples), jittered timestamps."""
-    rng = np.random.default_rng(seed)
-    pos, times, labels, ids = [], [], [], []
-    for c, name in enumerate(CLASSES):
-        for i in range(n_per_class):
-            k = int(rng.integers(25, 60))
-            u = np.linspace(0.0, 1.0, k) ** rng.uniform(0.7, 1.4)
-            shape = [
-                np.stack([u, np.sin(np.pi * u)], 1),
-                np.stack([u, -0.5 * np.sin(2 * np.pi * u)], 1),
-                np.stack([np.cos(np.pi * u), np.sin(np.pi * u)], 1),
-            ][c]
-            pos.append(shape * rng.uniform(0.8, 1.2) + rng.normal(0, 0.003, shape.shape))
-            times.append(np.cumsum(rng.uniform(0.5, 1.5, k)))
-            labels.append(name)
-            ids.append(f"{name}_{seed}_{i}")
-    return TrajectorySet(pos, timestamps=times, labels=labels, ids=ids, coord_names=["x", "y"])
 
 
 @pytest.fixture(scope="module")

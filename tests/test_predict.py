@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import export_samples
 import numpy as np
 import pandas as pd
 import pytest
+from export_samples import CLASSES
 
 from aldmp_torch.datasets import TrajectorySet
 from aldmp_torch.export import TrajectoryClassifier
@@ -14,29 +16,10 @@ from aldmp_torch.export.standalone import export_standalone
 from aldmp_torch.features import ALDMPFeatures
 from aldmp_torch.recognition import make_classifier
 
-CLASSES = ("reach", "wave", "circle")
-
 
 def tiny_set(n_per_class: int = 10, seed: int = 0, d: int = 2, names=("x", "y")) -> TrajectorySet:
-    """3 classes of movements, ragged lengths (25-60 samples), jittered timestamps."""
-    rng = np.random.default_rng(seed)
-    pos, times, labels, ids = [], [], [], []
-    for c, name in enumerate(CLASSES):
-        for i in range(n_per_class):
-            k = int(rng.integers(25, 60))
-            u = np.linspace(0.0, 1.0, k) ** rng.uniform(0.7, 1.4)
-            shape = [
-                np.stack([u, np.sin(np.pi * u)], 1),
-                np.stack([u, -0.5 * np.sin(2 * np.pi * u)], 1),
-                np.stack([np.cos(np.pi * u), np.sin(np.pi * u)], 1),
-            ][c]
-            if d == 3:
-                shape = np.concatenate([shape, 0.2 * u[:, None]], 1)
-            pos.append(shape * rng.uniform(0.8, 1.2) + rng.normal(0, 0.003, shape.shape))
-            times.append(np.cumsum(rng.uniform(0.5, 1.5, k)) / 100)
-            labels.append(name)
-            ids.append(f"{name}_{seed}_{i}")
-    return TrajectorySet(pos, timestamps=times, labels=labels, ids=ids, coord_names=list(names))
+    """The shared set with timestamps in hundredths (a 100 Hz-like recording)."""
+    return export_samples.tiny_set(n_per_class, seed, d=d, names=names, time_scale=0.01)
 
 
 @pytest.fixture(scope="module")

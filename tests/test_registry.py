@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from export_samples import long_frame, tiny_set
 
-from aldmp_torch.datasets import TrajectorySet
 from aldmp_torch.errors import ModelError
 from aldmp_torch.export import TrajectoryClassifier
 from aldmp_torch.export.mlflow_model import (
@@ -33,38 +33,6 @@ from aldmp_torch.export.registry import (
 )
 from aldmp_torch.features import BSplineFeatures, DMPFeatures
 from aldmp_torch.recognition import make_classifier
-
-CLASSES = ("reach", "wave", "circle")
-
-
-def tiny_set(n_per_class: int = 10, seed: int = 0) -> TrajectorySet:
-    """3 classes of planar movements, ragged lengths (25-60 samples), jittered timestamps."""
-    rng = np.random.default_rng(seed)
-    pos, times, labels, ids = [], [], [], []
-    for c, name in enumerate(CLASSES):
-        for i in range(n_per_class):
-            k = int(rng.integers(25, 60))
-            u = np.linspace(0.0, 1.0, k) ** rng.uniform(0.7, 1.4)
-            shape = [
-                np.stack([u, np.sin(np.pi * u)], 1),
-                np.stack([u, -0.5 * np.sin(2 * np.pi * u)], 1),
-                np.stack([np.cos(np.pi * u), np.sin(np.pi * u)], 1),
-            ][c]
-            pos.append(shape * rng.uniform(0.8, 1.2) + rng.normal(0, 0.003, shape.shape))
-            times.append(np.cumsum(rng.uniform(0.5, 1.5, k)))
-            labels.append(name)
-            ids.append(f"{name}_{seed}_{i}")
-    return TrajectorySet(pos, timestamps=times, labels=labels, ids=ids, coord_names=["x", "y"])
-
-
-def long_frame(ts: TrajectorySet) -> pd.DataFrame:
-    return pd.DataFrame(
-        [
-            {"trajectory_id": tid, "t": float(t[k]), "x": float(p[k, 0]), "y": float(p[k, 1])}
-            for tid, p, t in zip(ts.ids, ts.positions, ts.timestamps, strict=True)
-            for k in range(len(p))
-        ]
-    )
 
 
 def _log(model, experiment: str, uri: str | None = None) -> dict:
