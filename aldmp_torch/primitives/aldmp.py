@@ -224,32 +224,28 @@ def amplitude_of(scaling: str, start: Tensor, goal: Tensor, length: Tensor) -> T
     return torch.ones_like(goal)
 
 
-def _degenerate_problems(
-    batch, L: Tensor, start: Tensor, goal: Tensor, n_moving: Tensor, scaling: str, min_samples: int
+def scaling_problems(
+    valid: Tensor, L: Tensor, start: Tensor, goal: Tensor, scaling: str, *, require_motion: bool
 ) -> tuple[Tensor, list[TrajectoryProblem]]:
-    """Problems that show only after the arc length is known."""
+    """Trajectories the forcing-term scaling (eq. 4) cannot handle, shared by AL-DMP and DMP fits.
+
+    ``require_motion``: a path of zero length is a problem (always for AL-DMPs, which divide by
+    L; for DMPs only with ``scaling="length"``). With ``scaling="goal"`` a start that equals the
+    goal in some dimension is a problem (the paper's diag(g - y0) divides by zero there).
+    """
     problems: list[TrajectoryProblem] = []
-    valid = batch.valid
     scale = torch.maximum(start.abs().amax(-1), goal.abs().amax(-1)).clamp_min(1e-30)
-    eps = torch.finfo(batch.positions.dtype).eps
-    zero = valid & (L <= 100 * eps * scale)
+    eps = torch.finfo(start.dtype).eps
+    zero = valid & (L <= 100 * eps * scale) if require_motion else torch.zeros_like(valid)
     for i in torch.nonzero(zero).flatten().tolist():
         problems.append(TrajectoryProblem(i, "zero-length path: the trajectory never moves"))
-    few = valid & ~zero & (n_moving < min_samples)
-    for i in torch.nonzero(few).flatten().tolist():
-        problems.append(
-            TrajectoryProblem(
-                i,
-                f"only {int(n_moving[i])} samples move (the rest are pauses); need at least "
-                f"{min_samples}. Lower stationary_threshold or give a longer recording.",
-            )
-        )
-    bad = zero | few
+    bad = zero
     if scaling == "goal":
         amp = (goal - start).abs()
-        degenerate = valid & ~bad & (amp <= 1e-6 * L.unsqueeze(-1)).any(-1)
+        limit = 1e-6 * L.clamp_min(scale * eps).unsqueeze(-1)
+        degenerate = valid & ~bad & (amp <= limit).any(-1)
         for i in torch.nonzero(degenerate).flatten().tolist():
-            dims = torch.nonzero(amp[i] <= 1e-6 * L[i]).flatten().tolist()
+            dims = torch.nonzero(amp[i] <= limit[i]).flatten().tolist()
             problems.append(
                 TrajectoryProblem(
                     i,
@@ -259,6 +255,23 @@ def _degenerate_problems(
             )
         bad = bad | degenerate
     return bad, problems
+
+
+def _degenerate_problems(
+    batch, L: Tensor, start: Tensor, goal: Tensor, n_moving: Tensor, scaling: str, min_samples: int
+) -> tuple[Tensor, list[TrajectoryProblem]]:
+    """Problems that show only after the arc length is known."""
+    bad, problems = scaling_problems(batch.valid, L, start, goal, scaling, require_motion=True)
+    few = batch.valid & ~bad & (n_moving < min_samples)
+    for i in torch.nonzero(few).flatten().tolist():
+        problems.append(
+            TrajectoryProblem(
+                i,
+                f"only {int(n_moving[i])} samples move (the rest are pauses); need at least "
+                f"{min_samples}. Lower stationary_threshold or give a longer recording.",
+            )
+        )
+    return bad | few, sorted(problems, key=lambda p: p.index)
 
 
 def _chord_lengths(diffs: Tensor) -> Tensor:
@@ -363,7 +376,6 @@ def fit_aldmp(
     fit_speed : bool
         Also fit the speed profile ``v`` (eqs. 27-28; a batched least-squares solve per
         trajectory, the costliest part of the fit). When False, ``speed_weights`` is NaN.
-
     chunk_size : int, optional
         Trajectories processed at once (default 8192 on CPU, where large temporaries are slow
         to allocate, and 131072 on GPUs); results do not depend on it.

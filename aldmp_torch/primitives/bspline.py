@@ -109,7 +109,6 @@ def fit_bspline(
     config : BSplineConfig, optional
     dt : float
     on_error : {"raise", "skip"}
-
     chunk_size : int, optional
         Trajectories processed at once (default 8192 on CPU, where large temporaries are slow
         to allocate, and 131072 on GPUs); results do not depend on it.

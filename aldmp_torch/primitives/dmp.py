@@ -125,7 +125,6 @@ def fit_dmp(
         Time step when ``timestamps`` is None.
     on_error : {"raise", "skip"}
         As in :func:`fit_aldmp`.
-
     chunk_size : int, optional
         Trajectories processed at once (default 8192 on CPU, where large temporaries are slow
         to allocate, and 131072 on GPUs); results do not depend on it.
@@ -156,32 +155,16 @@ def _fit_dmp_chunk(
     on_error: str = "raise",
 ) -> DMPParams:
     """One chunk of :func:`fit_dmp`."""
-    from .aldmp import amplitude_of
+    from .aldmp import amplitude_of, scaling_problems
 
     cfg = (config or DMPConfig()).check()
     batch = prepare_batch(positions, timestamps, lengths, dt=dt, min_samples=cfg.min_samples)
     pos, t, n = batch.positions, batch.timestamps, batch.lengths
     _, L = chord_arc_length(pos, n)
     start, goal = pos[:, 0], _gather_last(pos, n)
-    scale = pos.abs().amax(dim=(1, 2)).clamp_min(1e-30)
-    eps = torch.finfo(pos.dtype).eps
-    problems: list[TrajectoryProblem] = []
-    bad = torch.zeros_like(batch.valid)
-    if cfg.scaling == "length":
-        bad = batch.valid & (L <= 100 * eps * scale)
-        reason = "zero-length path: scaling='length' needs a moving trajectory"
-        problems = [TrajectoryProblem(i, reason) for i in torch.nonzero(bad).flatten().tolist()]
-    elif cfg.scaling == "goal":
-        amp_abs = (goal - start).abs()
-        bad = batch.valid & (amp_abs <= 1e-6 * L.clamp_min(scale * eps).unsqueeze(-1)).any(-1)
-        problems = [
-            TrajectoryProblem(
-                i,
-                "start and goal coincide in some dimension: the paper's scaling diag(g - y0) "
-                "of eq. (4) divides by zero there; use scaling='length'",
-            )
-            for i in torch.nonzero(bad).flatten().tolist()
-        ]
+    bad, problems = scaling_problems(
+        batch.valid, L, start, goal, cfg.scaling, require_motion=cfg.scaling == "length"
+    )
     if bad.any():
         batch = mark_bad(batch, bad, problems)
         pos, t, n = batch.positions, batch.timestamps, batch.lengths
