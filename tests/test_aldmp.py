@@ -328,8 +328,10 @@ def test_invalid_configuration_is_a_config_error(demo_2d, bad):
 # --- batching, ragged batches, dtype and device ----------------------------------------------------
 
 
-@pytest.mark.parametrize("method", ["uniform", "adaptive"])
-def test_ragged_batch_equals_its_unpadded_pieces(kit, method, dtype):
+@pytest.mark.parametrize(
+    ("method", "backend"), [("uniform", "auto"), ("uniform", "torch"), ("adaptive", "auto")]
+)
+def test_ragged_batch_equals_its_unpadded_pieces(kit, method, backend, dtype):
     demos = [
         kit.make_demo("curved_2d", "minimum_jerk", n_samples=200),
         kit.make_demo("helix_3d", "bounded_speed", n_samples=150, duration=2.0),
@@ -337,12 +339,14 @@ def test_ragged_batch_equals_its_unpadded_pieces(kit, method, dtype):
         kit.make_demo("helix_3d", "minimum_jerk", n_samples=180),
     ]
     pos, t, lengths = kit.pad_batch(demos, k_max=230, dtype=dtype)  # garbage padding
-    batch = fit_aldmp(pos, t, lengths, ALDMPConfig(method=method))
+    batch = fit_aldmp(pos, t, lengths, ALDMPConfig(method=method), backend=backend)
     assert bool(batch.valid.all())
     tol = dict(rtol=1e-9, atol=1e-9) if dtype == torch.float64 else dict(rtol=1e-4, atol=1e-4)
     for i, d in enumerate(demos):
         n = len(d.times)
-        single = fit_aldmp(pos[i : i + 1, :n], t[i : i + 1, :n], config=ALDMPConfig(method=method))
+        single = fit_aldmp(
+            pos[i : i + 1, :n], t[i : i + 1, :n], config=ALDMPConfig(method=method), backend=backend
+        )
         for name in FIELDS:
             torch.testing.assert_close(getattr(batch, name)[i], getattr(single, name)[0], **tol)
 
@@ -365,6 +369,20 @@ def test_outputs_follow_the_input_dtype(demo_3d, dtype):
     for name in FIELDS:
         assert getattr(p, name).dtype == dtype, name
     assert p.valid.dtype == torch.bool
+
+
+def test_the_torch_backend_is_differentiable(kit):
+    """Gradients of w and v with respect to the samples, checked against finite differences
+    (the sample selection is piecewise constant and does not change over the tiny steps)."""
+    pos, t = kit.make_demo("curved_2d", "bounded_speed", n_samples=15).batch()
+    cfg = ALDMPConfig(n_basis=4, n_speed_basis=3)
+
+    def fit(p):
+        params = fit_aldmp(p, t, config=cfg)  # "auto" takes torch for inputs that need grad
+        return params.weights, params.speed_weights
+
+    pos = pos.clone().requires_grad_(True)
+    assert torch.autograd.gradcheck(fit, (pos,), eps=1e-6, atol=1e-5, rtol=1e-4)
 
 
 @pytest.mark.parametrize("method", ["uniform", "adaptive"])

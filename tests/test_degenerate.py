@@ -5,6 +5,7 @@ that names the trajectory index and the problem, and a bad trajectory never chan
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -27,7 +28,8 @@ from aldmp_torch.primitives import (
 pytestmark = pytest.mark.usefixtures("single_thread")
 
 FITS = {
-    "aldmp": (fit_aldmp, ALDMPConfig),
+    "aldmp": (fit_aldmp, ALDMPConfig),  # the fused CPU kernel (backend="auto" on CPUs)
+    "aldmp_torch": (functools.partial(fit_aldmp, backend="torch"), ALDMPConfig),
     "aldmp_adaptive": (fit_aldmp, lambda **kw: ALDMPConfig(method="adaptive", **kw)),
     "dmp": (fit_dmp, DMPConfig),
     "bspline": (fit_bspline, BSplineConfig),
@@ -58,6 +60,11 @@ KINDS = {
         {"scaling": "goal"},
     ),
     "only_two_moving_samples": ("only 2 samples move", None, ("aldmp", "aldmp_adaptive"), {}),
+}
+# The uniform method's torch reference gets every case of its fused CPU kernel.
+KINDS = {
+    kind: (kw, sample, fits + ("aldmp_torch",) * ("aldmp" in fits), cfg)
+    for kind, (kw, sample, fits, cfg) in KINDS.items()
 }
 CASES = [(kind, fit) for kind, (_, _, fits, _) in KINDS.items() for fit in fits]
 
@@ -140,7 +147,7 @@ def test_raise_lists_every_bad_trajectory(kit):
     assert "index 1" in str(info.value) and "index 3" in str(info.value)
 
 
-@pytest.mark.parametrize("fit_name", ["aldmp", "dmp", "bspline"])
+@pytest.mark.parametrize("fit_name", ["aldmp", "aldmp_torch", "dmp", "bspline"])
 def test_chunked_fits_report_problems_with_their_batch_index(kit, fit_name):
     """Chunks of 2: the bad trajectory at batch index 4 (in the third chunk) is reported as
     index 4, with on_error="skip" and "raise" alike."""

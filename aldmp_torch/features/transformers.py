@@ -36,6 +36,7 @@ from ..primitives import (
 )
 from ..primitives._batch import chord_arc_length
 from ..primitives._params import default_chunk_size
+from ..primitives.aldmp import aldmp_chunk_size
 from ._convert import to_padded_batch
 
 __all__ = ["ALDMPFeatures", "DMPFeatures", "BSplineFeatures", "NORMALIZATIONS"]
@@ -142,7 +143,7 @@ class _TrajectoryFeatures(TransformerMixin, BaseEstimator):
             )
         ids = getattr(X, "ids", None)
         b = pos.shape[0]
-        chunk = self.chunk_size or default_chunk_size(pos.device)
+        chunk = self._chunk_size(pos)
         rows, valids, problems = [], [], []
         starts = range(0, b, chunk)
         for start in tqdm(
@@ -163,6 +164,9 @@ class _TrajectoryFeatures(TransformerMixin, BaseEstimator):
                     TrajectoryProblem(index, pr.reason, pr.sample, tid, pr.source, pr.row)
                 )
         return np.concatenate(rows), np.concatenate(valids), problems
+
+    def _chunk_size(self, pos: torch.Tensor) -> int:
+        return self.chunk_size or default_chunk_size(pos.device)
 
     def _normalized(self, weights, start, length):
         """Apply ``normalize`` to (B, d, N) weights or control points."""
@@ -241,7 +245,11 @@ class ALDMPFeatures(_TrajectoryFeatures):
     device : str
         Torch device of the computation ("cpu", "cuda", ...).
     chunk_size : int or None
-        Trajectories per batch (bounds memory; default 8192 on CPU).
+        Trajectories per batch (bounds memory; default 8192 on CPU, 65536 with the fused CPU
+        kernel).
+    backend : {"auto", "torch", "numba"}
+        Implementation of the uniform method (see :func:`~aldmp_torch.primitives.fit_aldmp`):
+        ``"auto"`` runs the fused numba kernel on CPUs and torch elsewhere.
     on_error : {"raise", "nan"}
         Bad trajectories raise :class:`InvalidTrajectoryError`, or give NaN rows and a warning.
     progress : bool
@@ -274,6 +282,7 @@ class ALDMPFeatures(_TrajectoryFeatures):
         chunk_size: int | None = None,
         on_error: str = "raise",
         progress: bool = False,
+        backend: str = "auto",
     ):
         self.n_basis = n_basis
         self.n_speed_basis = n_speed_basis
@@ -295,6 +304,7 @@ class ALDMPFeatures(_TrajectoryFeatures):
         self.chunk_size = chunk_size
         self.on_error = on_error
         self.progress = progress
+        self.backend = backend
 
     def _config(self) -> ALDMPConfig:
         return ALDMPConfig(
@@ -311,6 +321,9 @@ class ALDMPFeatures(_TrajectoryFeatures):
             stationary_threshold=self.stationary_threshold,
         ).check()
 
+    def _chunk_size(self, pos: torch.Tensor) -> int:
+        return self.chunk_size or aldmp_chunk_size(pos, self._config(), self.backend)
+
     def _features(self, pos, t, lengths):
         params = fit_aldmp(
             pos,
@@ -321,6 +334,7 @@ class ALDMPFeatures(_TrajectoryFeatures):
             on_error="skip",
             chunk_size=pos.shape[0],
             fit_speed="speed" in tuple(self.extra or ()),
+            backend=self.backend,
         )
         w = self._normalized(params.weights, params.start, params.length)
         blocks = {

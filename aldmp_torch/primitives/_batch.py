@@ -47,19 +47,14 @@ def gather_time(values: Tensor, index: Tensor) -> Tensor:
     return values.gather(1, index.unsqueeze(-1).expand(-1, -1, values.shape[-1]))
 
 
-def prepare_batch(
-    positions,
-    timestamps=None,
-    lengths=None,
-    *,
-    dt: float = 1.0,
-    min_samples: int = 3,
-) -> Batch:
-    """Convert, check and sanitise a batch (padding filled, bad trajectories neutralised).
+def coerce_inputs(positions, timestamps=None, lengths=None, *, dt: float = 1.0):
+    """Convert the inputs of a fit to tensors and check their shapes (no per-trajectory checks).
 
-    Checks each trajectory for: too few samples, non-finite positions or timestamps, and
-    non-increasing timestamps. Problems are collected, not raised; their trajectories are replaced
-    by a straight line so that downstream batched math stays finite for everyone.
+    Returns
+    -------
+    positions : Tensor, shape (B, K, d), floating
+    timestamps : Tensor, shape (B, K), or None when absent (uniform with step ``dt``)
+    lengths : Tensor of int64, shape (B,)
     """
     if not torch.is_tensor(positions):
         positions = torch.as_tensor(positions)
@@ -80,15 +75,36 @@ def prepare_batch(
             raise ShapeError(f"lengths must have shape ({b},), got {tuple(lengths_t.shape)}")
         if (lengths_t > k).any() or (lengths_t < 0).any():
             raise ShapeError(f"lengths must lie in [0, {k}], got {lengths_t.tolist()[:10]}...")
+    t = None
     if timestamps is None:
         if not dt > 0:
             raise ConfigError(f"dt must be positive, got {dt}")
-        t = (torch.arange(k, dtype=dtype, device=device) * dt).expand(b, k)
     else:
         t = torch.as_tensor(timestamps, device=device).to(dtype)
         if t.shape != (b, k):
             raise ShapeError(f"timestamps must have shape ({b}, {k}), got {tuple(t.shape)}")
+    return positions, t, lengths_t
 
+
+def prepare_batch(
+    positions,
+    timestamps=None,
+    lengths=None,
+    *,
+    dt: float = 1.0,
+    min_samples: int = 3,
+) -> Batch:
+    """Convert, check and sanitise a batch (padding filled, bad trajectories neutralised).
+
+    Checks each trajectory for: too few samples, non-finite positions or timestamps, and
+    non-increasing timestamps. Problems are collected, not raised; their trajectories are replaced
+    by a straight line so that downstream batched math stays finite for everyone.
+    """
+    positions, t, lengths_t = coerce_inputs(positions, timestamps, lengths, dt=dt)
+    b, k, d = positions.shape
+    dtype, device = positions.dtype, positions.device
+    if t is None:
+        t = (torch.arange(k, dtype=dtype, device=device) * dt).expand(b, k)
     if k < max(min_samples, 2):
         # Every trajectory is too short; pad the time axis so the batched math still runs on the
         # neutralised placeholders (their results are NaN).

@@ -77,8 +77,10 @@ def spline_tangents(diffs: Tensor, h: Tensor, lengths: Tensor) -> Tensor:
     diag = torch.where(inside, 2 * (hl + hr), torch.ones_like(hr))
     upper = torch.where(inside & (ks + 1 < n_last), hl, zero)
     # 3 (h_k s_{k-1} + h_{k-1} s_k) with s the chord slopes, as scalar weights of the chords.
-    c_prev = torch.where(inside, 3 * hr / hl, zero).unsqueeze(1)
-    c_next = torch.where(inside, 3 * hl / hr, zero).unsqueeze(1)
+    # (Denominators are 1 outside the rows that use them, so that gradients stay finite.)
+    one = torch.ones_like(hr)
+    c_prev = torch.where(inside, 3 * hr / torch.where(inside, hl, one), zero).unsqueeze(1)
+    c_next = torch.where(inside, 3 * hl / torch.where(inside, hr, one), zero).unsqueeze(1)
     rhs = torch.addcmul(c_prev * diffs[:, :, :-1], c_next, diffs[:, :, 1:])
     # Known end tangents move to the right-hand side: m_0 into row 1, m_{n-1} into row n-2.
     rhs[:, :, 0] -= lower[:, 0:1] * first
@@ -110,6 +112,8 @@ def _thomas(lower: Tensor, diag: Tensor, upper: Tensor, rhs: Tensor) -> Tensor:
     n = diag.shape[1]
     lo, di, up = lower.T.contiguous(), diag.T.contiguous(), upper.T.contiguous()  # (n, B)
     r = rhs.permute(2, 0, 1).contiguous()  # (n, B, d)
+    if torch.is_grad_enabled() and any(x.requires_grad for x in (lower, diag, upper, rhs)):
+        return _thomas_differentiable(lo, di, up, r).permute(1, 2, 0)
     inv = torch.empty_like(di)
     cp = torch.empty_like(di)
     inv[0] = 1.0 / di[0]
@@ -128,3 +132,17 @@ def _thomas(lower: Tensor, diag: Tensor, upper: Tensor, rhs: Tensor) -> Tensor:
     for i in range(n - 2, -1, -1):
         torch.addcmul(r[i], cp3[i], r[i + 1], value=-1.0, out=r[i])
     return r.permute(1, 2, 0)
+
+
+def _thomas_differentiable(lo: Tensor, di: Tensor, up: Tensor, r: Tensor) -> Tensor:
+    """The sweep of :func:`_thomas` without in-place updates, for autograd (time-major inputs)."""
+    n = di.shape[0]
+    cp, rp = [up[0] / di[0]], [r[0] / di[0].unsqueeze(-1)]
+    for i in range(1, n):
+        pivot = di[i] - lo[i] * cp[i - 1]
+        cp.append(up[i] / pivot)
+        rp.append((r[i] - lo[i].unsqueeze(-1) * rp[i - 1]) / pivot.unsqueeze(-1))
+    out = [rp[-1]]
+    for i in range(n - 2, -1, -1):
+        out.append(rp[i] - cp[i].unsqueeze(-1) * out[-1])
+    return torch.stack(out[::-1])

@@ -38,7 +38,7 @@ over all samples, pauses included, since they are part of the timing.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import torch
 from torch import Tensor
@@ -46,13 +46,14 @@ from torch import Tensor
 from ..errors import ConfigError, TrajectoryProblem
 from ._batch import (
     _gather_last,
+    coerce_inputs,
     gather_time,
     mark_bad,
     masked_ridge_solve,
     prepare_batch,
     raise_or_keep,
 )
-from ._params import TensorParams, nan_invalid, run_chunked
+from ._params import TensorParams, default_chunk_size, nan_invalid, run_chunked
 from ._spline import bessel_tangents, spline_tangents
 from .basis import normalized_basis, ridge_projection
 
@@ -279,6 +280,9 @@ def _chord_lengths(diffs: Tensor) -> Tensor:
     acc = diffs[:, 0] * diffs[:, 0]
     for j in range(1, diffs.shape[1]):
         acc = acc + diffs[:, j] * diffs[:, j]
+    if acc.requires_grad:  # d sqrt(0) is infinite: zero chords (padding, pauses) get gradient 0
+        tiny = torch.finfo(acc.dtype).tiny
+        return torch.where(acc > 0, acc.clamp_min(tiny).sqrt(), torch.zeros_like(acc))
     return acc.sqrt()
 
 
@@ -355,6 +359,7 @@ def fit_aldmp(
     on_error: str = "raise",
     chunk_size: int | None = None,
     fit_speed: bool = True,
+    backend: str = "auto",
 ) -> ALDMPParams:
     """Estimate AL-DMPs (weights, speed profile, L, g, y0, z0) for a batch of trajectories.
 
@@ -378,12 +383,21 @@ def fit_aldmp(
         trajectory, the costliest part of the fit). When False, ``speed_weights`` is NaN.
     chunk_size : int, optional
         Trajectories processed at once (default 8192 on CPU, where large temporaries are slow
-        to allocate, and 131072 on GPUs); results do not depend on it.
+        to allocate, 65536 for the fused CPU kernel and 131072 on GPUs); results do not
+        depend on it.
+    backend : {"auto", "torch", "numba"}
+        How the uniform method runs. ``"torch"``: batched tensor operations (any device,
+        differentiable). ``"numba"``: a fused CPU kernel that does the per-trajectory part of the
+        fit in one pass (several times faster on CPUs; same results to rounding, float64 inside).
+        ``"auto"`` takes the kernel for CPU tensors that need no gradient when numba is
+        installed and ``method="uniform"``, else torch. The adaptive method is torch only.
 
     Returns
     -------
     ALDMPParams
     """
+    if chunk_size is None:
+        chunk_size = aldmp_chunk_size(positions, config, backend)
     return run_chunked(
         _fit_aldmp_chunk,
         positions,
@@ -394,7 +408,47 @@ def fit_aldmp(
         dt=dt,
         config=config,
         fit_speed=fit_speed,
+        backend=backend,
     )
+
+
+BACKENDS = ("auto", "torch", "numba")
+#: Chunk of the fused kernel: it keeps no temporaries of the size of the input, so large chunks
+#: only amortise the per-chunk work (the projection, thread start-up).
+KERNEL_CHUNK_SIZE = 65536
+
+
+def aldmp_chunk_size(positions, config: ALDMPConfig | None = None, backend: str = "auto") -> int:
+    """Default trajectories per chunk of :func:`fit_aldmp` for this input and backend."""
+    if not torch.is_tensor(positions):
+        positions = torch.as_tensor(positions)
+    if positions.dim() == 3 and _use_kernel(backend, positions, (config or ALDMPConfig()).check()):
+        return KERNEL_CHUNK_SIZE
+    return default_chunk_size(positions.device)
+
+
+def _use_kernel(backend: str, positions: Tensor, cfg: ALDMPConfig) -> bool:
+    """Whether the fused CPU kernel runs a chunk (ConfigError when ``"numba"`` cannot)."""
+    from ._uniform_kernel import HAVE_NUMBA
+
+    if backend not in BACKENDS:
+        raise ConfigError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "torch":
+        return False
+    reasons = []
+    if not HAVE_NUMBA:
+        reasons.append("numba is not installed (pip install numba)")
+    if cfg.method != "uniform":
+        reasons.append(f"method={cfg.method!r} (the kernel implements method='uniform')")
+    if positions.device.type != "cpu":
+        reasons.append(f"the input is on {positions.device} (the kernel runs on CPUs)")
+    if positions.requires_grad:
+        reasons.append("the input requires grad (the kernel is not differentiable)")
+    if positions.dtype not in (torch.float32, torch.float64):
+        reasons.append(f"dtype {positions.dtype} (the kernel takes float32 or float64)")
+    if backend == "numba" and reasons:
+        raise ConfigError("backend='numba' cannot run: " + "; ".join(reasons))
+    return not reasons
 
 
 def _fit_aldmp_chunk(
@@ -406,9 +460,14 @@ def _fit_aldmp_chunk(
     dt: float = 1.0,
     on_error: str = "raise",
     fit_speed: bool = True,
+    backend: str = "torch",
 ) -> ALDMPParams:
     """One chunk of :func:`fit_aldmp`."""
     cfg = (config or ALDMPConfig()).check()
+    if backend != "torch":
+        positions, timestamps, lengths = coerce_inputs(positions, timestamps, lengths, dt=dt)
+        if _use_kernel(backend, positions, cfg):
+            return _fit_chunk_kernel(positions, timestamps, lengths, cfg, dt, on_error, fit_speed)
     batch = prepare_batch(positions, timestamps, lengths, dt=dt, min_samples=cfg.min_samples)
     for _ in range(2):
         # Work in a (B, d, K) layout: time last, so that gathers and the final projection are
@@ -485,6 +544,133 @@ def _fit_aldmp_chunk(
     )
 
 
+def _fit_chunk_kernel(
+    positions: Tensor,
+    timestamps: Tensor | None,
+    lengths: Tensor,
+    cfg: ALDMPConfig,
+    dt: float,
+    on_error: str,
+    fit_speed: bool,
+) -> ALDMPParams:
+    """One chunk by the fused CPU kernel; trajectories it defers are fitted by the torch code."""
+    from ._uniform_kernel import STATUS_OK, uniform_targets
+
+    raise_or_keep([], on_error)  # validates on_error before any work
+    b, k, d = positions.shape
+    if b == 0 or k < cfg.min_samples:  # nothing the kernel could fit
+        return _fit_aldmp_chunk(
+            positions, timestamps, lengths, cfg, dt=dt, on_error=on_error, fit_speed=fit_speed
+        )
+    dtype = positions.dtype
+    pos = positions.detach().contiguous()
+    t = None if timestamps is None else timestamps.detach().contiguous()
+    lens = lengths.contiguous()
+    f = torch.empty(b, d, cfg.resample_size, dtype=dtype)
+    f64 = torch.float64
+    L, dur, pause = (torch.empty(b, dtype=f64) for _ in range(3))
+    z0 = torch.empty(b, d, dtype=f64)
+    smov = torch.empty((b, k) if fit_speed else (1, 1), dtype=f64)
+    status = torch.empty(b, dtype=torch.int8)
+    args = (
+        pos.numpy(),
+        (t if t is not None else pos.new_zeros(1, 1)).numpy(),
+        t is not None,
+        float(dt),
+        lens.numpy(),
+    )
+    options = (
+        float(cfg.stationary_threshold),
+        float(cfg.thinning_step),
+        int(cfg.min_samples),
+        float(torch.finfo(dtype).eps),
+        cfg.scaling == "goal",
+        cfg.interpolation == "spline",
+        float(cfg.alpha_z),
+        float(cfg.beta),
+    )
+    outputs = (f.numpy(), L.numpy(), z0.numpy(), dur.numpy(), pause.numpy(), smov.numpy())
+    outputs = outputs + (fit_speed, status.numpy())
+    _run_in_threads(lambda lo, hi: uniform_targets(*args, lo, hi, *options, *outputs), b)
+
+    ok = status == STATUS_OK
+    start = pos[:, 0].clone()
+    goal = _gather_last(pos, lens)
+    L, dur, pause, z0 = (x.to(dtype) for x in (L, dur, pause, z0))
+    amp = amplitude_of(cfg.scaling, start, goal, L)
+    w = _project_targets(f, goal, amp, cfg)
+    v = torch.full((b, cfg.n_speed_basis), float("nan"), dtype=dtype)
+    if fit_speed and bool(ok.any()):
+        rows = torch.nonzero(ok).flatten() if not bool(ok.all()) else slice(None)
+        t_full = t if t is not None else (torch.arange(k, dtype=dtype) * dt).expand(b, k)
+        v[rows] = _fit_speed(smov.to(dtype)[rows], t_full[rows], lens[rows], L[rows], cfg)
+    valid = torch.ones(b, dtype=torch.bool)
+    problems: list[TrajectoryProblem] = []
+    if not bool(ok.all()):
+        idx = torch.nonzero(~ok).flatten()
+        sub = _fit_aldmp_chunk(
+            pos[idx],
+            None if t is None else t[idx],
+            lens[idx],
+            cfg,
+            dt=dt,
+            on_error="skip",
+            fit_speed=fit_speed,
+            backend="torch",
+        )
+        for name, out in (
+            ("weights", w),
+            ("speed_weights", v),
+            ("length", L),
+            ("goal", goal),
+            ("start", start),
+            ("z0", z0),
+            ("amplitude", amp),
+            ("duration", dur),
+            ("pause_duration", pause),
+            ("valid", valid),
+        ):
+            out[idx] = getattr(sub, name)
+        problems = [replace(p, index=int(idx[p.index])) for p in sub.problems]
+    raise_or_keep(problems, on_error)
+    return ALDMPParams(
+        weights=w,
+        speed_weights=v,
+        length=L,
+        goal=goal,
+        start=start,
+        z0=z0,
+        amplitude=amp,
+        duration=dur,
+        pause_duration=pause,
+        valid=valid,
+        problems=problems,
+        config=cfg,
+    )
+
+
+def _run_in_threads(work, n: int, min_per_thread: int = 256) -> None:
+    """Call ``work(lo, hi)`` on contiguous ranges of ``range(n)``, one per torch intra-op thread.
+
+    The kernel releases the GIL, so plain threads run it in parallel; the thread count follows
+    ``torch.get_num_threads()`` so that one setting governs both backends.
+    """
+    threads = max(1, min(torch.get_num_threads(), n // min_per_thread))
+    if threads == 1:
+        work(0, n)
+        return
+    work(0, 0)  # compiles (or loads from the cache) once, before the threads share it
+    from concurrent.futures import ThreadPoolExecutor
+
+    bounds = [n * i // threads for i in range(threads + 1)]
+    with ThreadPoolExecutor(threads) as pool:
+        futures = [
+            pool.submit(work, lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)
+        ]
+        for fut in futures:
+            fut.result()
+
+
 def _forcing_targets(y, dy, d2y, L, goal, amp, x, cfg: ALDMPConfig) -> Tensor:
     """Right-hand side of eq. (23): ``(L^2 y'' - a_z (b_z (g - y) - L y')) / (amp x)``."""
     Lb = L.view(-1, 1, 1)
@@ -549,14 +735,23 @@ def _fit_uniform(pt, diffs, seg, s, clen, L, goal, amp, cfg: ALDMPConfig):
     f = f + c_d.unsqueeze(1) * diffs.gather(2, gi)
     f = f + c_m0.unsqueeze(1) * tangents.gather(2, gi)
     f = f + c_m1.unsqueeze(1) * tangents.gather(2, gi + 1)
-    u = u.to(dtype)
+    return _project_targets(f, goal, amp, cfg), L_in.unsqueeze(-1) * tangents[:, :, 0]
+
+
+def _project_targets(f: Tensor, goal: Tensor, amp: Tensor, cfg: ALDMPConfig) -> Tensor:
+    """Weights (B, d, N) from forcing targets on the shared uniform grid, eqs. (21)-(24).
+
+    ``f`` (B, d, n_out) holds ``L^2 y'' + a_z L y' + a_z b_z y`` at ``s / L = u_k``; the constant
+    ``- a_z b_z g`` of eq. (23) and the division by ``amp x_k`` are folded into the projection.
+    """
+    b, d, n_out = f.shape
+    u = torch.linspace(0.0, 1.0, n_out, dtype=torch.float64, device=f.device).to(f.dtype)
     x = torch.exp(-cfg.alpha_x * u)  # eq. (24), shared by the whole batch
     proj = ridge_projection(normalized_basis(x, cfg.n_basis, cfg.alpha_x), cfg.regularization)
     proj = proj / x.unsqueeze(1)  # the 1 / x_k of eq. (23)
     w = (f.reshape(b * d, n_out) @ proj).reshape(b, d, -1)
-    w = w - ab * goal.unsqueeze(-1) * proj.sum(0)
-    w = w / amp.unsqueeze(-1)
-    return w, L_in.unsqueeze(-1) * tangents[:, :, 0]
+    w = w - (cfg.alpha_z * cfg.beta) * goal.unsqueeze(-1) * proj.sum(0)
+    return w / amp.unsqueeze(-1)
 
 
 def _fit_adaptive(cpos, clen, s, L, goal, amp, cfg: ALDMPConfig):

@@ -1,0 +1,173 @@
+"""The fused CPU kernel of the uniform AL-DMP method against its torch reference.
+
+The kernel (``aldmp_torch/primitives/_uniform_kernel.py``) must give the torch code's results to
+rounding, defer to it every trajectory it cannot fit with certainty, and so report exactly the
+same problems. Tolerances: in float64 both compute the same formulas in the same precision (the
+kernel accumulates in a different order): 1e-9 relative. In float32 the kernel works in float64
+inside, so it is compared with the float64 reference under the float32 bound of
+tests/test_aldmp.py (1e-3 on the weights).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from aldmp_torch.errors import ConfigError, InvalidTrajectoryError
+from aldmp_torch.primitives import ALDMPConfig, fit_aldmp
+from aldmp_torch.primitives._uniform_kernel import HAVE_NUMBA
+from aldmp_torch.primitives.aldmp import KERNEL_CHUNK_SIZE, aldmp_chunk_size
+
+pytestmark = [
+    pytest.mark.skipif(not HAVE_NUMBA, reason="numba is not installed"),
+    pytest.mark.usefixtures("single_thread"),
+]
+
+FIELDS = (
+    "weights",
+    "speed_weights",
+    "length",
+    "goal",
+    "start",
+    "z0",
+    "amplitude",
+    "duration",
+    "pause_duration",
+)
+
+
+def _both(pos, t=None, lengths=None, cfg=None, **kw):
+    kernel = fit_aldmp(pos, t, lengths, cfg, backend="numba", on_error="skip", **kw)
+    ref = fit_aldmp(pos, t, lengths, cfg, backend="torch", on_error="skip", **kw)
+    return kernel, ref
+
+
+def _assert_same(kernel, ref, rtol=1e-9):
+    assert kernel.valid.tolist() == ref.valid.tolist()
+    assert [dataclasses.astuple(p) for p in kernel.problems] == [
+        dataclasses.astuple(p) for p in ref.problems
+    ]
+    for name in FIELDS:
+        a, b = getattr(kernel, name), getattr(ref, name)
+        assert a.dtype == b.dtype and a.shape == b.shape, name
+        atol = rtol * float(b.abs().nan_to_num().max())
+        torch.testing.assert_close(a, b, rtol=rtol, atol=atol, equal_nan=True)
+
+
+def _random_batch(rng: np.random.Generator, b: int, k_max: int, d: int, spoil: bool):
+    """Smooth random curves with random (non-uniform) sampling times, ragged, some spoilt."""
+    lengths = rng.integers(3, k_max + 1, size=b)
+    pos = np.full((b, k_max, d), np.nan)
+    t = np.full((b, k_max), -7.0)
+    for i, n in enumerate(lengths):
+        u = np.sort(rng.uniform(0, 1, n))
+        u = (u - u[0]) / max(u[-1] - u[0], 1e-9)
+        freq = rng.uniform(0.2, 2.0, (1, d))
+        phase = rng.uniform(0, 2 * np.pi, (1, d))
+        pos[i, :n] = rng.normal(size=(1, d)) * u[:, None] + 0.3 * np.sin(
+            np.pi * freq * u[:, None] + phase
+        )
+        t[i, :n] = np.cumsum(rng.uniform(0.2, 1.0, n))
+        if spoil:
+            kind = rng.integers(0, 8)
+            j = int(rng.integers(0, n))
+            if kind == 0:
+                pos[i, j, 0] = np.nan
+            elif kind == 1:
+                t[i, j] = t[i, max(j - 1, 0)]
+            elif kind == 2:
+                pos[i, :n] = pos[i, 0]  # never moves
+            elif kind == 3 and n > 6:  # a pause: the middle third holds still
+                pos[i, n // 3 : 2 * n // 3] = pos[i, n // 3]
+            elif kind == 4:
+                pos[i, n - 1] = pos[i, 0]  # closed path: start == goal
+    return torch.tensor(pos), torch.tensor(t), torch.tensor(lengths)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    b=st.integers(1, 12),
+    k_max=st.integers(3, 60),
+    d=st.integers(1, 4),
+    spoil=st.booleans(),
+    scaling=st.sampled_from(["length", "goal", "none"]),
+    interpolation=st.sampled_from(["spline", "hermite"]),
+    timed=st.booleans(),
+)
+def test_kernel_equals_the_torch_reference(seed, b, k_max, d, spoil, scaling, interpolation, timed):
+    """Random ragged batches (garbage padding, non-uniform times, some spoilt trajectories):
+    same values to rounding, same validity, same problem reports."""
+    pos, t, lengths = _random_batch(np.random.default_rng(seed), b, k_max, d, spoil)
+    cfg = ALDMPConfig(scaling=scaling, interpolation=interpolation, n_basis=7, n_speed_basis=5)
+    kernel, ref = _both(pos, t if timed else None, lengths, cfg, dt=0.01)
+    _assert_same(kernel, ref)
+
+
+def test_kernel_defers_problems_and_raises_the_same_error(kit):
+    demos = [kit.make_demo("curved_2d", "minimum_jerk"), kit.make_demo("helix_3d", "bounded_speed")]
+    pos, t, lengths = kit.pad_batch(demos)
+    pos[1, 20, 2] = float("inf")
+    with pytest.raises(InvalidTrajectoryError) as by_kernel:
+        fit_aldmp(pos, t, lengths, backend="numba")
+    with pytest.raises(InvalidTrajectoryError) as by_torch:
+        fit_aldmp(pos, t, lengths, backend="torch")
+    assert str(by_kernel.value) == str(by_torch.value)
+    assert by_kernel.value.problems[0].index == 1 and by_kernel.value.problems[0].sample == 20
+
+
+@pytest.mark.parametrize("timing", ["minimum_jerk", "bounded_speed"])
+@pytest.mark.parametrize("path", ["curved_2d", "helix_3d", "sharp_2d"])
+def test_kernel_on_the_test_demonstrations(kit, path, timing):
+    pos, t = kit.make_demo(path, timing).batch()
+    _assert_same(*_both(pos, t))
+
+
+def test_kernel_with_a_pause_inside(kit):
+    demo = kit.insert_pause(kit.make_demo("curved_2d", "bounded_speed"), 80, 0.3)
+    kernel, ref = _both(*demo.batch())
+    assert float(ref.pause_duration[0]) > 0.25
+    _assert_same(kernel, ref)
+
+
+def test_float32_kernel_is_within_the_float32_bound_of_the_float64_reference(kit):
+    demos = [kit.make_demo(p, tm) for p in ("curved_2d", "sharp_2d") for tm in kit.TIMINGS]
+    pos, t, lengths = kit.pad_batch(demos)
+    ref = fit_aldmp(pos, t, lengths, backend="torch")
+    k32 = fit_aldmp(pos.float(), t.float(), lengths, backend="numba")
+    assert k32.weights.dtype == torch.float32
+    assert kit.rel_change(k32.weights, ref.weights) < 1e-3
+    for name in ("speed_weights", "length", "z0", "goal"):
+        assert kit.rel_change(getattr(k32, name), getattr(ref, name)) < 1e-5, name
+
+
+def test_thread_count_does_not_change_the_results():
+    pos, t, lengths = _random_batch(np.random.default_rng(3), 600, 50, 3, spoil=True)
+    one = fit_aldmp(pos, t, lengths, backend="numba", on_error="skip")
+    torch.set_num_threads(2)  # the single_thread fixture restores the setting afterwards
+    two = fit_aldmp(pos, t, lengths, backend="numba", on_error="skip")
+    for name in FIELDS:
+        assert torch.equal(getattr(one, name).nan_to_num(7.0), getattr(two, name).nan_to_num(7.0))
+    assert one.problems == two.problems
+
+
+def test_auto_backend_and_its_limits(demo_2d):
+    pos, t = demo_2d.batch()
+    assert aldmp_chunk_size(pos) == KERNEL_CHUNK_SIZE
+    assert aldmp_chunk_size(pos, backend="torch") < KERNEL_CHUNK_SIZE
+    assert aldmp_chunk_size(pos, ALDMPConfig(method="adaptive")) < KERNEL_CHUNK_SIZE
+    # Gradients need the torch code: "auto" takes it, "numba" says why it cannot run.
+    pos = pos.clone().requires_grad_(True)
+    fit_aldmp(pos, t).weights.sum().backward()
+    assert pos.grad is not None and bool(torch.isfinite(pos.grad).all())
+    with pytest.raises(ConfigError, match="requires grad"):
+        fit_aldmp(pos, t, backend="numba")
+    with pytest.raises(ConfigError, match="method='adaptive'"):
+        fit_aldmp(pos.detach(), t, config=ALDMPConfig(method="adaptive"), backend="numba")
+    with pytest.raises(ConfigError, match="backend must be one of"):
+        fit_aldmp(pos.detach(), t, backend="cuda")
