@@ -3,7 +3,9 @@
 For B trajectories of K samples x d dimensions (float32, CPU by default) it times
 
 - the memory floor: one copy of the input tensor,
-- AL-DMP weights, fast method (``method="uniform"``) and the paper's eq. (20) (``"adaptive"``),
+- AL-DMP weights, fast method (``method="uniform"``) on the fused CPU kernel (the default on
+  CPUs) and on the batched torch code (the reference, also used on GPUs), and the paper's
+  eq. (20) (``"adaptive"``),
 - DMP weights and cubic B-spline control points,
 
 and prints trajectories per second and the ratio of each time to the floor, all measured in one
@@ -21,6 +23,8 @@ from __future__ import annotations
 
 import argparse
 import resource
+import subprocess
+import sys
 import time
 
 import torch
@@ -37,15 +41,22 @@ from aldmp_torch.primitives import (
 
 
 def make_batch(b: int, k: int, d: int, *, seed: int = 0, device="cpu", dtype=torch.float32):
-    """Smooth point-to-point movements with minimum-jerk timing and random shapes."""
+    """Smooth point-to-point movements with minimum-jerk timing and random shapes.
+
+    Built in pieces of 8192 trajectories so that the float64 temporaries stay small next to the
+    result (the streaming benchmark measures the memory of the transform, not of this).
+    """
     g = torch.Generator().manual_seed(seed)
     u = torch.linspace(0, 1, k, dtype=torch.float64)
-    p = 10 * u**3 - 15 * u**4 + 6 * u**5
-    freq = 1.0 + 2.0 * torch.rand(b, 1, d, generator=g, dtype=torch.float64)
-    amp = 0.2 + torch.rand(b, 1, d, generator=g, dtype=torch.float64)
-    goal = torch.randn(b, 1, d, generator=g, dtype=torch.float64)
-    y = goal * p.view(1, k, 1) + amp * torch.sin(torch.pi * freq * p.view(1, k, 1))
-    return y.to(device=device, dtype=dtype).contiguous()
+    p = (10 * u**3 - 15 * u**4 + 6 * u**5).view(1, k, 1)
+    out = torch.empty(b, k, d, dtype=dtype, device=device)
+    for lo in range(0, b, 8192):
+        n = min(8192, b - lo)
+        freq = 1.0 + 2.0 * torch.rand(n, 1, d, generator=g, dtype=torch.float64)
+        amp = 0.2 + torch.rand(n, 1, d, generator=g, dtype=torch.float64)
+        goal = torch.randn(n, 1, d, generator=g, dtype=torch.float64)
+        out[lo : lo + n] = goal * p + amp * torch.sin(torch.pi * freq * p)
+    return out
 
 
 def timed(fn, repeat: int, sync) -> float:
@@ -71,7 +82,11 @@ def main(argv=None) -> None:
     ap.add_argument("--threads", type=int, default=None, help="torch.set_num_threads")
     ap.add_argument("--skip-adaptive", action="store_true", help="skip the slow eq. (20) method")
     ap.add_argument("--million", action="store_true", help="also stream 10^6 trajectories")
+    ap.add_argument("--stream-only", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.stream_only:
+        print(stream_million(args))
+        return
     if args.threads:
         torch.set_num_threads(args.threads)
     dtype = getattr(torch, args.dtype)
@@ -85,10 +100,19 @@ def main(argv=None) -> None:
     )
     floor = timed(lambda: x.clone(), args.repeat + 1, sync)
     rows = [("memory floor (one copy of the input)", floor)]
+    if device.type == "cpu":
+        # The kernel is compiled on its first call (or loaded from numba's cache): not timed.
+        t0 = time.perf_counter()
+        fit_aldmp(x[:64], config=ALDMPConfig(n_basis=n), fit_speed=False)
+        print(f"first call (kernel compile or cache load): {time.perf_counter() - t0:.1f} s")
     cases = [
         (
             "AL-DMP weights, uniform (fast)",
             lambda: fit_aldmp(x, config=ALDMPConfig(n_basis=n), fit_speed=False),
+        ),
+        (
+            "AL-DMP weights, uniform, torch backend",
+            lambda: fit_aldmp(x, config=ALDMPConfig(n_basis=n), fit_speed=False, backend="torch"),
         ),
         (
             "AL-DMP weights, uniform, Hermite interpolation",
@@ -122,22 +146,51 @@ def main(argv=None) -> None:
         print(f"{name:46s} {t:9.3f} {b / t:12,.0f} {t / floor:8.1f}")
 
     if args.million:
-        total, chunk = 1_000_000, 100_000
-        feats = ALDMPFeatures(n_basis=n, device=args.device, dtype=args.dtype).fit(x[:10])
-        rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        # In a fresh process, so that its peak memory is its own and not the batches' above.
+        argv = [a for a in (argv if argv is not None else sys.argv[1:]) if a != "--million"]
+        subprocess.run([sys.executable, __file__, *argv, "--stream-only"], check=True)
+
+
+def peak_rss_mib() -> float:
+    """Peak resident memory of this process in MiB.
+
+    Linux's ``VmHWM`` belongs to the process image; ``ru_maxrss`` would also count the peak of
+    the parent that started this process (it survives fork and exec).
+    """
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def stream_million(args, total: int = 1_000_000, chunk: int = 100_000) -> str:
+    """Stream 10^6 trajectories through ``ALDMPFeatures``; time and peak memory of the transform."""
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    dtype, device = getattr(torch, args.dtype), torch.device(args.device)
+    x = make_batch(10, args.samples, args.dims, device=device, dtype=dtype)
+    feats = ALDMPFeatures(n_basis=args.basis, device=args.device, dtype=args.dtype).fit(x)
+    feats.transform(x)  # compile or load the kernel
+    rss0 = peak_rss_mib()
+    rows_out, spent = 0, 0.0
+    for start in range(0, total, chunk):
+        xb = make_batch(chunk, args.samples, args.dims, seed=start, device=device, dtype=dtype)
         t0 = time.perf_counter()
-        rows_out = 0
-        for start in range(0, total, chunk):
-            xb = make_batch(chunk, args.samples, args.dims, seed=start, device=device, dtype=dtype)
-            rows_out += feats.transform(xb).shape[0]
-        dt = time.perf_counter() - t0
-        rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        print(
-            f"10^6 trajectories streamed in chunks of {chunk}: {rows_out} feature rows in "
-            f"{dt:.1f} s ({rows_out / dt:,.0f} traj/s incl. generation); peak RSS "
-            f"{rss1 / 1024:.0f} MiB (was {rss0 / 1024:.0f} MiB before; input of one chunk "
-            f"{xb.numel() * xb.element_size() / 2**20:.0f} MiB)"
-        )
+        rows_out += feats.transform(xb).shape[0]
+        spent += time.perf_counter() - t0
+        del xb
+    rss1 = peak_rss_mib()
+    mib = chunk * args.samples * args.dims * torch.finfo(dtype).bits / 8 / 2**20
+    return (
+        f"10^6 trajectories streamed through ALDMPFeatures in batches of {chunk}: {rows_out} "
+        f"feature rows, transform time {spent:.1f} s ({rows_out / spent:,.0f} traj/s); peak RSS "
+        f"{rss1:.0f} MiB, {rss1 - rss0:.0f} MiB above the process after start-up "
+        f"(one input batch: {mib:.0f} MiB)"
+    )
 
 
 if __name__ == "__main__":

@@ -3,7 +3,10 @@
 The kernel (``aldmp_torch/primitives/_uniform_kernel.py``) must give the torch code's results to
 rounding, defer to it every trajectory it cannot fit with certainty, and so report exactly the
 same problems. Tolerances: in float64 both compute the same formulas in the same precision (the
-kernel accumulates in a different order): 1e-9 relative. In float32 the kernel works in float64
+kernel accumulates in a different order): 1e-9 relative, except for the speed weights: with fewer
+samples than speed basis functions the ridge system of eq. (28) has a condition number up to
+1 / regularization = 1e8, and the kernel's Cholesky solve and torch's LU solve round differently:
+1e-6 there. In float32 the kernel works in float64
 inside, so it is compared with the float64 reference under the float32 bound of
 tests/test_aldmp.py (1e-3 on the weights).
 """
@@ -47,7 +50,7 @@ def _both(pos, t=None, lengths=None, cfg=None, **kw):
     return kernel, ref
 
 
-def _assert_same(kernel, ref, rtol=1e-9):
+def _assert_same(kernel, ref, rtol=1e-9, rtol_speed=1e-6):
     assert kernel.valid.tolist() == ref.valid.tolist()
     assert [dataclasses.astuple(p) for p in kernel.problems] == [
         dataclasses.astuple(p) for p in ref.problems
@@ -55,8 +58,9 @@ def _assert_same(kernel, ref, rtol=1e-9):
     for name in FIELDS:
         a, b = getattr(kernel, name), getattr(ref, name)
         assert a.dtype == b.dtype and a.shape == b.shape, name
-        atol = rtol * float(b.abs().nan_to_num().max())
-        torch.testing.assert_close(a, b, rtol=rtol, atol=atol, equal_nan=True)
+        tol = rtol_speed if name == "speed_weights" else rtol
+        atol = tol * float(b.abs().nan_to_num().max())
+        torch.testing.assert_close(a, b, rtol=tol, atol=atol, equal_nan=True)
 
 
 def _random_batch(rng: np.random.Generator, b: int, k_max: int, d: int, spoil: bool):
@@ -171,3 +175,21 @@ def test_auto_backend_and_its_limits(demo_2d):
         fit_aldmp(pos.detach(), t, config=ALDMPConfig(method="adaptive"), backend="numba")
     with pytest.raises(ConfigError, match="backend must be one of"):
         fit_aldmp(pos.detach(), t, backend="cuda")
+
+
+def test_speed_solve_reports_a_matrix_it_cannot_factor():
+    """The solve of eq. (28) returns False (the trajectory goes to torch) instead of writing
+    weights that are not finite, here because of a NaN arc length."""
+    from aldmp_torch.primitives._uniform_kernel import speed_weights
+    from aldmp_torch.primitives.basis import basis_centers, basis_widths
+
+    c = basis_centers(5, 2.0)
+    smov = np.array([0.0, 0.5, np.nan, 1.0])
+    out = np.full((1, 5), 7.0)
+    work = (np.empty((5, 5)), np.empty(5), np.empty(5))
+    args = (np.zeros((1, 1)), 0, False, 0.1, 4, 1.0, c.numpy(), basis_widths(c).numpy(), 2.0, 1e-8)
+    assert not speed_weights(smov, *args, *work, out)
+    assert (out == 7.0).all()
+    smov[2] = 0.75
+    assert speed_weights(smov, *args, *work, out)
+    assert np.isfinite(out).all()

@@ -4,9 +4,10 @@
 method as about forty batched tensor passes plus a sequential tridiagonal sweep; on a CPU each pass
 streams the whole chunk through memory. This module does the same per-trajectory work (validation,
 pause detection, thinning, compaction, the C2 spline or Bessel tangents over chord length, the
-resampling uniform in ``s / L`` and the forcing targets of eq. (23)) in one pass over each
-trajectory, with scalar float64 arithmetic in cache-resident buffers. What is shared by the batch
-(the projection onto the basis, eqs. 21-22) stays a matrix product in torch.
+resampling uniform in ``s / L``, the forcing targets of eq. (23) and, when asked for, the
+least-squares fit of the speed profile, eq. 28) in one pass over each trajectory, with scalar
+float64 arithmetic in cache-resident buffers. What is shared by the batch (the projection onto
+the basis, eqs. 21-22) stays a matrix product in torch.
 
 The kernel is an accelerator, not a second definition: the torch code is the reference, used on
 GPUs, for autograd and whenever numba is absent, and the tests compare the two. Every trajectory
@@ -46,7 +47,7 @@ STATUS_DEFER = 1
 _TINY = 1e-300
 
 
-@njit(nogil=True, cache=True)
+@njit(nogil=True, cache=True, error_model="numpy")
 def uniform_targets(
     pos,
     t,
@@ -68,8 +69,12 @@ def uniform_targets(
     z0_out,
     duration_out,
     pause_out,
-    smov_out,
-    want_smov,
+    centers,
+    widths,
+    alpha_x,
+    regularization,
+    v_out,
+    want_speed,
     status,
 ):
     """Forcing targets of eq. (23) at ``n_out`` points uniform in ``s / L``, trajectories lo..hi.
@@ -93,8 +98,11 @@ def uniform_targets(
         Receives ``L^2 y'' + a_z L y' + a_z b_z y`` (eq. 23 before ``- a_z b_z g`` and the
         division by ``amp x``, which the caller folds into the projection).
     length_out, z0_out, duration_out, pause_out : ndarray, shapes (B,), (B, d), (B,), (B,)
-    smov_out : ndarray, shape (B, K)
-        Arc length along the moving path at every sample (written when ``want_smov``).
+    centers, widths : ndarray, shape (M,)
+        Speed basis (eqs. 25-26), float64.
+    alpha_x, regularization : float
+    v_out : ndarray, shape (B, M)
+        Speed weights of eq. (28), written when ``want_speed``.
     status : ndarray of int8, shape (B,)
     """
     k_pad = pos.shape[1]
@@ -113,6 +121,10 @@ def uniform_targets(
     cp = np.empty(k_pad)
     first = np.empty(d)
     last = np.empty(d)
+    n_speed = centers.shape[0]
+    gram = np.empty((n_speed, n_speed))
+    rhs_v = np.empty(n_speed)
+    phi = np.empty(n_speed)
     for b in range(lo, hi):
         n = lengths[b]
         status[b] = STATUS_DEFER
@@ -289,9 +301,122 @@ def uniform_targets(
         length_out[b] = length
         duration_out[b] = (t[b, n - 1] - t[b, 0]) if has_t else (n - 1) * dt
         pause_out[b] = pause
-        if want_smov:
-            for k in range(n):
-                smov_out[b, k] = smov[k]
-            for k in range(n, k_pad):
-                smov_out[b, k] = smov[n - 1]
+        if want_speed and not speed_weights(
+            smov,
+            t,
+            b,
+            has_t,
+            dt,
+            n,
+            length,
+            centers,
+            widths,
+            alpha_x,
+            regularization,
+            gram,
+            rhs_v,
+            phi,
+            v_out,
+        ):
+            continue  # the normal matrix is not numerically positive definite: torch decides
         status[b] = STATUS_OK
+
+
+_NEGLIGIBLE_LOGIT = -40.0  # exp(-40) = 4e-18: below float64 resolution next to the largest term
+
+
+@njit(nogil=True, cache=True, error_model="numpy")
+def speed_weights(
+    smov,
+    t,
+    b,
+    has_t,
+    dt,
+    n,
+    length,
+    centers,
+    widths,
+    alpha_x,
+    regularization,
+    gram,
+    rhs,
+    phi,
+    v_out,
+):
+    """Ridge least squares of eq. (28) for trajectory ``b``, written to ``v_out[b]``.
+
+    As the torch code (``aldmp._fit_speed``): at every sample the phase of its arc length along
+    the moving path (eq. 24), the speed of the segment that starts there (eq. 19; the last sample
+    repeats the last segment), the target ``(s_dot - 1) / x`` and the normalised basis; the ridge
+    term is ``regularization`` times the mean diagonal of the normal matrix (at least 1e-12).
+    Basis terms more than 40 below the largest logit of a sample are dropped from its softmax
+    (their weight is below 1e-17), which makes the normal matrix banded.
+
+    Returns False (and writes nothing) when the Cholesky factorisation meets a non-positive pivot
+    or the solution is not finite; the inputs are checked beforehand, so neither should happen.
+    """
+    m = centers.shape[0]
+    for i in range(m):
+        rhs[i] = 0.0
+        for j in range(m):
+            gram[i, j] = 0.0
+    for k in range(n):
+        x = math.exp(-alpha_x * smov[k] / length)
+        seg = min(k, n - 2)
+        dt_k = (t[b, seg + 1] - t[b, seg]) if has_t else dt
+        speed = (smov[seg + 1] - smov[seg]) / max(dt_k, 1e-300)
+        target = (speed - 1.0) / x
+        top = -1e300
+        for i in range(m):
+            e = x - centers[i]
+            phi[i] = -widths[i] * e * e
+            top = max(top, phi[i])
+        total = 0.0
+        lo, hi = m, -1
+        for i in range(m):
+            a = phi[i] - top
+            if a > _NEGLIGIBLE_LOGIT:
+                phi[i] = math.exp(a)
+                total += phi[i]
+                lo = min(lo, i)
+                hi = max(hi, i)
+            else:
+                phi[i] = 0.0
+        inv_total = 1.0 / total
+        for i in range(lo, hi + 1):
+            p = phi[i] * inv_total
+            rhs[i] += p * target
+            for j in range(i, hi + 1):
+                gram[i, j] += p * phi[j] * inv_total
+    trace = 0.0
+    for i in range(m):
+        trace += gram[i, i]
+    lam = max(regularization * trace / m, 1e-12)
+    # Cholesky factor L (lower, in the lower triangle of gram; the upper triangle holds G).
+    for i in range(m):
+        for j in range(i + 1):
+            acc = (gram[j, i] + lam) if i == j else gram[j, i]
+            for q in range(j):
+                acc -= gram[i, q] * gram[j, q]
+            if i == j:
+                if not acc > 0.0:
+                    return False
+                gram[i, i] = math.sqrt(acc)
+            else:
+                gram[i, j] = acc / gram[j, j]
+    for i in range(m):  # forward: L z = rhs
+        acc = rhs[i]
+        for q in range(i):
+            acc -= gram[i, q] * rhs[q]
+        rhs[i] = acc / gram[i, i]
+    for i in range(m - 1, -1, -1):  # backward: L^T v = z
+        acc = rhs[i]
+        for q in range(i + 1, m):
+            acc -= gram[q, i] * rhs[q]
+        rhs[i] = acc / gram[i, i]
+    for i in range(m):
+        if not math.isfinite(rhs[i]):
+            return False
+    for i in range(m):
+        v_out[b, i] = rhs[i]
+    return True

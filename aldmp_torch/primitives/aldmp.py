@@ -55,7 +55,7 @@ from ._batch import (
 )
 from ._params import TensorParams, default_chunk_size, nan_invalid, run_chunked
 from ._spline import bessel_tangents, spline_tangents
-from .basis import normalized_basis, ridge_projection
+from .basis import basis_centers, basis_widths, normalized_basis, ridge_projection
 
 __all__ = ["ALDMPConfig", "ALDMPParams", "fit_aldmp", "SCALINGS"]
 
@@ -570,7 +570,8 @@ def _fit_chunk_kernel(
     f64 = torch.float64
     L, dur, pause = (torch.empty(b, dtype=f64) for _ in range(3))
     z0 = torch.empty(b, d, dtype=f64)
-    smov = torch.empty((b, k) if fit_speed else (1, 1), dtype=f64)
+    v = torch.full((b, cfg.n_speed_basis) if fit_speed else (1, 1), float("nan"), dtype=f64)
+    centers = basis_centers(cfg.n_speed_basis, cfg.alpha_x)
     status = torch.empty(b, dtype=torch.int8)
     args = (
         pos.numpy(),
@@ -589,9 +590,10 @@ def _fit_chunk_kernel(
         float(cfg.alpha_z),
         float(cfg.beta),
     )
-    outputs = (f.numpy(), L.numpy(), z0.numpy(), dur.numpy(), pause.numpy(), smov.numpy())
-    outputs = outputs + (fit_speed, status.numpy())
-    _run_in_threads(lambda lo, hi: uniform_targets(*args, lo, hi, *options, *outputs), b)
+    outputs = (f.numpy(), L.numpy(), z0.numpy(), dur.numpy(), pause.numpy())
+    speed = (centers.numpy(), basis_widths(centers).numpy(), float(cfg.alpha_x))
+    speed = speed + (float(cfg.regularization), v.numpy(), fit_speed, status.numpy())
+    _run_in_threads(lambda lo, hi: uniform_targets(*args, lo, hi, *options, *outputs, *speed), b)
 
     ok = status == STATUS_OK
     start = pos[:, 0].clone()
@@ -599,11 +601,10 @@ def _fit_chunk_kernel(
     L, dur, pause, z0 = (x.to(dtype) for x in (L, dur, pause, z0))
     amp = amplitude_of(cfg.scaling, start, goal, L)
     w = _project_targets(f, goal, amp, cfg)
-    v = torch.full((b, cfg.n_speed_basis), float("nan"), dtype=dtype)
-    if fit_speed and bool(ok.any()):
-        rows = torch.nonzero(ok).flatten() if not bool(ok.all()) else slice(None)
-        t_full = t if t is not None else (torch.arange(k, dtype=dtype) * dt).expand(b, k)
-        v[rows] = _fit_speed(smov.to(dtype)[rows], t_full[rows], lens[rows], L[rows], cfg)
+    if fit_speed:
+        v = v.to(dtype)
+    else:
+        v = torch.full((b, cfg.n_speed_basis), float("nan"), dtype=dtype)
     valid = torch.ones(b, dtype=torch.bool)
     problems: list[TrajectoryProblem] = []
     if not bool(ok.all()):
