@@ -124,6 +124,10 @@ def main(argv=None) -> None:
             "AL-DMP weights + speed profile v, uniform",
             lambda: fit_aldmp(x, config=ALDMPConfig(n_basis=n), fit_speed=True),
         ),
+        (
+            "AL-DMP weights + speed profile v, torch backend",
+            lambda: fit_aldmp(x, config=ALDMPConfig(n_basis=n), fit_speed=True, backend="torch"),
+        ),
         ("DMP weights", lambda: fit_dmp(x, config=DMPConfig(n_basis=n))),
         ("B-spline control points", lambda: fit_bspline(x, config=BSplineConfig(n_basis=n))),
     ]
@@ -141,9 +145,9 @@ def main(argv=None) -> None:
         fn_b = b // 10 if "B/10" in name else b
         t = timed(fn, args.repeat, sync)
         rows.append((name, t * b / fn_b))
-    print(f"{'':46s} {'seconds':>9s} {'traj/s':>12s} {'x floor':>8s}")
+    print(f"{'':48s} {'seconds':>9s} {'traj/s':>12s} {'x floor':>8s}")
     for name, t in rows:
-        print(f"{name:46s} {t:9.3f} {b / t:12,.0f} {t / floor:8.1f}")
+        print(f"{name:48s} {t:9.3f} {b / t:12,.0f} {t / floor:8.1f}")
 
     if args.million:
         # In a fresh process, so that its peak memory is its own and not the batches' above.

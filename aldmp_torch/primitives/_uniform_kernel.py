@@ -27,17 +27,25 @@ import math
 import numpy as np
 
 try:  # numba is a dependency, but the torch backend must keep working without it
-    from numba import njit
+    import numba
 
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - exercised only where numba is missing
     HAVE_NUMBA = False
 
-    def njit(*args, **kwargs):
-        def wrap(fn):
-            return fn
 
-        return wrap
+def _jit(fn):
+    """Compile ``fn`` lazily (GIL released, IEEE division), cached on disk where possible.
+
+    Numba caches next to this file or in the user's cache directory; where neither is writable
+    it refuses ``cache=True`` at decoration time, and the kernel is then compiled per process.
+    """
+    if not HAVE_NUMBA:  # pragma: no cover
+        return fn
+    try:
+        return numba.njit(nogil=True, cache=True, error_model="numpy")(fn)
+    except RuntimeError:  # pragma: no cover - no writable cache location
+        return numba.njit(nogil=True, error_model="numpy")(fn)
 
 
 #: Status codes: 0 fitted here; anything else means "let the torch code decide".
@@ -47,7 +55,7 @@ STATUS_DEFER = 1
 _TINY = 1e-300
 
 
-@njit(nogil=True, cache=True, error_model="numpy")
+@_jit
 def uniform_targets(
     pos,
     t,
@@ -77,12 +85,17 @@ def uniform_targets(
     want_speed,
     status,
 ):
-    """Forcing targets of eq. (23) at ``n_out`` points uniform in ``s / L``, trajectories lo..hi.
+    """Per-trajectory part of the uniform fit for trajectories ``lo .. hi - 1``.
+
+    Writes the forcing targets of eq. (23) at ``n_out`` points uniform in ``s / L``, L, z0, the
+    duration, the pause time and (``want_speed``) the speed weights of eq. (28), and a status:
+    ``STATUS_OK``, or ``STATUS_DEFER`` for a trajectory left to the torch code (outputs unset).
 
     Parameters
     ----------
     pos : ndarray, shape (B, K, d), float32 or float64
-    t : ndarray, shape (B, K) (ignored unless ``has_t``; then ``dt`` gives uniform times)
+    t : ndarray, shape (B, K)
+        Timestamps when ``has_t``; otherwise ignored and the samples are ``dt`` apart.
     lengths : ndarray of int64, shape (B,)
     lo, hi : int
         Range of trajectories to process (threads split the batch by range).
@@ -325,7 +338,7 @@ def uniform_targets(
 _NEGLIGIBLE_LOGIT = -40.0  # exp(-40) = 4e-18: below float64 resolution next to the largest term
 
 
-@njit(nogil=True, cache=True, error_model="numpy")
+@_jit
 def speed_weights(
     smov,
     t,
