@@ -18,4 +18,5 @@ aldmp:
   smoothing: 0.0            # Gaussian smoothing of the input, sigma in samples
   dtype: float32            # float32 | float64
   device: cpu               # cpu | cuda
+  backend: auto             # auto (fused numba kernel on CPUs, torch elsewhere) | torch | numba
   on_error: nan             # nan: a trajectory that cannot be fitted is left out (reported)
