@@ -22,7 +22,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from aldmp_torch.errors import ConfigError, InvalidTrajectoryError
-from aldmp_torch.primitives import ALDMPConfig, fit_aldmp
+from aldmp_torch.primitives import ALDMPConfig, ALDMPParams, fit_aldmp
 from aldmp_torch.primitives._uniform_kernel import HAVE_NUMBA
 from aldmp_torch.primitives.aldmp import KERNEL_CHUNK_SIZE, aldmp_chunk_size
 
@@ -31,16 +31,9 @@ pytestmark = [
     pytest.mark.usefixtures("single_thread"),
 ]
 
-FIELDS = (
-    "weights",
-    "speed_weights",
-    "length",
-    "goal",
-    "start",
-    "z0",
-    "amplitude",
-    "duration",
-    "pause_duration",
+#: Every floating-point result of a fit (``valid`` is compared on its own).
+FIELDS = tuple(
+    f.name for f in dataclasses.fields(ALDMPParams) if f.name not in ("valid", "problems", "config")
 )
 
 

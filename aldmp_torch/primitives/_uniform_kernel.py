@@ -331,7 +331,7 @@ def uniform_targets(
             phi,
             v_out,
         ):
-            continue  # the normal matrix is not numerically positive definite: torch decides
+            continue  # no finite solution of eq. (28) here: torch decides
         status[b] = STATUS_OK
 
 

@@ -30,6 +30,11 @@ second one. The spline derivatives of the uniform method are second-order accura
 less on where the samples fall, which is what makes the weights invariant to re-timing (relative
 change about 0.1-0.3 % under the paper's warp, against about 2 % for eq. 20; tests/test_aldmp.py).
 
+On CPUs the uniform method runs by default on a fused numba kernel (``_uniform_kernel.py``, the
+``backend`` argument of :func:`fit_aldmp`), which computes the same quantities per trajectory in
+one pass; the batched torch code below is the reference (GPUs, gradients, and every trajectory the
+kernel leaves to it).
+
 Regular curves (Sec. 2): segments shorter than ``stationary_threshold`` times the mean chord
 are pauses (including the still ends of point-to-point movements). They are skipped in the spatial
 fit and their total time is reported as ``pause_duration``; the speed profile (eq. 28) is fitted
@@ -605,7 +610,18 @@ def _fit_chunk_kernel(
         v = v.to(dtype)
     else:
         v = torch.full((b, cfg.n_speed_basis), float("nan"), dtype=dtype)
-    valid = torch.ones(b, dtype=torch.bool)
+    results = {
+        "weights": w,
+        "speed_weights": v,
+        "length": L,
+        "goal": goal,
+        "start": start,
+        "z0": z0,
+        "amplitude": amp,
+        "duration": dur,
+        "pause_duration": pause,
+        "valid": torch.ones(b, dtype=torch.bool),
+    }
     problems: list[TrajectoryProblem] = []
     if not bool(ok.all()):
         idx = torch.nonzero(~ok).flatten()
@@ -619,35 +635,11 @@ def _fit_chunk_kernel(
             fit_speed=fit_speed,
             backend="torch",
         )
-        for name, out in (
-            ("weights", w),
-            ("speed_weights", v),
-            ("length", L),
-            ("goal", goal),
-            ("start", start),
-            ("z0", z0),
-            ("amplitude", amp),
-            ("duration", dur),
-            ("pause_duration", pause),
-            ("valid", valid),
-        ):
+        for name, out in results.items():
             out[idx] = getattr(sub, name)
         problems = [replace(p, index=int(idx[p.index])) for p in sub.problems]
     raise_or_keep(problems, on_error)
-    return ALDMPParams(
-        weights=w,
-        speed_weights=v,
-        length=L,
-        goal=goal,
-        start=start,
-        z0=z0,
-        amplitude=amp,
-        duration=dur,
-        pause_duration=pause,
-        valid=valid,
-        problems=problems,
-        config=cfg,
-    )
+    return ALDMPParams(**results, problems=problems, config=cfg)
 
 
 def _run_in_threads(work, n: int, min_per_thread: int = 256) -> None:
