@@ -362,6 +362,17 @@ def test_zero_length_path_has_correct_spline_and_unscaled_dmp():
         fit_aldmp(pos)
 
 
+@pytest.mark.parametrize("backend", ["auto", "torch"])
+def test_a_path_below_the_coordinate_rounding_says_how_to_fix_it(kit, backend):
+    """A 1 m movement at 10^6 m from the origin in float32 (resolution 0.06 m) is reported as
+    what it is, with the remedy, not as a trajectory that never moves."""
+    pos, t = kit.make_demo("curved_2d", "minimum_jerk").batch(torch.float32)
+    with pytest.raises(InvalidTrajectoryError, match="centre the data") as info:
+        fit_aldmp(pos + 1e6, t, backend=backend)
+    assert "rounding level of torch.float32" in str(info.value)
+    assert bool(fit_aldmp(pos.double() + 1e6, t.double(), backend=backend).valid.all())
+
+
 def test_nan_in_padding_is_not_a_problem(kit):
     demos = [
         kit.make_demo("curved_2d", "minimum_jerk", 120),

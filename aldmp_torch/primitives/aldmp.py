@@ -244,7 +244,15 @@ def scaling_problems(
     eps = torch.finfo(start.dtype).eps
     zero = valid & (L <= 100 * eps * scale) if require_motion else torch.zeros_like(valid)
     for i in torch.nonzero(zero).flatten().tolist():
-        problems.append(TrajectoryProblem(i, "zero-length path: the trajectory never moves"))
+        if float(L[i]) > 0:  # it moves, but by less than the rounding of its coordinates
+            reason = (
+                f"zero-length path: it moves by {float(L[i]):.3g} in all, at the rounding level "
+                f"of {start.dtype} coordinates of magnitude {float(scale[i]):.3g}; subtract an "
+                "offset (centre the data) or use float64"
+            )
+        else:
+            reason = "zero-length path: the trajectory never moves"
+        problems.append(TrajectoryProblem(i, reason))
     bad = zero
     if scaling == "goal":
         amp = (goal - start).abs()
