@@ -186,3 +186,25 @@ def test_speed_solve_reports_a_matrix_it_cannot_factor():
     smov[2] = 0.75
     assert speed_weights(smov, *args, *work, out)
     assert np.isfinite(out).all()
+
+
+@pytest.mark.parametrize(
+    ("name", "kwargs"), [("msr_action3d", {"cvpr12_only": True}), ("roag", {}), ("lasa", {})]
+)
+def test_kernel_equals_the_torch_reference_on_real_recordings(name, kwargs):
+    """Noisy real data (pauses, dense slow ends, 15-100 Hz): same results to rounding."""
+    import warnings
+
+    from aldmp_torch.datasets import load_dataset
+    from aldmp_torch.errors import DatasetNotFoundError
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ds = load_dataset(name, **kwargs)
+    except DatasetNotFoundError as exc:
+        pytest.skip(f"data set {name!r} absent: {exc}")
+    pos, t, lengths = (torch.as_tensor(a) for a in ds.to_padded())
+    kernel, ref = _both(pos.double(), t.double(), lengths.long())
+    assert bool(ref.valid.all())
+    _assert_same(kernel, ref)

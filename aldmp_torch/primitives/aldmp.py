@@ -409,6 +409,8 @@ def fit_aldmp(
     -------
     ALDMPParams
     """
+    if not torch.is_tensor(positions):
+        positions = torch.as_tensor(positions)  # once, for the chunk size and the fit
     if chunk_size is None:
         chunk_size = aldmp_chunk_size(positions, config, backend)
     return run_chunked(
