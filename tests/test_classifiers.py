@@ -331,3 +331,44 @@ def test_torch_params_pass_through_factory():
     assert model.get_params()["hidden_layer_sizes"] == [8, 4]
     assert model.random_state == 5 and model.dtype == "float32"
     assert make_classifier("logreg_torch", scale=False).standardize is False
+
+
+# --------------------------------------------------------------------------------------------
+# any scikit-learn classifier by _target_
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "target,params",
+    [
+        ("sklearn.linear_model.SGDClassifier", {"alpha": 1e-3, "max_iter": 200}),
+        ("sklearn.svm.LinearSVC", {"C": 0.5}),
+    ],
+)
+def test_target_classifier_is_built_scaled_and_searched(target, params):
+    X, y = make_blobs(n_samples=90, centers=3, n_features=5, random_state=0)
+    searched = "C" if "SVC" in target else "alpha"
+    clf = make_classifier(target, grid={searched: [0.1, 1.0]}, **params)
+    clf.fit(X, y)
+    assert clf.score(X, y) > 0.9
+    pipe = clf.estimator_
+    assert isinstance(pipe, Pipeline) and [n for n, _ in pipe.steps] == ["scaler", "clf"]
+    assert type(pipe.named_steps["clf"]).__name__ == target.rsplit(".", 1)[1]
+    chosen = pipe.named_steps["clf"].get_params()
+    assert chosen[searched] in (0.1, 1.0)
+    assert all(chosen[k] == v for k, v in params.items() if k != searched)
+    proba = make_classifier(target, with_proba=True, scale=False, **params).fit(X, y)
+    assert proba.predict_proba(X).shape == (90, 3)
+
+
+@pytest.mark.parametrize(
+    "target,params,match",
+    [
+        ("sklearn.linear_model.SGDClassifier", {"C": 1.0}, "no parameter 'C'"),
+        ("sklearn.preprocessing.StandardScaler", {}, "is not a scikit-learn classifier"),
+        ("sklearn.nowhere.Thing", {}, "cannot import"),
+    ],
+)
+def test_target_classifier_errors(target, params, match):
+    with pytest.raises(ConfigError, match=match):
+        make_classifier(target, **params)

@@ -352,3 +352,33 @@ def test_multirun_has_a_parent_with_the_jobs_as_children(tmp_path):
     seeds = sorted(json.loads(c.data.params["split.seeds"]) for c in children)
     assert seeds == [[0], [1]]
     assert time.time() - start < 600
+
+
+def test_run_with_target_classifiers_and_model_logging(tmp_path):
+    """SGDClassifier and LinearSVC by _target_ go through the experiment and are logged."""
+    store = f"sqlite:///{tmp_path}/mlflow.db"
+    classifiers = {
+        "sgd": {
+            "_target_": "sklearn.linear_model.SGDClassifier",
+            "params": {"alpha": 1e-3},
+            "grid": {"alpha": [1e-3, 1e-2]},
+            "cv": 2,
+        },
+        "linear_svc": {"_target_": "sklearn.svm.LinearSVC", "params": {"C": 1.0}},
+    }
+    cfg = tiny_cfg(
+        classifier=classifiers,
+        split={"protocol": "ratio", "ratios": [0.5], "seeds": [0]},
+        tracking={"enabled": True, "uri": store},
+    )
+    ex.check_config(cfg)
+    cli.run_task(cfg, context={})
+    client = trk.make_client(store)
+    (run,) = client.search_runs([client.get_experiment_by_name("tiny_test").experiment_id])
+    assert run.info.status == "FINISHED"
+    metrics = run.data.metrics
+    for name in ("sgd", "linear_svc"):
+        assert 0.0 <= metrics[f"accuracy/aldmp/{name}/r0.5/s0"] <= 1.0
+    assert any(k.startswith("aldmp.model.") and "sgd" in k for k in run.data.tags)
+    with pytest.raises(ConfigError, match="cannot import"):
+        ex.check_config(tiny_cfg(classifier={"x": {"_target_": "sklearn.nope.X"}}))

@@ -998,7 +998,33 @@ class SafeCalibratedClassifierCV(_DelegatingClassifier):
 # --------------------------------------------------------------------------------------------
 
 
+def _target_classifier(target: str, scale: bool, random_state):
+    """``Pipeline([scaler], ("clf", <target>()))`` for any scikit-learn-compatible classifier."""
+    from sklearn.base import is_classifier
+
+    from aldmp_torch._specs import import_target
+
+    cls = import_target(target, "classifier")
+    try:
+        est = cls()
+    except TypeError as exc:
+        raise ConfigError(
+            f"classifier _target_={target!r} cannot be built without arguments ({exc})"
+        ) from None
+    if not (is_classifier(est) and hasattr(est, "get_params") and hasattr(est, "predict")):
+        raise ConfigError(
+            f"classifier _target_={target!r} is not a scikit-learn classifier (it needs fit, "
+            "predict, get_params/set_params and the classifier tag)"
+        )
+    if "random_state" in est.get_params(deep=False):
+        est.set_params(random_state=random_state)
+    steps = [("scaler", StandardScaler())] if scale else []
+    return Pipeline([*steps, ("clf", est)]), "clf"
+
+
 def _base_classifier(kind: str, scale: bool, random_state, with_proba: bool):
+    if "." in str(kind):
+        return _target_classifier(str(kind), scale, random_state)
     if kind in ("linear_svm", "rbf_svm"):
         kernel = (
             {"kernel": "linear"} if kind == "linear_svm" else {"kernel": "rbf", "gamma": "scale"}
@@ -1044,8 +1070,11 @@ def make_classifier(
 
     Parameters
     ----------
-    kind : {"linear_svm", "rbf_svm", "logreg_torch", "mlp_torch"}
-        ``"linear_svm"``: ``SVC(kernel="linear")``; ``"rbf_svm"``: ``SVC(kernel="rbf",
+    kind : {"linear_svm", "rbf_svm", "logreg_torch", "mlp_torch"} or dotted class path
+        A dotted path (a config's ``_target_``, e.g. ``"sklearn.linear_model.SGDClassifier"``)
+        builds that scikit-learn-compatible classifier, behind a StandardScaler when ``scale``
+        (``random_state`` is passed on when it has one; ``params`` and ``grid`` keys are its
+        parameters; ``with_proba`` calibrates it). ``"linear_svm"``: ``SVC(kernel="linear")``; ``"rbf_svm"``: ``SVC(kernel="rbf",
         gamma="scale")`` (Gaussian kernel), both behind a StandardScaler. SVC trains one-vs-one
         classifiers natively (the paper's multiclass SVMs); it is built with
         ``decision_function_shape="ovo"`` (pairwise scores) unless ``with_proba`` needs one

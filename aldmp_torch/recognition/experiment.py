@@ -178,11 +178,14 @@ def check_config(cfg: Mapping[str, Any]) -> None:
 
     for name, spec in classifiers.items():
         _check_name(name, "classifier")
+        if is_spec(spec):  # any scikit-learn-compatible classifier by _target_
+            import_target(spec["_target_"], f"classifier.{name}")
+            continue
         if not isinstance(spec, Mapping) or spec.get("kind") not in CLASSIFIER_KINDS:
             kind = spec.get("kind") if isinstance(spec, Mapping) else spec
             raise ConfigError(
                 f"classifier.{name}.kind={kind!r} is not a classifier kind; allowed: "
-                f"{', '.join(CLASSIFIER_KINDS)}"
+                f"{', '.join(CLASSIFIER_KINDS)}, or a _target_ (a scikit-learn classifier class)"
             )
     for name, spec in peers.items():
         _check_name(name, "peer")
@@ -557,7 +560,8 @@ def _classifier_factory(spec: Mapping[str, Any]) -> Callable[[int], Any]:
     options = {k: spec[k] for k in ("grid", "cv", "scale", "with_proba", "n_jobs") if k in spec}
 
     def make(seed: int) -> Any:
-        return make_classifier(spec["kind"], random_state=seed, **options, **params)
+        kind = spec["_target_"] if "_target_" in spec else spec["kind"]
+        return make_classifier(kind, random_state=seed, **options, **params)
 
     make(0)  # fail early on unknown parameters
     return make
