@@ -11,6 +11,10 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .problems import Problem
 
 __all__ = [
     "ALDMPError",
@@ -49,6 +53,10 @@ class TrajectoryProblem:
         File the trajectory came from.
     row : int or None
         Row in ``source`` (1-based, as a text editor counts lines; header is row 1 for CSV).
+    code : Problem or None
+        The problem's entry in the one table of :mod:`aldmp_torch.problems` (None for problems
+        worded elsewhere, e.g. unreadable files). Build coded records with
+        ``Problem.X.at(index, ...)``.
     """
 
     index: int | None
@@ -57,6 +65,7 @@ class TrajectoryProblem:
     trajectory_id: str | None = None
     source: str | None = None
     row: int | None = None
+    code: Problem | None = None
 
     def describe(self) -> str:
         """One line that names the trajectory, the place and the problem."""

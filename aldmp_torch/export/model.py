@@ -38,6 +38,7 @@ from aldmp_torch.errors import (
 )
 from aldmp_torch.export.runtime import per_class_scores
 from aldmp_torch.features import ALDMPFeatures, BSplineFeatures, DMPFeatures
+from aldmp_torch.problems import Problem
 
 __all__ = [
     "FEATURE_CLASSES",
@@ -582,7 +583,13 @@ class TrajectoryClassifier(ClassifierMixin, BaseEstimator):
         valid = np.zeros(n, dtype=bool)
         problems = [
             TrajectoryProblem(
-                position[p.trajectory_id], p.reason, p.sample, p.trajectory_id, p.source, p.row
+                position[p.trajectory_id],
+                p.reason,
+                p.sample,
+                p.trajectory_id,
+                p.source,
+                p.row,
+                code=p.code,
             )
             for p in read_problems
         ]
@@ -592,14 +599,16 @@ class TrajectoryClassifier(ClassifierMixin, BaseEstimator):
             for p in found:
                 tid = str(data_ids[p.index])
                 problems.append(
-                    TrajectoryProblem(position[tid], p.reason, p.sample, tid, p.source, p.row)
+                    TrajectoryProblem(
+                        position[tid], p.reason, p.sample, tid, p.source, p.row, code=p.code
+                    )
                 )
             rows = np.flatnonzero(ok)
             for i in np.flatnonzero(~ok):
                 tid = str(data_ids[i])
                 if not any(p.trajectory_id == tid for p in problems):
                     problems.append(
-                        TrajectoryProblem(position[tid], "non-finite feature values", None, tid)
+                        Problem.NON_FINITE_FEATURES.at(position[tid], trajectory_id=tid)
                     )
             if rows.size:
                 target = np.asarray([position[str(data_ids[i])] for i in rows])

@@ -64,6 +64,8 @@ __all__ = [
     "manifest_digest",
     "sha256_file",
     "per_class_scores",
+    "render_problem",
+    "check_trajectory",
     "read_long_csv",
     "main",
 ]
@@ -235,24 +237,50 @@ def postprocess_scores(scores: np.ndarray, post: str) -> np.ndarray:
     raise ModelError(f"unknown score post-processing {post!r}")
 
 
-def check_trajectory(positions: np.ndarray, timestamps: np.ndarray, min_samples: int) -> str | None:
-    """Reason why one trajectory cannot be used, or None (the checks the library makes first)."""
+def render_problem(template: str, **fields) -> str:
+    """Fill a problem template of the manifest (the grammar of ``aldmp_torch.problems.render``).
+
+    ``<?with|without?>`` parts use the text before ``|`` when all its fields are given, the text
+    after it otherwise. Checked against the library's renderer on every template (tests).
+    """
+    import re
+    import string
+
+    given = {k: v for k, v in fields.items() if v is not None}
+    out = []
+    for i, part in enumerate(re.split(r"<\?(.*?)\?>", template, flags=re.DOTALL)):
+        if i % 2:
+            present, _, absent = part.partition("|")
+            names = [n for _, n, _, _ in string.Formatter().parse(present) if n]
+            part = present if all(n in given for n in names) else absent
+        out.append(part.format(**given))
+    return "".join(out)
+
+
+def check_trajectory(
+    positions: np.ndarray, timestamps: np.ndarray, min_samples: int
+) -> tuple[str, dict] | None:
+    """The problem of one trajectory as ``(name, fields)``, or None (the library's first checks).
+
+    ``name`` is a member of ``aldmp_torch.problems.Problem``; the manifest holds its template.
+    """
     n = positions.shape[0]
+    if timestamps.shape[0] != n:
+        return "LENGTH_MISMATCH", {"n_positions": n, "n_timestamps": timestamps.shape[0]}
     if n < min_samples:
-        return f"too few samples ({n}); need at least {min_samples}"
+        return "TOO_FEW_SAMPLES", {"n": n, "min_samples": min_samples}
     if not np.isfinite(positions).all():
         k = int(np.flatnonzero(~np.isfinite(positions).all(axis=1))[0])
-        return f"NaN or Inf in positions (sample {k}); interpolate or drop those samples"
+        return "NON_FINITE", {"where": f"positions (sample {k})"}
     if not np.isfinite(timestamps).all():
         k = int(np.flatnonzero(~np.isfinite(timestamps))[0])
-        return f"NaN or Inf in timestamps (sample {k})"
+        return "NON_FINITE", {"where": f"timestamps (sample {k})"}
     steps = np.diff(timestamps)
     if (steps <= 0).any():
         k = int(np.flatnonzero(steps <= 0)[0]) + 1
-        return (
-            f"timestamps not strictly increasing (t[{k}] = {timestamps[k]:g} <= "
-            f"t[{k - 1}] = {timestamps[k - 1]:g})"
-        )
+        fields = {"sample": k, "sample_before": k - 1}
+        fields.update(t_now=float(timestamps[k]), t_before=float(timestamps[k - 1]))
+        return "NOT_INCREASING", fields
     return None
 
 
@@ -360,6 +388,14 @@ class ExportedClassifier:
             str(path / m["classifier"]["file"]), options, providers=providers
         )
         self._status = {int(k): v for k, v in m["feature"]["status_codes"].items()}
+        self._problems = dict(m["feature"].get("problems", {}))  # name -> {code, template}
+
+    def _reason(self, name: str, **fields) -> str:
+        """The library's wording of a problem, from the templates in the manifest."""
+        entry = self._problems.get(name)
+        if entry is None:  # an export written before the templates were shipped
+            return name.lower().replace("_", " ")
+        return render_problem(entry["template"], **fields)
 
     def _check_dims(self, positions: list[np.ndarray]) -> None:
         dims = sorted({p.shape[1] for p in positions})
@@ -447,15 +483,11 @@ class ExportedClassifier:
         good: list[int] = []
         min_samples = int(self.feature["min_samples"])
         for i, (p, t) in enumerate(zip(positions, times, strict=True)):
-            reason = (
-                f"{p.shape[0]} positions but {t.shape[0]} timestamps"
-                if t.shape[0] != p.shape[0]
-                else check_trajectory(p, t, min_samples)
-            )
-            if reason is None:
+            found = check_trajectory(p, t, min_samples)
+            if found is None:
                 good.append(i)
             else:
-                problems.append((i, ids[i], reason))
+                problems.append((i, ids[i], self._reason(found[0], **found[1])))
         scores = np.full((n, len(self.classes)), np.nan)
         labels: list = [None] * n
         valid = np.zeros(n, dtype=bool)
@@ -478,7 +510,7 @@ class ExportedClassifier:
                 if code != 0:
                     problems.append((i, ids[i], self._status.get(code, f"status {code}")))
                 elif not np.isfinite(feats[row]).all():
-                    problems.append((i, ids[i], "the feature extraction gave non-finite values"))
+                    problems.append((i, ids[i], self._reason("NON_FINITE_FEATURES")))
                 else:
                     feature_rows[i] = feats[row]
         if feature_rows:

@@ -66,6 +66,7 @@ from aldmp_torch.primitives._batch import (
 )
 from aldmp_torch.primitives._spline import bessel_tangents, end_slopes
 from aldmp_torch.primitives.aldmp import (
+    ALDMPConfig,
     _chord_lengths,
     _compact_time,
     _moving_segments,
@@ -74,6 +75,7 @@ from aldmp_torch.primitives.aldmp import (
 from aldmp_torch.primitives.basis import normalized_basis, ridge_projection
 from aldmp_torch.primitives.bspline import bspline_basis
 from aldmp_torch.primitives.smoothing import gaussian_smooth
+from aldmp_torch.problems import Problem, status_table, template_table
 
 __all__ = [
     "SCAN_STEPS",
@@ -93,18 +95,10 @@ __all__ = [
 SCAN_STEPS = 20
 #: ONNX opset of the exported graphs.
 OPSET = 17
-#: Status codes of the feature graph and what they mean (0: features computed).
-STATUS_CODES: dict[int, str] = {
-    1: "too few samples; need at least 3",
-    2: "NaN or Inf in positions or timestamps",
-    3: "timestamps not strictly increasing",
-    4: "zero-length path: the trajectory never moves",
-    5: "too few moving samples (the rest are pauses); lower stationary_threshold or give a "
-    "longer recording",
-    6: "start and goal coincide in some dimension: the paper's scaling diag(g - y0) of eq. (4) "
-    "divides by zero there; use scaling='length'",
-}
-_MIN_SAMPLES = 3
+#: Status codes of the feature graph and what they mean (0: features computed), from the one
+#: problem table (:mod:`aldmp_torch.problems`) with the export's constants filled in.
+STATUS_CODES: dict[int, str] = status_table(min_samples=ALDMPConfig.min_samples)
+_MIN_SAMPLES = ALDMPConfig.min_samples
 
 
 # --------------------------------------------------------------------------------------------
@@ -322,9 +316,11 @@ class FeatureGraph(torch.nn.Module):
         nonfinite = ((~finite) & mask).any(1) & ~few
         steps = torch.nan_to_num(t[:, 1:] - t[:, :-1], nan=1.0)
         non_increasing = ((steps <= 0) & mask[:, 1:]).any(1) & ~few & ~nonfinite
-        status = torch.where(few, torch.ones_like(status), status)
-        status = torch.where(nonfinite, torch.full_like(status, 2), status)
-        status = torch.where(non_increasing, torch.full_like(status, 3), status)
+        status = torch.where(few, torch.full_like(status, Problem.TOO_FEW_SAMPLES), status)
+        status = torch.where(nonfinite, torch.full_like(status, Problem.NON_FINITE), status)
+        status = torch.where(
+            non_increasing, torch.full_like(status, Problem.NOT_INCREASING), status
+        )
         bad = status > 0
         # bad trajectories become a harmless straight line over all K samples
         ramp = ar[0].to(pos.dtype)
@@ -395,12 +391,17 @@ class FeatureGraph(torch.nn.Module):
         ok = status == 0
         zero = ok & (L_raw <= 100 * eps * scale)
         few = ok & ~zero & (n_moving < cfg.min_samples)
-        status = torch.where(zero, torch.full_like(status, 4), status)
-        status = torch.where(few, torch.full_like(status, 5), status)
+        zero_code = torch.where(
+            L_raw > 0,
+            torch.full_like(status, Problem.BELOW_ROUNDING),
+            torch.full_like(status, Problem.NEVER_MOVES),
+        )
+        status = torch.where(zero, zero_code, status)
+        status = torch.where(few, torch.full_like(status, Problem.FEW_MOVING), status)
         if cfg.scaling == "goal":
             amp0 = (goal0 - start0).abs()
             degenerate = (status == 0) & (amp0 <= 1e-6 * L_raw.unsqueeze(-1)).any(-1)
-            status = torch.where(degenerate, torch.full_like(status, 6), status)
+            status = torch.where(degenerate, torch.full_like(status, Problem.START_IS_GOAL), status)
 
         kept = keep & mask
         clen = kept.sum(1)
@@ -524,15 +525,22 @@ class FeatureGraph(torch.nn.Module):
         pos, t, n, _, status = self._prepare(positions, t, n)
         _, L = chord_arc_length(pos, n)
         start, goal = pos[:, 0], _gather_last(pos, n)
-        scale = pos.abs().amax(dim=(1, 2)).clamp_min(1e-30)
+        # the scale of primitives.aldmp.scaling_problems, shared with the AL-DMP fit
+        scale = torch.maximum(start.abs().amax(-1), goal.abs().amax(-1)).clamp_min(1e-30)
         eps = torch.finfo(pos.dtype).eps
         ok = status == 0
         if cfg.scaling == "length":
-            status = torch.where(ok & (L <= 100 * eps * scale), torch.full_like(status, 4), status)
+            zero = ok & (L <= 100 * eps * scale)
+            zero_code = torch.where(
+                L > 0,
+                torch.full_like(status, Problem.BELOW_ROUNDING),
+                torch.full_like(status, Problem.NEVER_MOVES),
+            )
+            status = torch.where(zero, zero_code, status)
         elif cfg.scaling == "goal":
             amp0 = (goal - start).abs()
             bad = ok & (amp0 <= 1e-6 * L.clamp_min(scale * eps).unsqueeze(-1)).any(-1)
-            status = torch.where(bad, torch.full_like(status, 6), status)
+            status = torch.where(bad, torch.full_like(status, Problem.START_IS_GOAL), status)
         t0 = t[:, 0]
         tau = _gather_last(t, n) - t0
         u, x = self.u, self.x
@@ -687,6 +695,7 @@ def export_features_onnx(transformer: Any, path: str | Path) -> dict[str, Any]:
         "min_samples": _MIN_SAMPLES,
         "n_resample_points": int(graph.u.shape[0]),
         "status_codes": {str(k): v for k, v in STATUS_CODES.items()},
+        "problems": template_table(),
         "inputs": {
             "positions": f"(batch, samples, {n_dims}) {transformer.dtype}",
             "timestamps": f"(batch, samples) {transformer.dtype}",

@@ -37,6 +37,7 @@ from ..primitives import (
 from ..primitives._batch import chord_arc_length
 from ..primitives._params import default_chunk_size
 from ..primitives.aldmp import aldmp_chunk_size
+from ..problems import Problem
 from ._convert import to_padded_batch
 
 __all__ = ["ALDMPFeatures", "DMPFeatures", "BSplineFeatures", "NORMALIZATIONS"]
@@ -103,9 +104,7 @@ class _TrajectoryFeatures(TransformerMixin, BaseEstimator):
             )
         if not bool(torch.isfinite(pos).all()):
             bad = torch.nonzero(~torch.isfinite(pos).all(-1).all(-1)).flatten().tolist()
-            raise InvalidTrajectoryError(
-                [TrajectoryProblem(i, "NaN or Inf in positions") for i in bad]
-            )
+            raise InvalidTrajectoryError([Problem.NON_FINITE.at(i, where="positions") for i in bad])
         self.n_dims_ = int(pos.shape[-1])
         return self
 
@@ -161,7 +160,9 @@ class _TrajectoryFeatures(TransformerMixin, BaseEstimator):
                 index = pr.index + start
                 tid = None if ids is None else str(ids[index])
                 problems.append(
-                    TrajectoryProblem(index, pr.reason, pr.sample, tid, pr.source, pr.row)
+                    TrajectoryProblem(
+                        index, pr.reason, pr.sample, tid, pr.source, pr.row, code=pr.code
+                    )
                 )
         return np.concatenate(rows), np.concatenate(valids), problems
 

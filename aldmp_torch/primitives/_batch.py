@@ -12,6 +12,7 @@ import torch
 from torch import Tensor
 
 from ..errors import ConfigError, InvalidTrajectoryError, ShapeError, TrajectoryProblem
+from ..problems import Problem
 
 _TINY = 1e-30
 
@@ -128,11 +129,7 @@ def prepare_batch(
     problems: list[TrajectoryProblem] = []
     bad = lengths_t < min_samples
     for i in torch.nonzero(bad).flatten().tolist():
-        problems.append(
-            TrajectoryProblem(
-                i, f"too few samples ({int(lengths_t[i])}); need at least {min_samples}"
-            )
-        )
+        problems.append(Problem.TOO_FEW_SAMPLES.at(i, n=int(lengths_t[i]), min_samples=min_samples))
     # A sum is NaN/Inf when any term is: one pass over the positions instead of two. Rows that
     # look non-finite (also a finite sum that overflows) are confirmed elementwise.
     finite = torch.isfinite(positions.sum(-1))
@@ -150,9 +147,7 @@ def prepare_batch(
     if has_nonfinite.any():
         first = nonfinite.to(torch.int8).argmax(1)
         for i in torch.nonzero(has_nonfinite).flatten().tolist():
-            problems.append(
-                TrajectoryProblem(i, "NaN or Inf in positions or timestamps", sample=int(first[i]))
-            )
+            problems.append(Problem.NON_FINITE.at(i, sample=int(first[i])))
     bad = bad | has_nonfinite
     if k > 1 and timestamps is not None:  # generated timestamps are increasing by construction
         pair_mask = mask[:, 1:] & ~bad.unsqueeze(1)
@@ -163,11 +158,12 @@ def prepare_batch(
             for i in torch.nonzero(has_ni).flatten().tolist():
                 j = int(first[i]) + 1
                 problems.append(
-                    TrajectoryProblem(
+                    Problem.NOT_INCREASING.at(
                         i,
-                        f"timestamps not strictly increasing (t[{j}] = {float(t[i, j]):g} "
-                        f"<= t[{j - 1}] = {float(t[i, j - 1]):g})",
                         sample=j,
+                        sample_before=j - 1,
+                        t_now=float(t[i, j]),
+                        t_before=float(t[i, j - 1]),
                     )
                 )
             bad = bad | has_ni

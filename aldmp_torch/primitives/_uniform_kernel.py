@@ -26,6 +26,8 @@ import math
 
 import numpy as np
 
+from ..problems import Problem
+
 try:  # numba is a dependency, but the torch backend must keep working without it
     import numba
 
@@ -48,9 +50,10 @@ def _jit(fn):
         return numba.njit(nogil=True, error_model="numpy")(fn)
 
 
-#: Status codes: 0 fitted here; anything else means "let the torch code decide".
-STATUS_OK = 0
-STATUS_DEFER = 1
+#: Status codes, from the one problem table: fitted here, or "let the torch code decide" (the
+#: torch reference then words the problem, if there is one).
+STATUS_OK = int(Problem.OK)
+STATUS_DEFER = int(Problem.DEFERRED)
 
 _TINY = 1e-300
 

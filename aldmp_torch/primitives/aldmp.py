@@ -49,6 +49,7 @@ import torch
 from torch import Tensor
 
 from ..errors import ConfigError, TrajectoryProblem
+from ..problems import Problem
 from ._batch import (
     _gather_last,
     coerce_inputs,
@@ -245,14 +246,13 @@ def scaling_problems(
     zero = valid & (L <= 100 * eps * scale) if require_motion else torch.zeros_like(valid)
     for i in torch.nonzero(zero).flatten().tolist():
         if float(L[i]) > 0:  # it moves, but by less than the rounding of its coordinates
-            reason = (
-                f"zero-length path: it moves by {float(L[i]):.3g} in all, at the rounding level "
-                f"of {start.dtype} coordinates of magnitude {float(scale[i]):.3g}; subtract an "
-                "offset (centre the data) or use float64"
+            problems.append(
+                Problem.BELOW_ROUNDING.at(
+                    i, moved=float(L[i]), dtype=start.dtype, scale=float(scale[i])
+                )
             )
         else:
-            reason = "zero-length path: the trajectory never moves"
-        problems.append(TrajectoryProblem(i, reason))
+            problems.append(Problem.NEVER_MOVES.at(i))
     bad = zero
     if scaling == "goal":
         amp = (goal - start).abs()
@@ -260,13 +260,7 @@ def scaling_problems(
         degenerate = valid & ~bad & (amp <= limit).any(-1)
         for i in torch.nonzero(degenerate).flatten().tolist():
             dims = torch.nonzero(amp[i] <= limit[i]).flatten().tolist()
-            problems.append(
-                TrajectoryProblem(
-                    i,
-                    f"start and goal coincide in dimension(s) {dims}: the paper's scaling "
-                    "diag(g - y0) of eq. (4) divides by zero there; use scaling='length'",
-                )
-            )
+            problems.append(Problem.START_IS_GOAL.at(i, dims=dims))
         bad = bad | degenerate
     return bad, problems
 
@@ -279,11 +273,7 @@ def _degenerate_problems(
     few = batch.valid & ~bad & (n_moving < min_samples)
     for i in torch.nonzero(few).flatten().tolist():
         problems.append(
-            TrajectoryProblem(
-                i,
-                f"only {int(n_moving[i])} samples move (the rest are pauses); need at least "
-                f"{min_samples}. Lower stationary_threshold or give a longer recording.",
-            )
+            Problem.FEW_MOVING.at(i, n_moving=int(n_moving[i]), min_samples=min_samples)
         )
     return bad | few, sorted(problems, key=lambda p: p.index)
 
