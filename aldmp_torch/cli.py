@@ -22,8 +22,8 @@ Bad configuration (unknown data set or feature type, a missing data folder, a ra
 (0, 1), too few samples per class, ...) ends with one line ``error: ...`` on stderr and exit code
 2, never a stack trace.
 
-The config directory is ``$ALDMP_CONFIG_DIR`` when set, else the ``configs/`` folder of the
-source checkout.
+The config directory is ``$ALDMP_CONFIG_DIR`` when set, else the ``configs/`` shipped inside the
+installed package (a wheel), else the ``configs/`` folder of the source checkout.
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from aldmp_torch._resources import package_resource
 from aldmp_torch.errors import ALDMPError, ConfigError
 from aldmp_torch.runlog import NullLogger
 
@@ -81,7 +82,7 @@ def _find_config_dir() -> str:
     env = os.environ.get("ALDMP_CONFIG_DIR")
     if env:
         return str(Path(env).expanduser().resolve())
-    return str(Path(__file__).resolve().parents[1] / "configs")
+    return str(package_resource("configs"))
 
 
 #: Absolute path of the config directory.

@@ -14,9 +14,10 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from aldmp_torch._resources import package_resource
 from aldmp_torch.errors import DatasetNotFoundError
 
-__all__ = ["ENV_VAR", "repo_root", "default_data_roots", "resolve_data_path"]
+__all__ = ["ENV_VAR", "repo_root", "package_resource", "default_data_roots", "resolve_data_path"]
 
 #: Environment variable naming the directory that holds the data set folders.
 ENV_VAR = "ALDMP_DATA_DIR"

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from aldmp_torch.datasets._paths import repo_root
+from aldmp_torch.datasets._paths import package_resource
 from aldmp_torch.datasets._report import Candidate, build_set
 from aldmp_torch.datasets.trajectory_set import GAP_MODES, TrajectorySet, _runs, repair_gaps
 from aldmp_torch.errors import ConfigError, DatasetNotFoundError, TrajectoryProblem, check_on_error
@@ -174,7 +174,7 @@ def load_long(
 
     check_on_error(on_error)
     if path is None:
-        path = repo_root() / EXAMPLE_FILE
+        path = package_resource(EXAMPLE_FILE)
     dataset = name or (
         "long-format" if not isinstance(path, str | os.PathLike) else Path(path).stem
     )
