@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -9,6 +11,7 @@ from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from aldmp_torch.errors import ConfigError, InvalidTrajectoryError, ShapeError
 from aldmp_torch.features import ALDMPFeatures, BSplineFeatures, DMPFeatures
+from aldmp_torch.primitives import ALDMPConfig, BSplineConfig, DMPConfig
 
 TRANSFORMERS = [ALDMPFeatures, DMPFeatures, BSplineFeatures]
 
@@ -120,7 +123,7 @@ def test_bad_trajectory_policy():
     f = ALDMPFeatures().fit(X[:2])
     with pytest.raises(InvalidTrajectoryError, match="index 2"):
         f.transform(X)
-    g = ALDMPFeatures(on_error="nan").fit(X[:2])
+    g = ALDMPFeatures(on_error="skip").fit(X[:2])
     with pytest.warns(UserWarning, match="index 2"):
         F = g.transform(X)
     assert np.isnan(F[2]).all() and np.isfinite(np.delete(F, 2, axis=0)).all()
@@ -129,6 +132,138 @@ def test_bad_trajectory_policy():
     _, valid, problems = g.extract(X)
     assert valid.tolist() == [True, True, False, True, True]
     assert problems[0].index == 2 and problems[0].sample == 4
+
+
+# ------------------------------------------------------------------ parameters from the configs
+
+CONFIGS = {ALDMPFeatures: ALDMPConfig, DMPFeatures: DMPConfig, BSplineFeatures: BSplineConfig}
+
+
+@pytest.mark.parametrize("cls", TRANSFORMERS)
+def test_fit_parameters_stay_in_step_with_the_config_dataclass(cls):
+    config = CONFIGS[cls]
+    params = cls().get_params()
+    for f in dataclasses.fields(config):
+        assert f.name in params, f"{cls.__name__} lacks the {config.__name__} field {f.name}"
+        assert params[f.name] == f.default, f.name
+    # every field reaches the config the fit uses
+    changed = {"n_basis": 7, "min_samples": 5, "regularization": 1e-4}
+    if cls is ALDMPFeatures:
+        changed |= {"interpolation": "hermite", "min_step": 0.01, "stationary_threshold": 0.1}
+    cfg = cls(**changed)._config()
+    assert cfg == dataclasses.replace(config(), **changed)
+
+
+@pytest.mark.parametrize(
+    "name, cls", [("aldmp", ALDMPFeatures), ("dmp", DMPFeatures), ("bspline", BSplineFeatures)]
+)
+def test_hydra_feature_configs_list_every_fit_parameter(name, cls):
+    import yaml
+
+    from aldmp_torch.datasets._paths import repo_root
+
+    spec = yaml.safe_load((repo_root() / "configs" / "features" / f"{name}.yaml").read_text())[name]
+    params = set(cls().get_params())
+    keys = set(spec) - {"_target_"}
+    assert keys <= params
+    missing = {f.name for f in dataclasses.fields(CONFIGS[cls])} - keys
+    assert not missing, f"configs/features/{name}.yaml lacks {sorted(missing)}"
+    assert cls(**spec_kwargs(spec))._config() == CONFIGS[cls](
+        **{f.name: spec[f.name] for f in dataclasses.fields(CONFIGS[cls])}
+    )
+
+
+def spec_kwargs(spec):
+    return {k: v for k, v in spec.items() if k != "_target_"}
+
+
+def test_hermite_interpolation_is_reachable_and_changes_the_features():
+    X = _random_walks(n=4)
+    a = ALDMPFeatures(dtype="float64").fit_transform(X)
+    b = ALDMPFeatures(dtype="float64", interpolation="hermite").fit_transform(X)
+    assert np.isfinite(b).all() and not np.allclose(a, b)
+
+
+def test_min_samples_reaches_the_fit():
+    X = [_curve(12), _curve(5)]
+    _, valid, problems = ALDMPFeatures(min_samples=8, on_error="skip").fit(X).extract(X)
+    assert valid.tolist() == [True, False] and problems[0].index == 1
+
+
+# ------------------------------------------------------------------ lenient mode, odd inputs
+
+
+def test_skip_mode_fits_a_pipeline_on_data_with_one_nan_trajectory():
+    from sklearn.impute import SimpleImputer
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.pipeline import make_pipeline
+
+    X = _random_walks(n=10)
+    X[3] = X[3].copy()
+    X[3][5] = np.nan
+    y = np.arange(10) % 2
+    pipe = make_pipeline(
+        ALDMPFeatures(on_error="skip"), SimpleImputer(), LogisticRegression(max_iter=200)
+    )
+    with pytest.warns(UserWarning, match="index 3"):
+        pipe.fit(X, y)
+    with pytest.warns(UserWarning, match="index 3"):
+        assert pipe.predict(X).shape == (10,)
+    with pytest.raises(InvalidTrajectoryError, match="index 3"):
+        ALDMPFeatures(on_error="raise").fit(X)
+
+
+@pytest.mark.parametrize("cls", TRANSFORMERS)
+def test_on_error_nan_is_a_deprecated_name_of_skip(cls):
+    X = _random_walks(n=3)
+    X[1] = X[1].copy()
+    X[1][2] = np.nan
+    with pytest.warns(FutureWarning, match="on_error='skip'"):
+        f = cls(on_error="nan").fit(X)
+    with pytest.warns(UserWarning):
+        F = f.transform(X)
+    assert np.isnan(F[1]).all() and np.isfinite(F[[0, 2]]).all()
+    with pytest.raises(ConfigError, match="'raise' or 'skip'"):
+        cls(on_error="ignore").fit(X)
+
+
+def test_extra_given_as_one_name_is_that_descriptor():
+    X = _random_walks(n=3)
+    one = ALDMPFeatures(extra="speed").fit(X)
+    seq = ALDMPFeatures(extra=("speed",)).fit(X)
+    np.testing.assert_array_equal(one.transform(X), seq.transform(X))
+    assert list(one.get_feature_names_out()) == list(seq.get_feature_names_out())
+    with pytest.raises(ConfigError, match="unknown extra"):
+        ALDMPFeatures(extra="sped").fit(X)
+
+
+@pytest.mark.parametrize("lengths", [(1, 1), (0, 1), (0, 0), (1,)])
+@pytest.mark.parametrize("cls", TRANSFORMERS)
+def test_batch_of_only_0_or_1_sample_trajectories_is_reported(cls, lengths):
+    X = [np.ones((n, 2)) for n in lengths]
+    with pytest.raises((InvalidTrajectoryError, ShapeError), match="sample"):
+        cls().fit(X).transform(X)
+    if max(lengths) == 0:
+        return  # no samples at all: the input has no trajectory data (ShapeError in fit)
+    f = cls(on_error="skip").fit(X)
+    F, valid, problems = f.extract(X)
+    assert not valid.any() and np.isnan(F).all()
+    assert sorted(p.index for p in problems) == list(range(len(lengths)))
+    assert all("too few samples" in p.reason for p in problems)
+
+
+@pytest.mark.parametrize(
+    "X",
+    [
+        [np.ones((5, 2), dtype=complex), np.ones((6, 2))],
+        [torch.ones((5, 2), dtype=torch.complex64)],
+        np.ones((2, 5, 2), dtype=np.complex128),
+    ],
+    ids=["list-of-complex-arrays", "list-of-complex-tensors", "complex-3d-array"],
+)
+def test_complex_input_is_refused_not_cast(X):
+    with pytest.raises(ShapeError, match="Complex data not supported"):
+        ALDMPFeatures().fit(X)
 
 
 def test_configuration_errors():

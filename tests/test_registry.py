@@ -147,7 +147,7 @@ def test_log_recognition_model_from_precomputed_features(store, test_set):
     from aldmp_torch.recognition.experiment import build
     from aldmp_torch.runlog import NullLogger
 
-    spec = {"_target_": "aldmp_torch.features.DMPFeatures", "n_basis": 6, "on_error": "nan"}
+    spec = {"_target_": "aldmp_torch.features.DMPFeatures", "n_basis": 6, "on_error": "skip"}
     train = tiny_set()
     X = build(spec).fit_transform(train)
     clf = make_classifier("linear_svm").fit(X, train.labels)

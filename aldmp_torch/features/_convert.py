@@ -26,6 +26,30 @@ def n_trajectories(X) -> int:
     return len(X)
 
 
+def _real_array(x, what: str) -> np.ndarray:
+    """``x`` as a real numeric numpy array; complex, text or object values are refused."""
+    if isinstance(x, Tensor):
+        if x.is_complex():
+            raise ShapeError(f"Complex data not supported: {what} is complex; pass real values")
+        return x.detach().cpu().numpy()
+    arr = np.asarray(x)
+    if arr.dtype.kind == "c":
+        raise ShapeError(
+            f"Complex data not supported: {what} has dtype {arr.dtype}; pass real values "
+            "(e.g. np.real(x) if the imaginary part is zero)"
+        )
+    if arr.dtype.kind == "O":
+        try:
+            arr = arr.astype(np.float64)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(
+                f"argument must be a string or a number: {what} must be numeric ({exc})"
+            ) from exc
+    if arr.dtype.kind not in "fiub":
+        raise TypeError(f"{what} must be numeric, got dtype {arr.dtype}")
+    return arr
+
+
 def to_padded_batch(
     X, *, dtype: torch.dtype = torch.float32, device: str | torch.device | None = None
 ) -> tuple[Tensor, Tensor | None, Tensor | None]:
@@ -43,7 +67,17 @@ def to_padded_batch(
     if _is_trajectory_set(X):
         pos, t, lengths = X.to_padded(dtype=dtype, device=device)
         return pos, t, lengths
+    if hasattr(X, "toarray") or type(X).__module__.startswith("scipy.sparse"):
+        raise ShapeError("sparse input is not supported: pass dense trajectories")
     if isinstance(X, Tensor | np.ndarray):
+        if (
+            X.dtype == np.complex64
+            or X.dtype == np.complex128
+            or (isinstance(X, Tensor) and X.is_complex())
+        ):
+            raise ShapeError("Complex data not supported: trajectories must be real-valued")
+        if isinstance(X, np.ndarray) and X.dtype.kind == "O":
+            X = _real_array(X, "X")
         if isinstance(X, np.ndarray) and not X.flags.writeable:
             X = X.copy()  # torch cannot wrap read-only memory (e.g. memory-mapped files)
         arr = torch.as_tensor(X, device=device)
@@ -58,7 +92,7 @@ def to_padded_batch(
             "X must be a TrajectorySet, an (n, T, d) array or a list of (T_i, d) arrays, "
             f"got {type(X).__name__}"
         )
-    items = [np.asarray(x.detach().cpu() if isinstance(x, Tensor) else x) for x in X]
+    items = [_real_array(x, f"trajectory {i}") for i, x in enumerate(X)]
     if not items:
         raise ShapeError("X contains no trajectories")
     dims = set()

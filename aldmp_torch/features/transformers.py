@@ -15,8 +15,10 @@ and returns an ``(n, n_features)`` float64 array: the forcing-term weights flatt
 
 from __future__ import annotations
 
+import dataclasses
+import inspect
 import warnings
-from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -40,32 +42,107 @@ from ..primitives.aldmp import aldmp_chunk_size
 from ..problems import Problem
 from ._convert import to_padded_batch
 
-__all__ = ["ALDMPFeatures", "DMPFeatures", "BSplineFeatures", "NORMALIZATIONS"]
+__all__ = [
+    "ALDMPFeatures",
+    "DMPFeatures",
+    "BSplineFeatures",
+    "NORMALIZATIONS",
+    "LENIENT",
+    "config_parameters",
+]
 
 NORMALIZATIONS = ("none", "translation", "length", "translation+length")
 _DTYPES = {"float32": torch.float32, "float64": torch.float64}
 
 
 def _as_batch(X, dtype, device):
-    if hasattr(X, "toarray") or type(X).__module__.startswith("scipy.sparse"):
-        raise ShapeError("sparse input is not supported: pass dense trajectories")
-    if isinstance(X, np.ndarray) and X.dtype == object:
-        try:
-            X = X.astype(np.float64)
-        except (TypeError, ValueError) as exc:
-            raise TypeError(
-                f"argument must be a string or a number: trajectories must be numeric ({exc})"
-            ) from exc
-    if isinstance(X, np.ndarray | torch.Tensor) and X.dtype in (
-        np.complex64,
-        np.complex128,
-        torch.complex64,
-        torch.complex128,
-    ):
-        raise ShapeError("Complex data not supported: trajectories must be real-valued")
     if isinstance(X, np.ndarray | torch.Tensor) and X.ndim == 2:
         X = X[:, :, None]  # (n, T): n one-dimensional trajectories
     return to_padded_batch(X, dtype=dtype, device=device)
+
+
+#: Name of the lenient mode (a bad trajectory gives a NaN row and is reported), and its old name.
+LENIENT = "skip"
+_DEPRECATED_LENIENT = "nan"
+
+
+def _policy(on_error: str) -> str:
+    """``"raise"`` or ``"skip"``; the old name ``"nan"`` of the lenient mode still works."""
+    if on_error == _DEPRECATED_LENIENT:
+        warnings.warn(
+            "on_error='nan' is deprecated; use on_error='skip' (same behaviour: a trajectory that "
+            "cannot be fitted gives a NaN row and is reported)",
+            FutureWarning,
+            stacklevel=4,
+        )
+        return LENIENT
+    if on_error not in ("raise", LENIENT):
+        raise ConfigError(f"on_error must be 'raise' or 'skip', got {on_error!r}")
+    return on_error
+
+
+def _extra_names(extra: Any) -> tuple[str, ...]:
+    """``extra`` as a tuple of names: one name (``"speed"``) or a sequence of names."""
+    if extra is None:
+        return ()
+    if isinstance(extra, str):
+        return (extra,)
+    return tuple(str(e) for e in extra)
+
+
+#: Parameters every transformer has besides those of its fit's config dataclass.
+_COMMON_PARAMS: dict[str, Any] = {
+    "normalize": "none",
+    "extra": (),
+    "smoothing": 0.0,
+    "dt": 1.0,
+    "dtype": "float32",
+    "device": "cpu",
+    "chunk_size": None,
+    "on_error": "raise",
+    "progress": False,
+}
+
+
+def config_parameters(config_class: type, **own: Any):
+    """Class decorator: the transformer's ``__init__`` takes every field of ``config_class``.
+
+    The parameters are the config dataclass's fields (same names, defaults and order), then
+    :data:`_COMMON_PARAMS`, then ``own`` (name -> default). ``__init__`` stores them unchanged
+    (scikit-learn's convention) and ``_config()`` builds the dataclass from the same fields, so a
+    field added to the config is a transformer parameter (and a Hydra key) without another edit.
+    """
+
+    def decorate(cls):
+        names = [f.name for f in dataclasses.fields(config_class)]
+        defaults = {f.name: f.default for f in dataclasses.fields(config_class)}
+        defaults.update(_COMMON_PARAMS)
+        defaults.update(own)
+        hints = {f.name: f.type for f in dataclasses.fields(config_class)}
+        kind = inspect.Parameter.POSITIONAL_OR_KEYWORD
+        signature = inspect.Signature(
+            [inspect.Parameter("self", kind)]
+            + [
+                inspect.Parameter(name, kind, default=default, annotation=hints.get(name, "Any"))
+                for name, default in defaults.items()
+            ]
+        )
+
+        def __init__(self, *args, **kwargs):
+            bound = signature.bind(self, *args, **kwargs)
+            bound.apply_defaults()
+            for name, value in list(bound.arguments.items())[1:]:
+                setattr(self, name, value)
+
+        __init__.__signature__ = signature
+        __init__.__qualname__ = f"{cls.__name__}.__init__"
+        __init__.__doc__ = f"Store the parameters unchanged (see :class:`{cls.__name__}`)."
+        cls.__init__ = __init__
+        cls._config_class = config_class
+        cls._config_fields = tuple(names)
+        return cls
+
+    return decorate
 
 
 class _TrajectoryFeatures(TransformerMixin, BaseEstimator):
@@ -76,11 +153,10 @@ class _TrajectoryFeatures(TransformerMixin, BaseEstimator):
     def _check_common(self) -> None:
         if self.dtype not in _DTYPES:
             raise ConfigError(f"dtype must be one of {tuple(_DTYPES)}, got {self.dtype!r}")
-        if self.on_error not in ("raise", "nan"):
-            raise ConfigError(f"on_error must be 'raise' or 'nan', got {self.on_error!r}")
+        _policy(self.on_error)
         if self.normalize not in NORMALIZATIONS:
             raise ConfigError(f"normalize must be one of {NORMALIZATIONS}, got {self.normalize!r}")
-        extra = tuple(self.extra or ())
+        extra = _extra_names(self.extra)
         unknown = sorted(set(extra) - set(self._extras))
         if unknown:
             raise ConfigError(
@@ -102,7 +178,7 @@ class _TrajectoryFeatures(TransformerMixin, BaseEstimator):
                 f"X has 0 feature(s) (shape=({pos.shape[0]}, 0)) while a minimum of 1 is "
                 "required: every trajectory needs samples"
             )
-        if not bool(torch.isfinite(pos).all()):
+        if self.on_error == "raise" and not bool(torch.isfinite(pos).all()):
             bad = torch.nonzero(~torch.isfinite(pos).all(-1).all(-1)).flatten().tolist()
             raise InvalidTrajectoryError([Problem.NON_FINITE.at(i, where="positions") for i in bad])
         self.n_dims_ = int(pos.shape[-1])
@@ -169,6 +245,10 @@ class _TrajectoryFeatures(TransformerMixin, BaseEstimator):
     def _chunk_size(self, pos: torch.Tensor) -> int:
         return self.chunk_size or default_chunk_size(pos.device)
 
+    def _config(self):
+        """The fit's config dataclass, built from the parameters of the same names."""
+        return self._config_class(**{f: getattr(self, f) for f in self._config_fields}).check()
+
     def _normalized(self, weights, start, length):
         """Apply ``normalize`` to (B, d, N) weights or control points."""
         if self.normalize in ("translation", "translation+length") and self._translates:
@@ -179,7 +259,7 @@ class _TrajectoryFeatures(TransformerMixin, BaseEstimator):
 
     def _assemble(self, weights, blocks: dict) -> torch.Tensor:
         cols = [weights.reshape(weights.shape[0], -1)]
-        for name in tuple(self.extra or ()):
+        for name in _extra_names(self.extra):
             block = blocks[name]
             cols.append(block.reshape(block.shape[0], -1))
         return torch.cat(cols, dim=1)
@@ -190,7 +270,7 @@ class _TrajectoryFeatures(TransformerMixin, BaseEstimator):
         d, n = self.n_dims_, self.n_basis
         prefix = self._weight_prefix
         names = [f"{prefix}_d{j}_{i:02d}" for j in range(d) for i in range(n)]
-        for name in tuple(self.extra or ()):
+        for name in _extra_names(self.extra):
             if name == "speed":
                 names += [f"v_{i:02d}" for i in range(self.n_speed_basis)]
             elif name in ("length", "duration"):
@@ -207,6 +287,7 @@ class _TrajectoryFeatures(TransformerMixin, BaseEstimator):
         return tags
 
 
+@config_parameters(ALDMPConfig, backend="auto")
 class ALDMPFeatures(_TrajectoryFeatures):
     """AL-DMP forcing-term weights (eqs. 20-24) as features: invariant to the speed of execution.
 
@@ -227,15 +308,22 @@ class ALDMPFeatures(_TrajectoryFeatures):
         Arc-length step of eq. (20) as a fraction of L (adaptive method).
     n_resample : int or None
         Resampling size of the uniform method.
+    interpolation : {"spline", "hermite"}
+        Interpolant over arc length of the uniform method (C2 cubic spline, or C1 Hermite).
+    min_step : float or None
+        Thinning step of the uniform method, a fraction of L (None: half the resampling step;
+        0: no thinning).
     regularization : float
         Relative ridge term of the least-squares fits.
     stationary_threshold : float
         Chords shorter than this fraction of the mean chord are stationary (skipped).
+    min_samples : int
+        Trajectories with fewer (moving) samples are reported as invalid.
     normalize : {"none", "translation", "length", "translation+length"}
         ``"length"`` divides the weights by L. AL-DMP weights are translation invariant by
         construction, so ``"translation"`` changes nothing for them.
-    extra : sequence of str
-        Descriptors appended after the weights: ``"speed"`` (v, M values), ``"length"`` (L),
+    extra : str or sequence of str
+        Descriptors appended after the weights (one name or several): ``"speed"`` (v, M values), ``"length"`` (L),
         ``"duration"`` (T), ``"start"`` (y0), ``"goal"`` (g), ``"displacement"`` (g - y0).
     smoothing : float
         Gaussian smoothing of the input along time, sigma in samples (0: none).
@@ -251,76 +339,20 @@ class ALDMPFeatures(_TrajectoryFeatures):
     backend : {"auto", "torch", "numba"}
         Implementation of the uniform method (see :func:`~aldmp_torch.primitives.fit_aldmp`):
         ``"auto"`` runs the fused numba kernel on CPUs and torch elsewhere.
-    on_error : {"raise", "nan"}
-        Bad trajectories raise :class:`InvalidTrajectoryError`, or give NaN rows and a warning.
+    on_error : {"raise", "skip"}
+        Bad trajectories raise :class:`InvalidTrajectoryError`, or (``"skip"``) give NaN rows
+        and a warning naming them; ``fit`` then accepts data with bad trajectories too. The old
+        name ``"nan"`` of ``"skip"`` is deprecated.
     progress : bool
         Show a progress bar over chunks.
+
+    The parameters of the fit (``n_basis`` ... ``min_samples``) are the fields of
+    :class:`~aldmp_torch.primitives.ALDMPConfig`, derived from it (:func:`config_parameters`).
     """
 
     _extras = ("speed", "length", "duration", "start", "goal", "displacement")
     _weight_prefix = "w"
     _translates = False
-
-    def __init__(
-        self,
-        n_basis: int = 20,
-        n_speed_basis: int = 20,
-        alpha_z: float = 48.0,
-        beta_z: float | None = None,
-        alpha_x: float = 2.0,
-        scaling: str = "length",
-        method: str = "uniform",
-        delta: float = 0.01,
-        n_resample: int | None = None,
-        regularization: float = 1e-8,
-        stationary_threshold: float = 0.03,
-        normalize: str = "none",
-        extra: Sequence[str] = (),
-        smoothing: float = 0.0,
-        dt: float = 1.0,
-        dtype: str = "float32",
-        device: str = "cpu",
-        chunk_size: int | None = None,
-        on_error: str = "raise",
-        progress: bool = False,
-        backend: str = "auto",
-    ):
-        self.n_basis = n_basis
-        self.n_speed_basis = n_speed_basis
-        self.alpha_z = alpha_z
-        self.beta_z = beta_z
-        self.alpha_x = alpha_x
-        self.scaling = scaling
-        self.method = method
-        self.delta = delta
-        self.n_resample = n_resample
-        self.regularization = regularization
-        self.stationary_threshold = stationary_threshold
-        self.normalize = normalize
-        self.extra = extra
-        self.smoothing = smoothing
-        self.dt = dt
-        self.dtype = dtype
-        self.device = device
-        self.chunk_size = chunk_size
-        self.on_error = on_error
-        self.progress = progress
-        self.backend = backend
-
-    def _config(self) -> ALDMPConfig:
-        return ALDMPConfig(
-            n_basis=self.n_basis,
-            n_speed_basis=self.n_speed_basis,
-            alpha_z=self.alpha_z,
-            beta_z=self.beta_z,
-            alpha_x=self.alpha_x,
-            scaling=self.scaling,
-            method=self.method,
-            delta=self.delta,
-            n_resample=self.n_resample,
-            regularization=self.regularization,
-            stationary_threshold=self.stationary_threshold,
-        ).check()
 
     def _chunk_size(self, pos: torch.Tensor) -> int:
         return self.chunk_size or aldmp_chunk_size(pos, self._config(), self.backend)
@@ -334,7 +366,7 @@ class ALDMPFeatures(_TrajectoryFeatures):
             dt=self.dt,
             on_error="skip",
             chunk_size=pos.shape[0],
-            fit_speed="speed" in tuple(self.extra or ()),
+            fit_speed="speed" in _extra_names(self.extra),
             backend=self.backend,
         )
         w = self._normalized(params.weights, params.start, params.length)
@@ -349,12 +381,14 @@ class ALDMPFeatures(_TrajectoryFeatures):
         return self._assemble(w, blocks), params.valid, params.problems
 
 
+@config_parameters(DMPConfig)
 class DMPFeatures(_TrajectoryFeatures):
     """Standard DMP forcing-term weights (eqs. 1-4, ``tau`` = duration) as features.
 
     Parameters are those of :class:`ALDMPFeatures` that apply to a time-parametrised DMP:
-    ``n_basis``, ``alpha_z``, ``beta_z``, ``alpha_x``, ``scaling``, ``n_resample``,
-    ``regularization``, ``normalize``, ``extra`` (``"length"``, ``"duration"``, ``"start"``,
+    the fields of :class:`~aldmp_torch.primitives.DMPConfig` (``n_basis``, ``alpha_z``,
+    ``beta_z``, ``alpha_x``, ``scaling``, ``n_resample``, ``regularization``, ``min_samples``),
+    ``normalize``, ``extra`` (``"length"``, ``"duration"``, ``"start"``,
     ``"goal"``, ``"displacement"``), ``smoothing``, ``dt``, ``dtype``, ``device``, ``chunk_size``,
     ``on_error``, ``progress``.
     """
@@ -362,53 +396,6 @@ class DMPFeatures(_TrajectoryFeatures):
     _extras = ("length", "duration", "start", "goal", "displacement")
     _weight_prefix = "w"
     _translates = False
-
-    def __init__(
-        self,
-        n_basis: int = 20,
-        alpha_z: float = 48.0,
-        beta_z: float | None = None,
-        alpha_x: float = 2.0,
-        scaling: str = "length",
-        n_resample: int | None = None,
-        regularization: float = 1e-8,
-        normalize: str = "none",
-        extra: Sequence[str] = (),
-        smoothing: float = 0.0,
-        dt: float = 1.0,
-        dtype: str = "float32",
-        device: str = "cpu",
-        chunk_size: int | None = None,
-        on_error: str = "raise",
-        progress: bool = False,
-    ):
-        self.n_basis = n_basis
-        self.alpha_z = alpha_z
-        self.beta_z = beta_z
-        self.alpha_x = alpha_x
-        self.scaling = scaling
-        self.n_resample = n_resample
-        self.regularization = regularization
-        self.normalize = normalize
-        self.extra = extra
-        self.smoothing = smoothing
-        self.dt = dt
-        self.dtype = dtype
-        self.device = device
-        self.chunk_size = chunk_size
-        self.on_error = on_error
-        self.progress = progress
-
-    def _config(self) -> DMPConfig:
-        return DMPConfig(
-            n_basis=self.n_basis,
-            alpha_z=self.alpha_z,
-            beta_z=self.beta_z,
-            alpha_x=self.alpha_x,
-            scaling=self.scaling,
-            n_resample=self.n_resample,
-            regularization=self.regularization,
-        ).check()
 
     def _features(self, pos, t, lengths):
         params = fit_dmp(
@@ -425,11 +412,13 @@ class DMPFeatures(_TrajectoryFeatures):
         return self._assemble(w, blocks), params.valid, params.problems
 
 
+@config_parameters(BSplineConfig)
 class BSplineFeatures(_TrajectoryFeatures):
     """Cubic B-spline control points over normalised time as features.
 
-    Parameters: ``n_basis`` (control points per dimension), ``degree``, ``n_resample``,
-    ``regularization``, ``normalize`` (``"translation"`` subtracts the start point, ``"length"``
+    Parameters: the fields of :class:`~aldmp_torch.primitives.BSplineConfig` (``n_basis``
+    control points per dimension, ``degree``, ``n_resample``, ``regularization``,
+    ``min_samples``), ``normalize`` (``"translation"`` subtracts the start point, ``"length"``
     divides by the path length), ``extra`` (``"duration"``, ``"length"``), ``smoothing``, ``dt``,
     ``dtype``, ``device``, ``chunk_size``, ``on_error``, ``progress``.
     """
@@ -437,44 +426,6 @@ class BSplineFeatures(_TrajectoryFeatures):
     _extras = ("duration", "length")
     _weight_prefix = "c"
     _translates = True
-
-    def __init__(
-        self,
-        n_basis: int = 20,
-        degree: int = 3,
-        n_resample: int | None = None,
-        regularization: float = 1e-8,
-        normalize: str = "none",
-        extra: Sequence[str] = (),
-        smoothing: float = 0.0,
-        dt: float = 1.0,
-        dtype: str = "float32",
-        device: str = "cpu",
-        chunk_size: int | None = None,
-        on_error: str = "raise",
-        progress: bool = False,
-    ):
-        self.n_basis = n_basis
-        self.degree = degree
-        self.n_resample = n_resample
-        self.regularization = regularization
-        self.normalize = normalize
-        self.extra = extra
-        self.smoothing = smoothing
-        self.dt = dt
-        self.dtype = dtype
-        self.device = device
-        self.chunk_size = chunk_size
-        self.on_error = on_error
-        self.progress = progress
-
-    def _config(self) -> BSplineConfig:
-        return BSplineConfig(
-            n_basis=self.n_basis,
-            degree=self.degree,
-            n_resample=self.n_resample,
-            regularization=self.regularization,
-        ).check()
 
     def _features(self, pos, t, lengths):
         params = fit_bspline(
@@ -485,7 +436,10 @@ class BSplineFeatures(_TrajectoryFeatures):
             if lengths is not None
             else torch.full((pos.shape[0],), pos.shape[1], device=pos.device)
         )
-        _, length = chord_arc_length(pos, n)
+        if pos.shape[1] >= 2:
+            _, length = chord_arc_length(pos, n)
+        else:  # only 0- or 1-sample trajectories: all reported by the fit, no path to measure
+            length = torch.full((pos.shape[0],), float("nan"), dtype=pos.dtype, device=pos.device)
         cp = self._normalized(params.control_points, pos[:, 0], length)
         blocks = {"duration": params.duration, "length": length}
         return self._assemble(cp, blocks), params.valid, params.problems

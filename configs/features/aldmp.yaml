@@ -11,12 +11,15 @@ aldmp:
   method: uniform           # uniform (resample in arc length) | adaptive (eq. 20)
   delta: 0.01               # arc-length step of eq. 20, fraction of L (adaptive)
   n_resample: null          # samples along s for the uniform method (null: max(100, 5N, 5M))
+  interpolation: spline     # spline (C2 cubic) | hermite (C1, local): interpolant over s (uniform)
+  min_step: null            # thinning step, fraction of L (null: half the resampling step; 0: off)
   regularization: 1.0e-08   # relative ridge term of the least-squares fit
   stationary_threshold: 0.03  # chords shorter than this x mean chord are stationary (skipped)
+  min_samples: 3            # trajectories with fewer moving samples are reported as invalid
   normalize: none           # none | translation | length | translation+length
   extra: []                 # appended descriptors: speed, length, duration, start, goal, displacement
   smoothing: 0.0            # Gaussian smoothing of the input, sigma in samples
   dtype: float32            # float32 | float64
   device: cpu               # cpu | cuda
   backend: auto             # auto (fused numba kernel on CPUs, torch elsewhere) | torch | numba
-  on_error: nan             # nan: a trajectory that cannot be fitted is left out (reported)
+  on_error: skip            # skip: a trajectory that cannot be fitted gives a NaN row (reported); raise

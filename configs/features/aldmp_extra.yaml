@@ -4,4 +4,4 @@ aldmp_extra:
   _target_: aldmp_torch.features.ALDMPFeatures
   n_basis: 20
   extra: [length, displacement]
-  on_error: nan
+  on_error: skip

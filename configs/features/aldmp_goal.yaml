@@ -7,4 +7,4 @@ aldmp_goal:
   n_basis: 20
   scaling: goal
   normalize: none
-  on_error: nan
+  on_error: skip

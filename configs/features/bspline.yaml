@@ -5,9 +5,10 @@ bspline:
   degree: 3
   n_resample: null
   regularization: 1.0e-08
+  min_samples: 3            # trajectories with fewer samples are reported as invalid
   normalize: none           # none | translation | length | translation+length
   extra: []                 # duration, length
   smoothing: 0.0
   dtype: float32
   device: cpu
-  on_error: nan
+  on_error: skip

@@ -9,9 +9,10 @@ dmp:
   scaling: length           # length | goal (the paper's diag(g - y0)) | none
   n_resample: null
   regularization: 1.0e-08
+  min_samples: 3            # trajectories with fewer samples are reported as invalid
   normalize: none           # none | translation | length | translation+length
   extra: []                 # length, duration, start, goal, displacement
   smoothing: 0.0
   dtype: float32
   device: cpu
-  on_error: nan
+  on_error: skip

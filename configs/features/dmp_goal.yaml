@@ -5,4 +5,4 @@ dmp_goal:
   n_basis: 20
   scaling: goal
   normalize: none
-  on_error: nan
+  on_error: skip
