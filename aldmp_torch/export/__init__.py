@@ -20,7 +20,6 @@ from __future__ import annotations
 from typing import Any
 
 from aldmp_torch.export.model import (
-    FEATURE_CLASSES,
     Prediction,
     TrajectoryClassifier,
     as_trajectory_input,
@@ -55,6 +54,7 @@ _LAZY = {
     "register_model": "aldmp_torch.export.registry",
     "set_alias": "aldmp_torch.export.registry",
     "export_standalone": "aldmp_torch.export.standalone",
+    "FEATURE_CLASSES": "aldmp_torch.export.model",  # the feature registry, as before
 }
 
 
@@ -67,6 +67,7 @@ def __getattr__(name: str) -> Any:
         import importlib
 
         value = getattr(importlib.import_module(_LAZY[name]), name)
-        globals()[name] = value
+        if name != "FEATURE_CLASSES":  # the registry may grow: never cache a snapshot
+            globals()[name] = value
         return value
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

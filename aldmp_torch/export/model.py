@@ -37,11 +37,11 @@ from aldmp_torch.errors import (
     check_on_error,
 )
 from aldmp_torch.export.runtime import per_class_scores
-from aldmp_torch.features import ALDMPFeatures, BSplineFeatures, DMPFeatures
+from aldmp_torch.features import ALDMPFeatures
+from aldmp_torch.features.registry import feature_type, feature_type_name, feature_types
 from aldmp_torch.problems import Problem
 
 __all__ = [
-    "FEATURE_CLASSES",
     "TrajectoryClassifier",
     "Prediction",
     "feature_spec",
@@ -51,12 +51,13 @@ __all__ = [
     "score_layout",
 ]
 
-#: Feature transformers a :class:`TrajectoryClassifier` can carry (and save, load and export).
-FEATURE_CLASSES: dict[str, type] = {
-    "ALDMPFeatures": ALDMPFeatures,
-    "DMPFeatures": DMPFeatures,
-    "BSplineFeatures": BSplineFeatures,
-}
+
+def __getattr__(name: str) -> Any:
+    if name == "FEATURE_CLASSES":  # the former hand-kept list, now the registry (compatibility)
+        return feature_types()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 #: Columns of the long format (see :func:`trajectories_from_long`).
 ID_COLUMN = "trajectory_id"
 TIME_COLUMN = "t"
@@ -84,11 +85,12 @@ def feature_spec(transformer: Any) -> dict[str, Any]:
     ConfigError
         For a transformer that is not one of :data:`FEATURE_CLASSES`.
     """
-    name = type(transformer).__name__
-    if FEATURE_CLASSES.get(name) is not type(transformer):
+    name = feature_type_name(transformer)
+    if name is None:
         raise ConfigError(
-            f"features must be one of {sorted(FEATURE_CLASSES)} (aldmp_torch.features) to be "
-            f"saved and exported, got {type(transformer).__module__}.{name}"
+            f"features must be a registered feature type ({sorted(feature_types())}, see "
+            "aldmp_torch.features.registry) to be saved and exported, got "
+            f"{type(transformer).__module__}.{type(transformer).__name__}"
         )
     params = {k: _plain(v) for k, v in transformer.get_params(deep=False).items()}
     return {"class": name, "params": params}
@@ -104,12 +106,12 @@ def build_features(spec: Mapping[str, Any], *, device: str | None = None) -> Any
         saved by another version of ``aldmp_torch``).
     """
     name = spec.get("class")
-    if name not in FEATURE_CLASSES:
+    cls = feature_type(name) if isinstance(name, str) else None
+    if cls is None:
         raise ModelError(
             f"the saved model uses feature class {name!r}, which this version of aldmp_torch "
-            f"does not know (known: {sorted(FEATURE_CLASSES)})"
+            f"does not know (known: {sorted(feature_types())})"
         )
-    cls = FEATURE_CLASSES[name]
     params = dict(spec.get("params") or {})
     known = set(cls().get_params(deep=False))
     unknown = sorted(set(params) - known)

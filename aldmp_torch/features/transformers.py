@@ -41,6 +41,7 @@ from ..primitives._params import default_chunk_size
 from ..primitives.aldmp import aldmp_chunk_size
 from ..problems import Problem
 from ._convert import to_padded_batch
+from .registry import register_feature
 
 __all__ = [
     "ALDMPFeatures",
@@ -287,6 +288,7 @@ class _TrajectoryFeatures(TransformerMixin, BaseEstimator):
         return tags
 
 
+@register_feature
 @config_parameters(ALDMPConfig, backend="auto")
 class ALDMPFeatures(_TrajectoryFeatures):
     """AL-DMP forcing-term weights (eqs. 20-24) as features: invariant to the speed of execution.
@@ -381,6 +383,7 @@ class ALDMPFeatures(_TrajectoryFeatures):
         return self._assemble(w, blocks), params.valid, params.problems
 
 
+@register_feature
 @config_parameters(DMPConfig)
 class DMPFeatures(_TrajectoryFeatures):
     """Standard DMP forcing-term weights (eqs. 1-4, ``tau`` = duration) as features.
@@ -412,6 +415,7 @@ class DMPFeatures(_TrajectoryFeatures):
         return self._assemble(w, blocks), params.valid, params.problems
 
 
+@register_feature
 @config_parameters(BSplineConfig)
 class BSplineFeatures(_TrajectoryFeatures):
     """Cubic B-spline control points over normalised time as features.

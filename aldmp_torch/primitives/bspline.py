@@ -31,6 +31,11 @@ class BSplineConfig:
     regularization: float = 1e-8
     min_samples: int = 3
 
+    @property
+    def resample_size(self) -> int:
+        """Resampled points of the fit, ``n_resample or max(100, 5 n_basis)``."""
+        return self.n_resample or max(100, 5 * self.n_basis)
+
     def check(self) -> BSplineConfig:
         if self.degree < 1:
             raise ConfigError("degree must be >= 1")
@@ -146,7 +151,7 @@ def _fit_bspline_chunk(
     b, k, d = pos.shape
     t0 = t[:, 0]
     duration = _gather_last(t, n) - t0
-    n_out = cfg.n_resample or max(100, 5 * cfg.n_basis)
+    n_out = cfg.resample_size
     u = torch.linspace(0.0, 1.0, n_out, dtype=pos.dtype, device=pos.device)
     y, _, _ = hermite_resample(pos, t, n, t0.unsqueeze(1) + u.unsqueeze(0) * duration.unsqueeze(1))
     proj = ridge_projection(bspline_basis(u, cfg.n_basis, cfg.degree), cfg.regularization)

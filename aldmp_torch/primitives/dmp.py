@@ -50,6 +50,11 @@ class DMPConfig:
     def beta(self) -> float:
         return self.alpha_z / 4.0 if self.beta_z is None else float(self.beta_z)
 
+    @property
+    def resample_size(self) -> int:
+        """Resampled points of the fit, ``n_resample or max(100, 5 n_basis)``."""
+        return self.n_resample or max(100, 5 * self.n_basis)
+
     def check(self) -> DMPConfig:
         from .aldmp import SCALINGS
 
@@ -175,7 +180,7 @@ def _fit_dmp_chunk(
     b, k, d = pos.shape
     t0 = t[:, 0]
     tau = _gather_last(t, n) - t0
-    n_out = cfg.n_resample or max(100, 5 * cfg.n_basis)
+    n_out = cfg.resample_size
     u = torch.linspace(0.0, 1.0, n_out, dtype=pos.dtype, device=pos.device)
     targets = t0.unsqueeze(1) + u.unsqueeze(0) * tau.unsqueeze(1)
     y, yd, ydd = hermite_resample(pos, t, n, targets)
