@@ -111,6 +111,19 @@ class Problem(IntEnum):
         "positions and timestamps differ in number<? ({n_positions} positions but {n_timestamps} "
         "timestamps)?>",
     )
+    TIME_RESOLUTION = (
+        10,
+        "timestamps not strictly increasing<? (t[{sample}] = {t_now:.12g} <= t[{sample_before}] "
+        "= {t_before:.12g})?> in <?{dtype}|the working dtype?><?, whose values near "
+        "{magnitude:.3g} are {ulp:.3g} apart?>: times closer than its resolution (epoch seconds, "
+        "long recordings at a high rate) collapse; use float64 (positions and timestamps) or "
+        "subtract the start time",
+    )
+    OUT_OF_RANGE = (
+        11,
+        "its results<? ({names}, up to {peak:.3g})?> exceed the range of <?{dtype}|the output "
+        "dtype?>; use float64 or rescale the data (centre it, change units)",
+    )
     DEFERRED = 100, "left to the torch reference by the fused kernel (internal)"
 
     def message(self, **fields: Any) -> str:

@@ -119,3 +119,113 @@ def test_device_follows_the_input(demo_3d):
     for name in FIELDS:
         assert getattr(gpu, name).device.type == "cuda"
         torch.testing.assert_close(getattr(gpu, name).cpu(), getattr(cpu, name))
+
+
+# --------------------------------------------------------------------------------------------
+# issue 11: continuity in the data, time normalised in float64, no unrepresentable valid rows
+# --------------------------------------------------------------------------------------------
+
+
+def _wiggle(k: int, dtype=torch.float64, seed: int = 0) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    u = torch.linspace(0.0, 1.0, k, dtype=torch.float64)
+    y = torch.stack([torch.sin(3 * u) + 0.3 * u * u, torch.cos(2 * u) - u], -1)
+    return (y + 1e-3 * torch.randn(k, 2, generator=g, dtype=torch.float64)).to(dtype)[None]
+
+
+def _rel(a: torch.Tensor, b: torch.Tensor) -> float:
+    a, b = a.double().flatten(), b.double().flatten()
+    return float((a - b).norm() / b.norm())
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    k=st.sampled_from([45, 34, 12, 100, 67]),
+    factor=st.floats(-1e-9, 1e-9),
+    seed=st.integers(0, 1000),
+)
+def test_weights_are_continuous_in_the_timestamps(k, factor, seed):
+    # With 45 samples every 9th resampling point of the 100-point grid falls on a sample: a C1
+    # interpolant's second derivative jumps there, and a rescaling of the time axis by
+    # 1 + 1e-12 moved real MSR weights by up to 29 %.
+    pos = _wiggle(k, seed=seed)
+    t = (torch.arange(k, dtype=torch.float64) / 15.0)[None]
+    w0 = fit_dmp(pos, t).weights
+    w1 = fit_dmp(pos, t * (1.0 + factor)).weights
+    assert _rel(w1, w0) < 1e-6
+
+
+@pytest.mark.parametrize("offset, tol", [(0.0, 1e-7), (1e4, 1e-6), (1e5, 1e-6), (1.7e9, 1e-4)])
+def test_float64_time_offsets_do_not_change_float32_weights(offset, tol):
+    # Absolute clock times are made relative in the precision they were given in (float64),
+    # before the positions' dtype (float32) applies. (At 1.7e9 s float64 itself rounds the
+    # times by 2e-7 s, 1e-5 of a step.)
+    pos = _wiggle(60, torch.float32)
+    t = (torch.arange(60, dtype=torch.float64) / 30.0)[None]
+    ref = fit_dmp(pos, t)
+    p = fit_dmp(pos, t + offset)
+    assert p.weights.dtype == torch.float32 and bool(p.valid.all())
+    assert _rel(p.weights, ref.weights) < tol
+    torch.testing.assert_close(p.tau, ref.tau)
+
+
+def test_float32_weights_match_float64_to_float32_rounding():
+    # The fit runs in float64 for float32 input: only the rounding of the data remains.
+    pos = _wiggle(80)
+    t = (torch.arange(80, dtype=torch.float64) / 30.0)[None]
+    p32 = fit_dmp(pos.float(), t.float())
+    p64 = fit_dmp(pos.float().double(), t.float().double())
+    torch.testing.assert_close(p32.weights, p64.weights.float(), rtol=1e-6, atol=1e-4)
+
+
+def test_float32_epoch_timestamps_collapsed_before_the_call_are_reported_with_the_remedy():
+    pos = _wiggle(40, torch.float32)
+    t = (1.7e9 + torch.arange(40, dtype=torch.float64) / 30.0).float()[None]
+    p = fit_dmp(pos, t, on_error="skip")
+    assert not bool(p.valid[0])
+    (problem,) = p.problems
+    assert "not strictly increasing" in problem.reason
+    assert "torch.float32" in problem.reason and "epoch" in problem.reason
+    assert "use float64" in problem.reason and "subtract the start time" in problem.reason
+
+
+@pytest.mark.parametrize("magnitude", [1e30, 1e-25])
+def test_float32_coordinates_whose_squares_overflow_or_underflow_are_fitted_in_float64(magnitude):
+    pos = _wiggle(50)
+    t = (torch.arange(50, dtype=torch.float64) / 30.0)[None]
+    ref = fit_dmp(pos, t)  # scaling="length": the weights do not depend on the magnitude
+    p = fit_dmp((pos * magnitude).float(), t.float())
+    assert bool(p.valid.all()) and torch.isfinite(p.weights).all()
+    assert _rel(p.weights, ref.weights) < 1e-4
+    torch.testing.assert_close(p.length.double(), ref.length * magnitude, rtol=1e-5, atol=0)
+
+
+def test_results_float32_cannot_represent_are_reported_not_returned_as_valid():
+    pos = _wiggle(50)
+    big = (pos / pos.abs().max() * 3e38).float()  # path length and z0 exceed float32
+    good = _wiggle(50, torch.float32, seed=1)
+    p = fit_dmp(torch.cat([big, good]), on_error="skip")
+    assert p.valid.tolist() == [False, True]
+    (problem,) = p.problems
+    assert problem.index == 0 and "exceed the range of torch.float32" in problem.reason
+    assert "use float64 or rescale" in problem.reason
+    assert torch.isnan(p.weights[0]).all() and torch.isfinite(p.weights[1]).all()
+    torch.testing.assert_close(p.weights[1:], fit_dmp(good).weights)
+
+
+def test_float16_input_is_fitted_in_float64_and_returned_in_float16():
+    pos = _wiggle(50)
+    p16 = fit_dmp(pos.half(), on_error="skip")
+    ref = fit_dmp(pos.half().double())
+    assert p16.weights.dtype == torch.float16
+    if bool(p16.valid.all()):
+        torch.testing.assert_close(p16.weights.double(), ref.weights, rtol=2e-3, atol=0.5)
+    else:  # weights beyond 65504 are reported
+        assert "exceed the range of torch.float16" in p16.problems[0].reason
+
+
+def test_complex_positions_are_refused():
+    from aldmp_torch.errors import ShapeError
+
+    with pytest.raises(ShapeError, match="real numbers"):
+        fit_dmp(torch.zeros(1, 10, 2, dtype=torch.complex64))

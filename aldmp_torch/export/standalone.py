@@ -287,9 +287,9 @@ class FeatureGraph(torch.nn.Module):
                 normalized_basis(x, cfg.n_basis, cfg.alpha_x), cfg.regularization
             )
             proj = proj / x.unsqueeze(1)
-        elif name == "DMPFeatures":
+        elif name == "DMPFeatures":  # fit_dmp works in float64 whatever the input dtype
             n_out = cfg.n_resample or max(100, 5 * cfg.n_basis)
-            u = torch.linspace(0.0, 1.0, n_out, dtype=dt)
+            u = torch.linspace(0.0, 1.0, n_out, dtype=torch.float64)
             x = torch.exp(-cfg.alpha_x * u)
             proj = ridge_projection(
                 normalized_basis(x, cfg.n_basis, cfg.alpha_x), cfg.regularization
@@ -521,13 +521,18 @@ class FeatureGraph(torch.nn.Module):
     # ---------------------------------------------------------------- DMP (eqs. 1-4)
 
     def _dmp(self, positions: Tensor, t: Tensor, n: Tensor):
+        # As fit_dmp: time relative to the first sample, everything in float64, the C2 spline
+        # over normalised time u = (t - t0) / tau (tau cancels from the targets).
         cfg = self.config
+        in_eps = torch.finfo(positions.dtype).eps
+        t = t - torch.where(torch.isfinite(t[:, :1]), t[:, :1], torch.zeros_like(t[:, :1]))
+        positions, t = positions.to(torch.float64), t.to(torch.float64)
         pos, t, n, _, status = self._prepare(positions, t, n)
         _, L = chord_arc_length(pos, n)
         start, goal = pos[:, 0], _gather_last(pos, n)
         # the scale of primitives.aldmp.scaling_problems, shared with the AL-DMP fit
         scale = torch.maximum(start.abs().amax(-1), goal.abs().amax(-1)).clamp_min(1e-30)
-        eps = torch.finfo(pos.dtype).eps
+        eps = in_eps  # the rounding of the input dtype
         ok = status == 0
         if cfg.scaling == "length":
             zero = ok & (L <= 100 * eps * scale)
@@ -541,16 +546,18 @@ class FeatureGraph(torch.nn.Module):
             amp0 = (goal - start).abs()
             bad = ok & (amp0 <= 1e-6 * L.clamp_min(scale * eps).unsqueeze(-1)).any(-1)
             status = torch.where(bad, torch.full_like(status, Problem.START_IS_GOAL), status)
-        t0 = t[:, 0]
-        tau = _gather_last(t, n) - t0
-        u, x = self.u, self.x
-        targets = t0.unsqueeze(1) + u.unsqueeze(0) * tau.unsqueeze(1)
-        y, yd, ydd = hermite_resample(pos, t, n, targets)
+        t0 = t[:, :1]
+        tau = _gather_last(t, n) - t0.squeeze(1)
+        u_s = (t - t0) / tau.unsqueeze(1)
+        h = (u_s[:, 1:] - u_s[:, :-1]).clamp_min(torch.finfo(torch.float64).tiny)
+        pt = pos.transpose(1, 2)
+        tangents = spline_tangents_scan(pt[:, :, 1:] - pt[:, :, :-1], h, n).transpose(1, 2)
+        u, x = self.u.to(torch.float64), self.x.to(torch.float64)
+        y, yu, yuu = hermite_resample(pos, u_s, n, u.expand(pos.shape[0], -1), tangents)
         amp = amplitude_of(cfg.scaling, start, goal, L)
-        tc = tau.view(-1, 1, 1)
-        f = tc * tc * ydd - cfg.alpha_z * (cfg.beta * (goal.unsqueeze(1) - y) - tc * yd)
+        f = yuu - cfg.alpha_z * (cfg.beta * (goal.unsqueeze(1) - y) - yu)
         f = f / (amp.unsqueeze(1) * x.view(1, -1, 1))
-        w = torch.einsum("bjd,jn->bdn", f, self.proj)
+        w = torch.einsum("bjd,jn->bdn", f, self.proj.to(torch.float64))
         w = self._normalized(w, start, L, translates=False)
         blocks = {
             "length": L,

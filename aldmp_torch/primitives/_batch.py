@@ -48,8 +48,19 @@ def gather_time(values: Tensor, index: Tensor) -> Tensor:
     return values.gather(1, index.unsqueeze(-1).expand(-1, -1, values.shape[-1]))
 
 
-def coerce_inputs(positions, timestamps=None, lengths=None, *, dt: float = 1.0):
+def coerce_inputs(
+    positions, timestamps=None, lengths=None, *, dt: float = 1.0, relative_time: bool = False
+):
     """Convert the inputs of a fit to tensors and check their shapes (no per-trajectory checks).
+
+    Parameters
+    ----------
+    relative_time : bool
+        Subtract each trajectory's first timestamp in the precision the timestamps were given in
+        (float64 for integers) before they are cast to the dtype of the positions, so that
+        absolute clock times (epoch seconds, a time offset of 1e5 s) do not lose their
+        differences to float32 rounding. Fits whose results depend only on time differences
+        (AL-DMP, DMP) ask for it.
 
     Returns
     -------
@@ -59,6 +70,12 @@ def coerce_inputs(positions, timestamps=None, lengths=None, *, dt: float = 1.0):
     """
     if not torch.is_tensor(positions):
         positions = torch.as_tensor(positions)
+    if positions.is_complex():
+        raise ShapeError(
+            f"positions must be real numbers, got {positions.dtype}; a trajectory is a sequence "
+            "of real coordinates: pass the real part (or real and imaginary parts as separate "
+            "dimensions) explicitly"
+        )
     if not positions.is_floating_point():
         positions = positions.to(torch.get_default_dtype())
     if positions.dim() != 3:
@@ -81,10 +98,30 @@ def coerce_inputs(positions, timestamps=None, lengths=None, *, dt: float = 1.0):
         if not dt > 0:
             raise ConfigError(f"dt must be positive, got {dt}")
     else:
-        t = torch.as_tensor(timestamps, device=device).to(dtype)
+        t = torch.as_tensor(timestamps, device=device)
+        if t.is_complex():
+            raise ShapeError(f"timestamps must be real numbers, got {t.dtype}")
         if t.shape != (b, k):
             raise ShapeError(f"timestamps must have shape ({b}, {k}), got {tuple(t.shape)}")
+        if relative_time:
+            t = relative_timestamps(t)
+        t = t.to(dtype)
     return positions, t, lengths_t
+
+
+def relative_timestamps(t: Tensor) -> Tensor:
+    """``t - t[:, 0]`` in the precision of ``t`` (float64 for integer timestamps).
+
+    A non-finite first timestamp is left for the finiteness check to report (it is not
+    subtracted, so the other samples keep their values).
+    """
+    if not t.is_floating_point():
+        t = t.to(torch.float64)
+    if t.shape[1] == 0:
+        return t
+    t0 = t[:, :1]
+    t0 = torch.where(torch.isfinite(t0), t0, torch.zeros_like(t0))
+    return t - t0
 
 
 def prepare_batch(
@@ -94,14 +131,21 @@ def prepare_batch(
     *,
     dt: float = 1.0,
     min_samples: int = 3,
+    relative_time: bool = False,
 ) -> Batch:
     """Convert, check and sanitise a batch (padding filled, bad trajectories neutralised).
 
     Checks each trajectory for: too few samples, non-finite positions or timestamps, and
     non-increasing timestamps. Problems are collected, not raised; their trajectories are replaced
     by a straight line so that downstream batched math stays finite for everyone.
+    ``relative_time``: see :func:`coerce_inputs` (the returned timestamps then start at 0).
     """
-    positions, t, lengths_t = coerce_inputs(positions, timestamps, lengths, dt=dt)
+    raw_t = timestamps
+    if timestamps is not None and relative_time and not torch.is_tensor(raw_t):
+        raw_t = torch.as_tensor(raw_t)
+    positions, t, lengths_t = coerce_inputs(
+        positions, timestamps, lengths, dt=dt, relative_time=relative_time
+    )
     b, k, d = positions.shape
     dtype, device = positions.dtype, positions.device
     if t is None:
@@ -157,15 +201,7 @@ def prepare_batch(
             first = non_increasing.to(torch.int8).argmax(1)
             for i in torch.nonzero(has_ni).flatten().tolist():
                 j = int(first[i]) + 1
-                problems.append(
-                    Problem.NOT_INCREASING.at(
-                        i,
-                        sample=j,
-                        sample_before=j - 1,
-                        t_now=float(t[i, j]),
-                        t_before=float(t[i, j - 1]),
-                    )
-                )
+                problems.append(_non_increasing_problem(raw_t, t, i, j, relative_time))
             bad = bad | has_ni
     pos, t, lengths_t = _neutralise(positions, t, lengths_t, bad)
     # Fill padding with the last valid sample (positions) and continue time with unit steps.
@@ -178,6 +214,67 @@ def prepare_batch(
         t = torch.where(mask, t, t_last.unsqueeze(1) + steps)
     problems.sort(key=lambda p: p.index)
     return Batch(pos, t, lengths_t, ~bad, problems)
+
+
+def _non_increasing_problem(raw_t, t: Tensor, i: int, j: int, relative: bool):
+    """``t[i, j] <= t[i, j - 1]``, with the values as given and, where the rounding of a dtype
+    collapsed distinct times, what happened and what to do."""
+    given = raw_t[i] if relative and torch.is_tensor(raw_t) else t[i]
+    a, b = float(given[j]), float(given[j - 1])
+    fields = dict(sample=j, sample_before=j - 1, t_now=a, t_before=b)
+    if a < b:
+        return Problem.NOT_INCREASING.at(i, **fields)
+    if relative and given.is_floating_point() and given.dtype != t.dtype and a != b:
+        # distinct as given, equal once made relative and cast to the positions' dtype
+        return Problem.TIME_RESOLUTION.at(i, dtype=t.dtype, **fields)
+    tdt = given.dtype if given.is_floating_point() else t.dtype
+    ulp = torch.finfo(tdt).eps * abs(a)
+    if tdt != torch.float64 and ulp >= 1e-4:
+        return Problem.TIME_RESOLUTION.at(i, dtype=tdt, magnitude=abs(a), ulp=ulp, **fields)
+    return Problem.NOT_INCREASING.at(i, **fields)
+
+
+def cast_results(
+    valid: Tensor, problems: list[TrajectoryProblem], dtype: torch.dtype, tensors: dict
+) -> tuple[dict, Tensor, list[TrajectoryProblem]]:
+    """Cast the results of a fit done in a wider dtype back to ``dtype``, row by row.
+
+    A valid row with a value ``dtype`` cannot represent (it overflows to Inf or is NaN) becomes
+    invalid with a problem that says so; its values are NaN. Rows of invalid trajectories are
+    NaN already.
+
+    Parameters
+    ----------
+    valid : Tensor, shape (B,) bool
+    tensors : dict of name -> Tensor, each with the batch first (floating ones are cast)
+    """
+    out = {k: (v.to(dtype) if v.is_floating_point() else v) for k, v in tensors.items()}
+    over = torch.zeros_like(valid)
+    for v in out.values():
+        if v.is_floating_point():
+            over = over | ~torch.isfinite(v.reshape(v.shape[0], -1)).all(1)
+    over = over & valid
+    if not over.any():
+        return out, valid, problems
+    rows = torch.nonzero(over).flatten().tolist()
+    new = []
+    for i in rows:
+        names = [
+            k
+            for k, v in tensors.items()
+            if v.is_floating_point() and not torch.isfinite(out[k][i]).all()
+        ]
+        peak = max(float(tensors[k][i].abs().nan_to_num(0.0).amax()) for k in names)
+        new.append(Problem.OUT_OF_RANGE.at(i, names=", ".join(names), peak=peak, dtype=dtype))
+    valid = valid & ~over
+    shape = {k: (-1,) + (1,) * (v.dim() - 1) for k, v in out.items()}
+    out = {
+        k: torch.where(valid.view(shape[k]), v, torch.full_like(v, float("nan")))
+        if v.is_floating_point()
+        else v
+        for k, v in out.items()
+    }
+    return out, valid, sorted(problems + new, key=lambda p: p.index)
 
 
 def _neutralise(pos: Tensor, t: Tensor, lengths: Tensor, bad: Tensor):

@@ -232,24 +232,32 @@ def amplitude_of(scaling: str, start: Tensor, goal: Tensor, length: Tensor) -> T
 
 
 def scaling_problems(
-    valid: Tensor, L: Tensor, start: Tensor, goal: Tensor, scaling: str, *, require_motion: bool
+    valid: Tensor,
+    L: Tensor,
+    start: Tensor,
+    goal: Tensor,
+    scaling: str,
+    *,
+    require_motion: bool,
+    dtype: torch.dtype | None = None,
 ) -> tuple[Tensor, list[TrajectoryProblem]]:
     """Trajectories the forcing-term scaling (eq. 4) cannot handle, shared by AL-DMP and DMP fits.
 
     ``require_motion``: a path of zero length is a problem (always for AL-DMPs, which divide by
     L; for DMPs only with ``scaling="length"``). With ``scaling="goal"`` a start that equals the
     goal in some dimension is a problem (the paper's diag(g - y0) divides by zero there).
+    ``dtype``: the dtype the data were given in, whose rounding the tests allow for (default:
+    that of ``start``; a fit done in float64 on float32 data passes float32).
     """
     problems: list[TrajectoryProblem] = []
+    dtype = start.dtype if dtype is None else dtype
     scale = torch.maximum(start.abs().amax(-1), goal.abs().amax(-1)).clamp_min(1e-30)
-    eps = torch.finfo(start.dtype).eps
+    eps = torch.finfo(dtype).eps
     zero = valid & (L <= 100 * eps * scale) if require_motion else torch.zeros_like(valid)
     for i in torch.nonzero(zero).flatten().tolist():
         if float(L[i]) > 0:  # it moves, but by less than the rounding of its coordinates
             problems.append(
-                Problem.BELOW_ROUNDING.at(
-                    i, moved=float(L[i]), dtype=start.dtype, scale=float(scale[i])
-                )
+                Problem.BELOW_ROUNDING.at(i, moved=float(L[i]), dtype=dtype, scale=float(scale[i]))
             )
         else:
             problems.append(Problem.NEVER_MOVES.at(i))

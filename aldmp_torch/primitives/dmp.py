@@ -6,9 +6,20 @@ r"""Estimation of standard (time-parametrised) DMPs, eqs. (1)-(4).
     \quad \tau \dot x = -\alpha_x x,
 
 with ``tau`` the duration of the demonstration. The forcing-term targets
-``F = tau^2 y_ddot - alpha_z (beta_z (g - y) - tau y_dot)`` are computed on a C1 cubic Hermite
-interpolant of each trajectory over time, resampled at ``n_resample`` points uniform in ``t / tau``
-so that the whole batch shares one phase grid and one design matrix.
+``F = tau^2 y_ddot - alpha_z (beta_z (g - y) - tau y_dot)`` are computed on the C2 cubic spline
+through the samples over normalised time ``u = (t - t_0) / tau``, resampled at ``n_resample``
+points uniform in ``u`` so that the whole batch shares one phase grid and one design matrix. In
+``u`` the targets read ``F = y_uu - alpha_z (beta_z (g - y) - y_u)``: ``tau`` cancels.
+
+The result is continuous in the data: the spline's second derivative is continuous at the samples,
+so a resampling point that falls on a sample gives the same target whichever side rounding puts it
+on (the C1 Hermite interpolant used before jumped there: scaling the timestamps of an MSR
+recording by ``1 + 1e-12`` moved its weights by up to 29 %). Time is made relative to the first
+sample in the precision the timestamps were given in, and the whole fit runs in float64 whatever
+the input dtype: float32 cannot hold the second differences of densely sampled recordings (a
+trajectory of 5e4 samples lost 26 % of its weights to rounding), nor squared chords of
+coordinates of 1e30. Results are cast back to the input dtype; a row that dtype cannot represent
+is reported, never returned as valid.
 """
 
 from __future__ import annotations
@@ -21,13 +32,16 @@ from torch import Tensor
 from ..errors import ConfigError, TrajectoryProblem
 from ._batch import (
     _gather_last,
+    cast_results,
     chord_arc_length,
+    coerce_inputs,
     hermite_resample,
     mark_bad,
     prepare_batch,
     raise_or_keep,
 )
 from ._params import TensorParams, nan_invalid, run_chunked
+from ._spline import spline_tangents
 from .basis import normalized_basis, ridge_projection
 
 __all__ = ["DMPConfig", "DMPParams", "fit_dmp"]
@@ -159,16 +173,32 @@ def _fit_dmp_chunk(
     dt: float = 1.0,
     on_error: str = "raise",
 ) -> DMPParams:
-    """One chunk of :func:`fit_dmp`."""
+    """One chunk of :func:`fit_dmp` (computed in float64, returned in the input dtype)."""
     from .aldmp import amplitude_of, scaling_problems
 
     cfg = (config or DMPConfig()).check()
-    batch = prepare_batch(positions, timestamps, lengths, dt=dt, min_samples=cfg.min_samples)
+    positions = coerce_inputs(positions, None, lengths, dt=dt)[0]  # dtype and shape checks
+    out_dtype = positions.dtype
+    f64 = torch.float64
+    batch = prepare_batch(
+        positions.to(f64),
+        timestamps,
+        lengths,
+        dt=dt,
+        min_samples=cfg.min_samples,
+        relative_time=True,
+    )
     pos, t, n = batch.positions, batch.timestamps, batch.lengths
     _, L = chord_arc_length(pos, n)
     start, goal = pos[:, 0], _gather_last(pos, n)
     bad, problems = scaling_problems(
-        batch.valid, L, start, goal, cfg.scaling, require_motion=cfg.scaling == "length"
+        batch.valid,
+        L,
+        start,
+        goal,
+        cfg.scaling,
+        require_motion=cfg.scaling == "length",
+        dtype=out_dtype,
     )
     if bad.any():
         batch = mark_bad(batch, bad, problems)
@@ -177,20 +207,30 @@ def _fit_dmp_chunk(
         start, goal = pos[:, 0], _gather_last(pos, n)
     raise_or_keep(batch.problems, on_error)
 
-    b, k, d = pos.shape
-    t0 = t[:, 0]
-    tau = _gather_last(t, n) - t0
+    t0 = t[:, :1]
+    tau = _gather_last(t, n) - t0.squeeze(1)
+    # Normalised time u = (t - t0) / tau; the padding keeps increasing past u = 1.
+    u_s = (t - t0) / tau.unsqueeze(1)
+    h = (u_s[:, 1:] - u_s[:, :-1]).clamp_min(torch.finfo(f64).tiny)
+    pt = pos.transpose(1, 2)
+    tangents = spline_tangents(pt[:, :, 1:] - pt[:, :, :-1], h, n).transpose(1, 2)
     n_out = cfg.resample_size
-    u = torch.linspace(0.0, 1.0, n_out, dtype=pos.dtype, device=pos.device)
-    targets = t0.unsqueeze(1) + u.unsqueeze(0) * tau.unsqueeze(1)
-    y, yd, ydd = hermite_resample(pos, t, n, targets)
+    u = torch.linspace(0.0, 1.0, n_out, dtype=f64, device=pos.device)
+    y, yu, yuu = hermite_resample(pos, u_s, n, u.expand(pos.shape[0], n_out), tangents)
     x = torch.exp(-cfg.alpha_x * u)
     amp = amplitude_of(cfg.scaling, start, goal, L)
-    tc = tau.view(-1, 1, 1)
-    f = tc * tc * ydd - cfg.alpha_z * (cfg.beta * (goal.unsqueeze(1) - y) - tc * yd)
+    f = yuu - cfg.alpha_z * (cfg.beta * (goal.unsqueeze(1) - y) - yu)
     f = f / (amp.unsqueeze(1) * x.view(1, -1, 1))
     proj = ridge_projection(normalized_basis(x, cfg.n_basis, cfg.alpha_x), cfg.regularization)
     w = torch.einsum("bjd,jn->bdn", f, proj)
-    z0 = tau.unsqueeze(-1) * yd[:, 0]
+    z0 = yu[:, 0]
     w, goal, start, z0, tau, amp, L = nan_invalid(batch.valid, w, goal, start, z0, tau, amp, L)
-    return DMPParams(w, goal, start, z0, tau, amp, L, batch.valid, batch.problems, cfg)
+    names = ("weights", "goal", "start", "z0", "tau", "amplitude", "length")
+    out, valid, problems = cast_results(
+        batch.valid,
+        batch.problems,
+        out_dtype,
+        dict(zip(names, (w, goal, start, z0, tau, amp, L), strict=True)),
+    )
+    raise_or_keep(problems, on_error)
+    return DMPParams(**out, valid=valid, problems=problems, config=cfg)
