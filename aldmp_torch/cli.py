@@ -52,6 +52,7 @@ __all__ = [
     "run_task",
     "run_compare",
     "check_overrides",
+    "runs_main",
 ]
 
 #: ``cfg.task`` -> module with ``run(cfg: dict, logger) -> dict[str, float]``.
@@ -87,6 +88,25 @@ def _find_config_dir() -> str:
 
 #: Absolute path of the config directory.
 CONFIG_DIR = _find_config_dir()
+
+
+def _unique_suffix() -> str:
+    """Process id and a random part, the same for every call in one process.
+
+    ``${aldmp.unique:}`` in ``hydra.run.dir``: two runs started in the same second get their
+    own output folders.
+    """
+    global _UNIQUE
+    if _UNIQUE is None:
+        import uuid
+
+        _UNIQUE = f"{os.getpid()}-{uuid.uuid4().hex[:4]}"
+    return _UNIQUE
+
+
+_UNIQUE: str | None = None
+if not OmegaConf.has_resolver("aldmp.unique"):
+    OmegaConf.register_new_resolver("aldmp.unique", _unique_suffix)
 
 
 def _fail(message: str) -> NoReturn:
@@ -178,8 +198,31 @@ def _prepare(argv: Sequence[str], config_name: str, *, check_groups: bool = True
                 )
                 if check is not None:
                     check(plain)
+        else:  # the settings every job shares (the swept ones are checked per job)
+            plain = _precompose(
+                _fixed_overrides(args.overrides), args.config_name or config_name, config_dir
+            )
+        _check_tracking(plain.get("tracking"))
     except ALDMPError as exc:
         _fail(str(exc))
+
+
+def _fixed_overrides(overrides: Sequence[str]) -> list[str]:
+    """The overrides of a multirun that are not sweeps (``a=1,2`` and ``a=range(..)`` dropped)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parser = OverridesParser.create()
+    return [o for o in overrides if not parser.parse_override(o).is_sweep_override()]
+
+
+def _check_tracking(tracking: Any) -> None:
+    """Refuse a tracking server that does not answer, in seconds and with one line."""
+    tracking = dict(tracking or {}) if isinstance(tracking, dict) else {}
+    uri = str(tracking.get("uri") or os.environ.get("MLFLOW_TRACKING_URI") or "")
+    if tracking.get("enabled", True) and uri.split(":", 1)[0].lower() in ("http", "https"):
+        from aldmp_torch.tracking import check_server
+
+        check_server(uri)
 
 
 # --------------------------------------------------------------------------------------------
@@ -352,6 +395,64 @@ def compare_main(argv: Sequence[str] | None = None) -> None:
         sys.argv = [sys.argv[0], *argv]
     _prepare(sys.argv[1:], "compare", check_groups=False)
     _hydra_compare()
+
+
+# --------------------------------------------------------------------------------------------
+# aldmp-runs
+# --------------------------------------------------------------------------------------------
+
+
+def runs_main(argv: Sequence[str] | None = None) -> int:
+    """Console script ``aldmp-runs``: list (and mark) abandoned runs of a tracking store.
+
+    A run whose process was killed (SIGKILL, power loss, a job scheduler's limit) stays RUNNING
+    in MLflow for good. Reports leave such runs out; this command finds them (RUNNING, started on
+    this host by a process that no longer exists, or older than ``--older-than`` hours) and,
+    with ``--mark-abandoned``, ends them as KILLED (their PENDING models become FAILED)::
+
+        aldmp-runs                       # list abandoned runs of sqlite:///mlflow.db
+        aldmp-runs --older-than 24 --mark-abandoned
+    """
+    import argparse
+
+    parser = argparse.ArgumentParser(
+        prog="aldmp-runs",
+        description="List the abandoned runs of a tracking store (RUNNING, but their process "
+        "is gone) and, with --mark-abandoned, end them as KILLED.",
+    )
+    parser.add_argument("--tracking-uri", help="MLflow store (default $MLFLOW_TRACKING_URI)")
+    parser.add_argument("--experiment", nargs="+", help="only these MLflow experiments")
+    parser.add_argument(
+        "--older-than",
+        type=float,
+        metavar="HOURS",
+        help="also count RUNNING runs started more than HOURS ago (runs of other hosts)",
+    )
+    parser.add_argument(
+        "--mark-abandoned", action="store_true", help="end the runs found as KILLED"
+    )
+    args = parser.parse_args(argv)
+    from aldmp_torch import tracking as trk
+
+    try:
+        found = trk.find_abandoned_runs(
+            args.tracking_uri, older_than_hours=args.older_than, experiments=args.experiment
+        )
+        for run in found:
+            print(f"{run['run_id']}  {run['experiment']}  {run['run_name']}: {run['reason']}")
+        if args.mark_abandoned:
+            n = trk.mark_abandoned(args.tracking_uri, [r["run_id"] for r in found])
+            print(f"{n} run{'s' if n != 1 else ''} marked KILLED", file=sys.stderr)
+        else:
+            print(
+                f"{len(found)} abandoned run{'s' if len(found) != 1 else ''}"
+                + ("; end them with --mark-abandoned" if found else ""),
+                file=sys.stderr,
+            )
+    except ALDMPError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

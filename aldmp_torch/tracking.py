@@ -53,6 +53,7 @@ __all__ = [
     "import_mlflow",
     "resolve_tracking_uri",
     "make_client",
+    "check_server",
     "default_artifact_location",
     "get_or_create_experiment",
     "start_run",
@@ -61,6 +62,10 @@ __all__ = [
     "flatten_params",
     "code_version",
     "load_runs",
+    "finished_only",
+    "describe_left_out",
+    "find_abandoned_runs",
+    "mark_abandoned",
 ]
 
 #: Environment variable carrying the parent run id of a multirun to its jobs.
@@ -74,6 +79,9 @@ TAG_EXPERIMENT = "aldmp.experiment"
 TAG_SWEEP = "aldmp.sweep_id"
 TAG_ROLE = "aldmp.role"
 TAG_TASK = "aldmp.task"
+#: Host name and process id of the process that created the run (to tell abandoned runs).
+TAG_HOST = "aldmp.host"
+TAG_PID = "aldmp.pid"
 _TAG_PARENT = "mlflow.parentRunId"
 _TAG_RUN_NAME = "mlflow.runName"
 
@@ -134,11 +142,84 @@ def resolve_tracking_uri(uri: str | None = None) -> str:
 
 
 def make_client(uri: str | None = None, *, telemetry: bool = False) -> Any:
-    """An ``mlflow.tracking.MlflowClient`` on :func:`resolve_tracking_uri` ``(uri)``."""
+    """An ``mlflow.tracking.MlflowClient`` on :func:`resolve_tracking_uri` ``(uri)``.
+
+    The store is opened before the client is returned: a SQLite file is created (and its schema
+    migrated) under a file lock, so that processes starting at once do not race; a tracking
+    server that does not answer is reported at once (:func:`check_server`).
+    """
     import_mlflow(telemetry)
     from mlflow.tracking import MlflowClient
 
-    return MlflowClient(tracking_uri=resolve_tracking_uri(uri))
+    uri = resolve_tracking_uri(uri)
+    if uri.split(":", 1)[0].lower() in ("http", "https"):
+        check_server(uri)
+    path = uri[len("sqlite:///") :] if uri.startswith("sqlite:///") else ""
+    if uri in _OPENED_STORES or path in ("", ":memory:"):
+        return MlflowClient(tracking_uri=uri)
+    with _file_lock(Path(path + ".lock")):  # MLflow creates and migrates the schema here
+        client = MlflowClient(tracking_uri=uri)
+        client.search_experiments(max_results=1)
+    _OPENED_STORES.add(uri)
+    return client
+
+
+#: SQLite stores this process has opened (their schema exists and is current).
+_OPENED_STORES: set[str] = set()
+
+
+@contextmanager
+def _file_lock(path: Path) -> Iterator[None]:
+    """An exclusive advisory lock on ``path`` (created) for the block; none where unsupported."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - Windows: MLflow's own retries only
+        yield
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+#: Seconds to wait for a tracking server's answer before giving up.
+SERVER_TIMEOUT_S = 5.0
+
+
+def check_server(uri: str, timeout: float = SERVER_TIMEOUT_S) -> None:
+    """Make sure an MLflow tracking server answers at ``uri`` (an ``http(s)://`` URI).
+
+    MLflow itself retries a server that is not there for minutes, with a stack trace each
+    time; this asks once, with a short timeout.
+
+    Raises
+    ------
+    ConfigError
+        Naming the URI, when nothing answers there (or the answer is not an MLflow server).
+    """
+    import urllib.error
+    import urllib.request
+
+    url = uri.rstrip("/") + "/health"
+    try:
+        with urllib.request.urlopen(url, timeout=timeout) as response:  # noqa: S310
+            response.read(64)
+    except urllib.error.HTTPError as exc:  # it answers; not with /health (old server, proxy)
+        if exc.code >= 500:
+            raise ConfigError(
+                f"the MLflow tracking server at {uri} answers with HTTP {exc.code}; check "
+                "the server's log"
+            ) from None
+    except (urllib.error.URLError, OSError, ValueError) as exc:
+        reason = getattr(exc, "reason", exc)
+        raise ConfigError(
+            f"no MLflow tracking server answers at {uri} ({reason}); start one (mlflow server "
+            "--backend-store-uri sqlite:///mlflow.db --host 127.0.0.1 --port 5000), point "
+            "tracking.uri / $MLFLOW_TRACKING_URI at a running one, or use tracking=sqlite"
+        ) from None
 
 
 def default_artifact_location(tracking_uri: str, experiment: str) -> str | None:
@@ -348,7 +429,14 @@ def start_run(
     """
     tracking = dict(tracking or {})
     client = make_client(tracking.get("uri"), telemetry=bool(tracking.get("telemetry", False)))
-    all_tags = {TAG_EXPERIMENT: experiment, **dict(tags or {})}
+    import socket
+
+    all_tags = {
+        TAG_EXPERIMENT: experiment,
+        TAG_HOST: socket.gethostname(),
+        TAG_PID: str(os.getpid()),
+        **dict(tags or {}),
+    }
     if parent_run_id:
         experiment_id = client.get_run(parent_run_id).info.experiment_id
         all_tags[_TAG_PARENT] = parent_run_id
@@ -598,3 +686,149 @@ def load_runs(
     )
     metrics = pd.DataFrame(metric_rows, columns=["run_id", "key", "value", "step"])
     return runs, metrics
+
+
+#: Why a run of each status is not in a report.
+_LEFT_OUT_REASONS = {
+    "RUNNING": "not ended: still running, or its process was killed (mark abandoned runs with "
+    "`aldmp-runs --mark-abandoned`)",
+    "SCHEDULED": "not started",
+    "FAILED": "failed",
+    "KILLED": "interrupted or marked abandoned",
+}
+
+
+def finished_only(runs: Any, metrics: Any) -> tuple[Any, Any, dict[str, int]]:
+    """Keep the FINISHED runs of :func:`load_runs` output and count the others by status.
+
+    A run that did not finish holds partial results (a killed process leaves its run RUNNING
+    for good), so reports read finished runs only and say how many were left out.
+
+    Returns
+    -------
+    runs, metrics : DataFrame
+        The finished runs and their metrics.
+    left_out : dict of str -> int
+        Number of runs left out per status (e.g. ``{"RUNNING": 1}``).
+    """
+    if runs.empty or "status" not in runs:
+        return runs, metrics, {}
+    done = runs["status"] == "FINISHED"
+    left_out = {str(k): int(v) for k, v in runs.loc[~done, "status"].value_counts().items()}
+    kept = runs.loc[done].reset_index(drop=True)
+    metrics = metrics[metrics["run_id"].isin(set(kept["run_id"]))].reset_index(drop=True)
+    return kept, metrics, left_out
+
+
+def describe_left_out(left_out: Mapping[str, int]) -> str:
+    """One line saying how many runs were left out of a report and why ('' when none)."""
+    if not left_out:
+        return ""
+    parts = [
+        f"{n} {status} ({_LEFT_OUT_REASONS.get(status, status.lower())})"
+        for status, n in sorted(left_out.items())
+    ]
+    total = sum(left_out.values())
+    return f"{total} unfinished run{'s' if total != 1 else ''} left out: " + "; ".join(parts)
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # alive, owned by someone else
+        return True
+    return True
+
+
+def find_abandoned_runs(
+    tracking_uri: str | None = None,
+    *,
+    older_than_hours: float | None = None,
+    experiments: Sequence[str] | str | None = None,
+) -> list[dict[str, Any]]:
+    """RUNNING runs whose process is gone.
+
+    A run is abandoned when it was started on this host (tag :data:`TAG_HOST`) by a process
+    (:data:`TAG_PID`) that no longer exists, or, with ``older_than_hours``, when it started more
+    than that many hours ago (runs of other hosts, or made before the tags existed).
+
+    Returns
+    -------
+    list of dict
+        ``{"run_id", "run_name", "experiment", "start_time", "reason"}`` per abandoned run.
+    """
+    import socket
+
+    client = make_client(tracking_uri)
+    if isinstance(experiments, str):
+        experiments = [experiments]
+    found = {e.experiment_id: e.name for e in client.search_experiments()}
+    if experiments:
+        found = {k: v for k, v in found.items() if v in set(experiments)}
+    host = socket.gethostname()
+    now_ms = time.time() * 1000
+    out: list[dict[str, Any]] = []
+    token = None
+    while found:
+        page = client.search_runs(
+            list(found),
+            filter_string="attributes.status = 'RUNNING'",
+            max_results=1000,
+            page_token=token,
+        )
+        for run in page:
+            tags = run.data.tags
+            reason = None
+            pid = tags.get(TAG_PID, "")
+            if tags.get(TAG_HOST) == host and pid.isdigit() and not _process_alive(int(pid)):
+                reason = f"its process {pid} on {host} no longer exists"
+            elif older_than_hours is not None:
+                age = (now_ms - float(run.info.start_time or now_ms)) / 3.6e6
+                if age > older_than_hours:
+                    reason = f"running for {age:.1f} h (more than {older_than_hours:g} h)"
+            if reason:
+                out.append(
+                    {
+                        "run_id": run.info.run_id,
+                        "run_name": run.info.run_name,
+                        "experiment": found.get(run.info.experiment_id, ""),
+                        "start_time": run.info.start_time,
+                        "reason": reason,
+                    }
+                )
+        token = page.token
+        if not token:
+            break
+    return out
+
+
+def mark_abandoned(tracking_uri: str | None, run_ids: Sequence[str]) -> int:
+    """End the given runs as KILLED (tag ``aldmp.abandoned``) and fail their PENDING models.
+
+    Returns the number of runs marked.
+    """
+    client = make_client(tracking_uri)
+    n = 0
+    for run_id in run_ids:
+        run = client.get_run(run_id)
+        if run.info.status != "RUNNING":
+            continue
+        client.set_tag(run_id, "aldmp.abandoned", "true")
+        _fail_pending_models(client, run)
+        client.set_terminated(run_id, "KILLED")
+        n += 1
+    return n
+
+
+def _fail_pending_models(client: Any, run: Any) -> None:
+    """Mark the PENDING logged models (MLflow 3) of ``run`` FAILED."""
+    try:
+        from mlflow.entities import LoggedModelStatus
+    except ImportError:  # MLflow 2 has no logged models
+        return
+    models = client.search_logged_models(experiment_ids=[run.info.experiment_id])
+    for model in models:
+        if model.source_run_id == run.info.run_id and model.status == LoggedModelStatus.PENDING:
+            client.finalize_logged_model(model.model_id, LoggedModelStatus.FAILED)

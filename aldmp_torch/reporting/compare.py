@@ -19,6 +19,7 @@ The pipeline has three layers, so that each can be used alone:
 from __future__ import annotations
 
 import re
+import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -241,11 +242,13 @@ def load_results(
     runs : DataFrame
         One row a run (:func:`aldmp_torch.tracking.load_runs`).
     """
-    from aldmp_torch.tracking import load_runs
+    from aldmp_torch.tracking import finished_only, load_runs
 
     runs, metrics = load_runs(
         tracking_uri, experiments=experiments, sweep_id=sweep_id, filter_string=filter_string
     )
+    runs, metrics, left_out = finished_only(runs, metrics)  # partial results stay out
+    runs.attrs["left_out"] = left_out
     return (
         results_from_metrics(runs, metrics),
         feature_times_from_metrics(runs, metrics),
@@ -673,10 +676,20 @@ def compare(
         tracking_uri, experiments=experiments, sweep_id=sweep_id, filter_string=filter_string
     )
     if results.empty:
-        from aldmp_torch.tracking import load_runs, resolve_tracking_uri
+        from aldmp_torch.tracking import (
+            describe_left_out,
+            finished_only,
+            load_runs,
+            resolve_tracking_uri,
+        )
 
-        _, metrics = load_runs(
-            tracking_uri, experiments=experiments, sweep_id=sweep_id, filter_string=filter_string
+        _, metrics, _ = finished_only(
+            *load_runs(
+                tracking_uri,
+                experiments=experiments,
+                sweep_id=sweep_id,
+                filter_string=filter_string,
+            )
         )
         skills = skill_results_from_metrics(metrics)
         if not skills.empty:
@@ -696,13 +709,18 @@ def compare(
         raise DataError(
             "no recognition or skill-learning results among the selected runs "
             f"(experiment={experiments!r}, sweep={sweep_id!r}, filter={filter_string!r}, "
-            f"{len(runs)} runs found)"
+            f"{len(runs)} finished runs found"
+            + (f"; {describe_left_out(runs.attrs['left_out'])}" if runs.attrs["left_out"] else "")
+            + ")"
         )
     if name is None:
         name = _report_name(experiments, sweep_id)
     title = f"Comparison: {name}"
-    from aldmp_torch.tracking import resolve_tracking_uri
+    from aldmp_torch.tracking import describe_left_out, resolve_tracking_uri
 
+    left_out = describe_left_out(runs.attrs.get("left_out", {}))
+    if left_out:
+        print(left_out, file=sys.stderr)
     return write_report(
         results,
         Path(output_dir) / _slug(name),
@@ -715,6 +733,7 @@ def compare(
             "experiments": experiments,
             "sweep": sweep_id,
             "filter": filter_string,
+            "left out": left_out,
         },
     )
 

@@ -3,7 +3,7 @@ defaults:
   - override job_logging: quiet
 
 run:
-  dir: outputs/${name}/${now:%Y-%m-%d_%H-%M-%S}
+  dir: outputs/${name}/${now:%Y-%m-%d_%H-%M-%S}_${aldmp.unique:}  # unique per process
 sweep:
   dir: outputs/multirun/${name}/${now:%Y-%m-%d_%H-%M-%S}
   subdir: ${hydra.job.num}
