@@ -372,3 +372,28 @@ def test_target_classifier_is_built_scaled_and_searched(target, params):
 def test_target_classifier_errors(target, params, match):
     with pytest.raises(ConfigError, match=match):
         make_classifier(target, **params)
+
+
+def test_calibrated_predictions_come_from_the_model_trained_on_all_data():
+    # issue 12: with_proba used to predict with the argmax of fold models' calibrated scores
+    X, y = _features(n_per_class=15)
+    calibrated = make_classifier("rbf_svm", with_proba=True, cv=3).fit(X, y)
+    plain = make_classifier("rbf_svm", with_proba=False).fit(X, y)
+    Xq = X + np.random.default_rng(3).normal(scale=1.0, size=X.shape)
+    np.testing.assert_array_equal(calibrated.predict(Xq), plain.predict(Xq))
+    assert calibrated.full_estimator_ is calibrated.estimator_.calibrated_classifiers_[0].estimator
+    with pytest.raises(ConfigError, match="ensemble=False"):
+        SafeCalibratedClassifierCV(plain, ensemble=True).fit(X, y)
+
+
+def test_inner_folds_are_grouped_by_subject_when_groups_are_given():
+    X, y = _features(n_per_class=12)
+    groups = np.arange(len(y)) % 4
+    model = make_classifier("linear_svm", grid={"C": [0.1, 1.0]}, cv=5).fit(X, y, groups=groups)
+    assert model.grouped_ and model.n_splits_ == 4
+    # one inner fold a subject (GroupKFold), not 5 stratified folds
+    assert "split3_test_score" in model.cv_results_
+    assert "split4_test_score" not in model.cv_results_
+    calibrated = make_classifier("linear_svm", with_proba=True, cv=3)
+    calibrated.fit(X, y, groups=groups)
+    assert calibrated.calibrated_ and calibrated.n_splits_ == 3

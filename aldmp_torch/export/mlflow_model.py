@@ -182,7 +182,8 @@ def _encode_classifier(clf: Any, folder: Path) -> dict[str, Any]:
         return node
     if isinstance(clf, SafeCalibratedClassifierCV):
         if clf.calibrated_:
-            return _encode_classifier(clf.estimator_, folder)
+            # predictions come from the full-data model inside (calibration adds scores only)
+            return {"type": "calibrated", "inner": _encode_classifier(clf.estimator_, folder)}
         return {"type": "softmax_fallback", "inner": _encode_classifier(clf.estimator_, folder)}
     name = type(clf).__name__
     if name in _TORCH_CLASSES and type(clf).__module__.startswith("aldmp_torch."):
@@ -276,6 +277,19 @@ def _decode_classifier(node: Mapping[str, Any], folder: Path, classes: np.ndarra
             est.coef_ = est.coefs_[0].T.copy()
             est.intercept_ = est.intercepts_[0].copy()
         return est
+    if kind == "calibrated":
+        from sklearn.base import clone
+
+        from aldmp_torch.recognition.classifiers import SafeCalibratedClassifierCV
+
+        inner = _decode_classifier(node["inner"], folder, classes)
+        wrapper = SafeCalibratedClassifierCV(clone(inner.estimator))
+        wrapper.estimator_ = inner
+        wrapper.full_estimator_ = inner.calibrated_classifiers_[0].estimator
+        wrapper.calibrated_ = True
+        wrapper.n_splits_ = 0
+        wrapper.classes_ = np.asarray(inner.classes_)
+        return wrapper
     if kind == "softmax_fallback":
         from sklearn.base import clone
 

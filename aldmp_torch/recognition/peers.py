@@ -433,8 +433,9 @@ class MiniRocketClassifier(_TrajectoryClassifier):
     n_kernels : int, default=10000
     max_dilations_per_kernel : int, default=32
     length : int or None, default=None
-        Common length the trajectories are brought to (default: the longest training
-        trajectory; at least 9, MiniRocket's minimum).
+        Common length the trajectories are brought to (default: the median length of the
+        training trajectories, at least 9, MiniRocket's minimum; not the longest, so that one
+        overlong, e.g. mislabelled, recording does not make every fit and prediction slower).
     ragged : {"resample", "pad"}, default="resample"
         How trajectories are brought to ``length`` (see :func:`to_fixed_length`).
     normalize : {"none", "start", "zscore"}, default="none"
@@ -492,8 +493,8 @@ class MiniRocketClassifier(_TrajectoryClassifier):
         _check_optional_int(self.length, "length", 9)
         start = time.perf_counter()
         trajectories, y_index = self._prepare_fit(X, y)
-        longest = max(x.shape[0] for x in trajectories)
-        self.length_ = int(self.length) if self.length is not None else max(9, longest)
+        median = int(round(float(np.median([x.shape[0] for x in trajectories]))))
+        self.length_ = int(self.length) if self.length is not None else max(9, median)
         self.model_ = conv.MiniRocketClassifier(
             n_kernels=self.n_kernels,
             max_dilations_per_kernel=self.max_dilations_per_kernel,
@@ -503,6 +504,16 @@ class MiniRocketClassifier(_TrajectoryClassifier):
         self.model_.fit(self._panel(trajectories), y_index)
         self.fit_time_ = time.perf_counter() - start
         return self
+
+    def decision_function(self, X) -> np.ndarray:
+        """Ridge scores of every class, shape (n, n_classes) (columns follow ``classes_``)."""
+        trajectories = self._prepare_predict(X)
+        start = time.perf_counter()
+        scores = np.asarray(self.model_.pipeline_.decision_function(self._panel(trajectories)))
+        self.predict_time_ = time.perf_counter() - start
+        if scores.ndim == 1:  # two classes: one score for the second
+            scores = np.stack([-scores, scores], axis=1)
+        return scores
 
     def predict(self, X) -> np.ndarray:
         """Predicted labels, shape (n,)."""

@@ -1,0 +1,361 @@
+"""Views of multi-joint trajectories and arc-length reparametrisation, speed invariant by construction.
+
+A *view* picks joints of a multi-joint trajectory ``(T, J * joint_dim)`` (joints side by side,
+``joint_dim`` coordinates each, e.g. 20 Kinect joints x 3 = 60 columns), optionally expresses them
+in body-centred coordinates, and resamples the result at ``n_samples`` points uniform in its own
+arc length (the chord length of the polyline through the samples, the same length as
+:func:`aldmp_torch.primitives.arc_length`). The output depends on the path only, not on how fast
+it was travelled: any time-series classifier fed with it (MiniRocket, DTW 1-NN, a 1-D CNN) becomes
+speed invariant.
+
+Body-centred coordinates need no skeleton layout: the reference is the per-frame centroid of the
+joints (``centre="centroid"``) or one chosen joint (``centre=<joint index>``); ``scale=True``
+divides by the body size (root mean square distance of the joints from the reference, averaged
+over the frames of the trajectory), ``keep_root=True`` appends the reference's own path (3 more
+columns) so that the motion of the whole body is not lost.
+
+Arc length in joint space versus per joint
+------------------------------------------
+``arc_length="joint"`` (default) uses one arc length for the whole view: the length of the path
+in the ``J * joint_dim`` dimensional joint space, so all joints are resampled at the same instants
+and their synchrony is kept. ``arc_length="per_joint"`` resamples every joint by its own arc
+length: each joint's path is then invariant to its own timing, but the joints lose their common
+clock (a joint that stands still is spread over its few moving samples). On MSR Action3D the
+per-joint variant was no better (issue 12), so the joint-space arc length is the default.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import torch
+from sklearn.base import BaseEstimator, TransformerMixin
+from sklearn.utils.validation import check_is_fitted
+
+from ..errors import ConfigError, InvalidTrajectoryError, ShapeError, TrajectoryProblem
+from ._convert import to_padded_batch
+
+__all__ = [
+    "ARC_LENGTH_MODES",
+    "ArcLengthResampler",
+    "arc_length_resample",
+    "body_centred",
+    "most_moving_joints",
+    "select_joints",
+    "trajectory_list",
+]
+
+#: Values of ``arc_length`` (see the module docstring).
+ARC_LENGTH_MODES = ("joint", "per_joint")
+_CENTRES = ("centroid",)
+
+
+def trajectory_list(X: Any) -> list[np.ndarray]:
+    """Float64 numpy trajectories ``(T_i, d)`` from any accepted input (list, (n, T, d), set).
+
+    Uses the project's one input adapter (:func:`aldmp_torch.features.to_padded_batch`) and cuts
+    the padding off again.
+    """
+    if hasattr(X, "positions") and hasattr(X, "to_padded"):
+        return [np.asarray(p, dtype=np.float64) for p in X.positions]
+    pos, _, lengths = to_padded_batch(X, dtype=torch.float64)
+    arr = pos.numpy()
+    if lengths is None:
+        return list(arr)
+    return [arr[i, : int(n)] for i, n in enumerate(lengths.tolist())]
+
+
+def _n_joints(d: int, joint_dim: int) -> int:
+    if joint_dim < 1 or d % joint_dim:
+        raise ShapeError(
+            f"trajectories have {d} dimensions, not a multiple of joint_dim={joint_dim}; set "
+            "joint_dim to the number of coordinates of one joint (3 for 3-D skeletons)"
+        )
+    return d // joint_dim
+
+
+def select_joints(x: np.ndarray, joints: Sequence[int], joint_dim: int = 3) -> np.ndarray:
+    """Columns of ``joints`` (0-based joint indices), shape ``(T, len(joints) * joint_dim)``."""
+    n = _n_joints(x.shape[1], joint_dim)
+    bad = [j for j in joints if not 0 <= int(j) < n]
+    if bad:
+        raise ConfigError(
+            f"joints {bad} are out of range for {n} joints of {joint_dim} coordinates"
+        )
+    cols = [int(j) * joint_dim + k for j in joints for k in range(joint_dim)]
+    return x[:, cols]
+
+
+def body_centred(
+    x: np.ndarray,
+    joint_dim: int = 3,
+    *,
+    centre: str | int = "centroid",
+    scale: bool = False,
+    keep_root: bool = False,
+) -> np.ndarray:
+    """Joints relative to a per-frame reference, without any skeleton layout.
+
+    Parameters
+    ----------
+    x : ndarray, shape (T, J * joint_dim)
+    joint_dim : int
+        Coordinates of one joint.
+    centre : "centroid" or int
+        Reference of every frame: the mean of the ``J`` joints, or joint ``centre`` (0-based).
+    scale : bool
+        Divide the centred coordinates by the body size: the root mean square distance of the
+        joints from the reference, averaged over the frames (one number per trajectory).
+    keep_root : bool
+        Append the reference's path (``joint_dim`` columns, not scaled) after the joints.
+
+    Returns
+    -------
+    ndarray, shape (T, J * joint_dim) or (T, (J + 1) * joint_dim) with ``keep_root``
+    """
+    n = _n_joints(x.shape[1], joint_dim)
+    joints = x.reshape(x.shape[0], n, joint_dim)
+    if isinstance(centre, str):
+        if centre not in _CENTRES:
+            raise ConfigError(f"centre must be 'centroid' or a joint index, got {centre!r}")
+        root = joints.mean(axis=1)
+    else:
+        if not 0 <= int(centre) < n:
+            raise ConfigError(f"centre joint {centre} is out of range for {n} joints")
+        root = joints[:, int(centre)]
+    rel = joints - root[:, None, :]
+    if scale:
+        size = float(np.sqrt((rel**2).sum(axis=2).mean()))
+        rel = rel / (size if size > 0 else 1.0)
+    out = rel.reshape(x.shape[0], -1)
+    return np.concatenate([out, root], axis=1) if keep_root else out
+
+
+def most_moving_joints(
+    trajectories: Sequence[np.ndarray], k: int, joint_dim: int = 3, *, centred: bool = False
+) -> list[int]:
+    """The ``k`` joints with the longest mean path (optionally relative to the centroid).
+
+    A layout-free way to find the acting hand or the extremities of a skeleton from training
+    data: on MSR Action3D the most moving joint is joint 12, the acting hand.
+
+    Returns
+    -------
+    list of int, the joints in decreasing order of mean path length
+    """
+    totals = None
+    for x in trajectories:
+        n = _n_joints(x.shape[1], joint_dim)
+        if centred:
+            x = body_centred(x, joint_dim)
+        steps = np.diff(x.reshape(x.shape[0], n, joint_dim), axis=0)
+        length = np.linalg.norm(steps, axis=2).sum(axis=0)
+        totals = length if totals is None else totals + length
+    if totals is None:
+        raise ShapeError("no trajectories to rank the joints on")
+    order = np.argsort(-totals, kind="stable")
+    return [int(j) for j in order[: max(1, int(k))]]
+
+
+def arc_length_resample(
+    x: np.ndarray, n_samples: int, *, arc_length: str = "joint", joint_dim: int = 3
+) -> np.ndarray:
+    """Resample one trajectory at ``n_samples`` points uniform in its own arc length.
+
+    Linear interpolation of the samples at ``s_j = j L / (n_samples - 1)``, where ``s`` is the
+    chord arc length of the polyline (eqs. 5-7 with the chord rule) and ``L`` its total; samples
+    that do not move (zero chord) are merged. A trajectory that never moves is returned as its
+    first sample repeated.
+
+    Parameters
+    ----------
+    x : ndarray, shape (T, d), T >= 1
+    n_samples : int, >= 2
+    arc_length : {"joint", "per_joint"}
+        One arc length in the ``d``-dimensional space, or one per block of ``joint_dim``
+        columns (see the module docstring).
+    joint_dim : int
+        Block size for ``"per_joint"``.
+
+    Returns
+    -------
+    ndarray, shape (n_samples, d)
+    """
+    if arc_length not in ARC_LENGTH_MODES:
+        raise ConfigError(f"arc_length must be one of {ARC_LENGTH_MODES}, got {arc_length!r}")
+    if arc_length == "per_joint":
+        n = _n_joints(x.shape[1], joint_dim)
+        blocks = [
+            arc_length_resample(x[:, j * joint_dim : (j + 1) * joint_dim], n_samples)
+            for j in range(n)
+        ]
+        return np.concatenate(blocks, axis=1)
+    chords = np.linalg.norm(np.diff(x, axis=0), axis=1)
+    moving = np.concatenate([[True], chords > 0])
+    s = np.concatenate([[0.0], np.cumsum(chords)])[moving]
+    pts = x[moving]
+    if s.shape[0] < 2 or s[-1] <= 0:
+        return np.repeat(x[:1], n_samples, axis=0)
+    target = np.linspace(0.0, s[-1], n_samples)
+    idx = np.clip(np.searchsorted(s, target, side="right") - 1, 0, s.shape[0] - 2)
+    w = ((target - s[idx]) / (s[idx + 1] - s[idx]))[:, None]
+    return pts[idx] * (1.0 - w) + pts[idx + 1] * w
+
+
+class ArcLengthResampler(TransformerMixin, BaseEstimator):
+    """A view of each trajectory resampled uniformly in arc length (speed invariant).
+
+    Parameters
+    ----------
+    n_samples : int, default=64
+        Samples of every output path.
+    joints : None, sequence of int, or int, default=None
+        Joints of the view (0-based, blocks of ``joint_dim`` columns): None for all, a list of
+        indices, or an int ``k`` for the ``k`` joints with the longest mean path in the
+        training data (found in ``fit``; relative to the centroid when ``centre`` is set), a
+        layout-free choice of the acting hand (``k=1``) or the extremities.
+    joint_dim : int, default=3
+        Coordinates of one joint. Trajectories whose dimension is not a multiple of it are one
+        joint of all their dimensions (e.g. 2-D handwriting).
+    centre : None, "centroid" or int, default=None
+        Body-centred coordinates (see :func:`body_centred`); the reference is computed from all
+        joints of the input before the view's joints are picked.
+    scale : bool, default=False
+        Divide body-centred coordinates by the body size.
+    keep_root : bool, default=False
+        Append the reference's path to the view (needs ``centre``).
+    arc_length : {"joint", "per_joint"}, default="joint"
+        One arc length over the view's joint space, or one per joint.
+    normalize : {"none", "start"}, default="start"
+        ``"start"`` translates every output path to start at the origin.
+    flatten : bool, default=False
+        Return ``(n, n_samples * d_view)`` rows (sample-major) for feature-vector classifiers
+        instead of the ``(n, n_samples, d_view)`` panel time-series classifiers take.
+
+    Attributes
+    ----------
+    n_dims_ : int
+        Input dimension.
+    joints_ : list of int
+        Joints of the view.
+    n_dims_out_ : int
+        Columns of one output sample.
+    """
+
+    def __init__(
+        self,
+        n_samples: int = 64,
+        joints: Sequence[int] | int | None = None,
+        joint_dim: int = 3,
+        centre: str | int | None = None,
+        scale: bool = False,
+        keep_root: bool = False,
+        arc_length: str = "joint",
+        normalize: str = "start",
+        flatten: bool = False,
+    ):
+        self.n_samples = n_samples
+        self.joints = joints
+        self.joint_dim = joint_dim
+        self.centre = centre
+        self.scale = scale
+        self.keep_root = keep_root
+        self.arc_length = arc_length
+        self.normalize = normalize
+        self.flatten = flatten
+
+    def _check(self) -> None:
+        if isinstance(self.n_samples, bool) or not isinstance(self.n_samples, int | np.integer):
+            raise ConfigError(f"n_samples must be an integer >= 2, got {self.n_samples!r}")
+        if self.n_samples < 2:
+            raise ConfigError(f"n_samples must be an integer >= 2, got {self.n_samples!r}")
+        if self.arc_length not in ARC_LENGTH_MODES:
+            raise ConfigError(
+                f"arc_length must be one of {ARC_LENGTH_MODES}, got {self.arc_length!r}"
+            )
+        if self.normalize not in ("none", "start"):
+            raise ConfigError(f"normalize must be 'none' or 'start', got {self.normalize!r}")
+        if self.keep_root and self.centre is None:
+            raise ConfigError("keep_root=True needs a centre ('centroid' or a joint index)")
+
+    def _joint_dim(self, d: int) -> int:
+        jd = int(self.joint_dim)
+        return jd if jd >= 1 and d % jd == 0 else d
+
+    def fit(self, X, y=None):
+        """Find the view's joints (and check the parameters); returns ``self``."""
+        self._check()
+        trajectories = trajectory_list(X)
+        if not trajectories:
+            raise ShapeError("X contains no trajectories")
+        self.n_dims_ = int(trajectories[0].shape[1])
+        jd = self._joint_dim(self.n_dims_)
+        n = self.n_dims_ // jd
+        if self.joints is None:
+            self.joints_ = list(range(n))
+        elif isinstance(self.joints, int | np.integer) and not isinstance(self.joints, bool):
+            if not 1 <= int(self.joints) <= n:
+                raise ConfigError(f"joints={self.joints} must be between 1 and {n} (the joints)")
+            self.joints_ = most_moving_joints(
+                trajectories, int(self.joints), jd, centred=self.centre is not None
+            )
+        else:
+            self.joints_ = [int(j) for j in self.joints]
+            select_joints(trajectories[0][:1], self.joints_, jd)  # range check
+        if self.centre is not None and not isinstance(self.centre, str):
+            if not 0 <= int(self.centre) < n:
+                raise ConfigError(f"centre joint {self.centre} is out of range for {n} joints")
+        self.n_dims_out_ = len(self.joints_) * jd + (jd if self.keep_root else 0)
+        return self
+
+    def view(self, x: np.ndarray) -> np.ndarray:
+        """The view of one trajectory before resampling, shape (T, n_dims_out_)."""
+        jd = self._joint_dim(self.n_dims_)
+        root = None
+        if self.centre is not None:
+            full = body_centred(x, jd, centre=self.centre, scale=self.scale, keep_root=True)
+            x, root = full[:, :-jd], full[:, -jd:]
+        out = select_joints(x, self.joints_, jd)
+        return np.concatenate([out, root], axis=1) if self.keep_root else out
+
+    def transform(self, X) -> np.ndarray:
+        """Arc-length-resampled views, shape (n, n_samples, d_view) (or flattened)."""
+        check_is_fitted(self, "joints_")
+        self._check()
+        trajectories = trajectory_list(X)
+        problems = []
+        for i, x in enumerate(trajectories):
+            if x.ndim != 2 or x.shape[1] != self.n_dims_:
+                raise ShapeError(
+                    f"ArcLengthResampler was fitted on {self.n_dims_}-dimensional trajectories, "
+                    f"trajectory {i} has shape {x.shape}"
+                )
+            if x.shape[0] < 1 or not np.isfinite(x).all():
+                problems.append(TrajectoryProblem(i, "empty, or NaN or Inf in positions"))
+        if problems:
+            raise InvalidTrajectoryError(problems)
+        jd = self._joint_dim(self.n_dims_)
+        out = np.empty((len(trajectories), int(self.n_samples), self.n_dims_out_))
+        for i, x in enumerate(trajectories):
+            path = arc_length_resample(
+                self.view(x), int(self.n_samples), arc_length=self.arc_length, joint_dim=jd
+            )
+            out[i] = path - path[:1] if self.normalize == "start" else path
+        return out.reshape(out.shape[0], -1) if self.flatten else out
+
+    def get_feature_names_out(self, input_features=None) -> np.ndarray:
+        """``p<sample>_c<column>`` for the flattened output (sample-major)."""
+        check_is_fitted(self, "joints_")
+        return np.asarray(
+            [f"p{k:03d}_c{c}" for k in range(int(self.n_samples)) for c in range(self.n_dims_out_)],
+            dtype=object,
+        )
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.three_d_array = True
+        tags.input_tags.two_d_array = False
+        tags.requires_fit = True
+        return tags
