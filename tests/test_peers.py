@@ -107,7 +107,7 @@ def test_start_normalisation_gives_translation_invariance(shapes):
 def test_minirocket_learns_ragged_shapes_and_is_seeded(shapes):
     (X, y), (Xt, yt) = shapes
     model = MiniRocketClassifier(n_kernels=840, random_state=0).fit(X, y)
-    assert model.length_ == max(len(x) for x in X)
+    assert model.length_ == max(9, int(round(float(np.median([len(x) for x in X])))))  # issue 12
     assert model.score(Xt, yt) > 0.9
     assert model.fit_time_ > 0.0 and model.predict_time_ > 0.0
     again = MiniRocketClassifier(n_kernels=840, random_state=0).fit(X, y)
@@ -196,3 +196,13 @@ def test_helpers():
     with pytest.raises(ConfigError, match="normalize"):
         normalize_trajectories([x], "minmax")
     assert check_trajectories([x, x[:1]], min_samples=2)[0].index == 1
+
+
+def test_minirocket_default_length_ignores_one_overlong_trajectory():
+    # issue 12: one mislabelled 534-sample segment made every fit and prediction 13x slower
+    rng = np.random.default_rng(0)
+    X = [rng.normal(size=(30, 2)) for _ in range(9)] + [rng.normal(size=(534, 2))]
+    y = np.repeat([0, 1], 5)
+    model = MiniRocketClassifier(n_kernels=84, random_state=0).fit(X, y)
+    assert model.length_ == 30
+    assert model.decision_function(X).shape == (10, 2)

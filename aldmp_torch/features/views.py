@@ -213,8 +213,8 @@ class ArcLengthResampler(TransformerMixin, BaseEstimator):
         Samples of every output path.
     joints : None, sequence of int, or int, default=None
         Joints of the view (0-based, blocks of ``joint_dim`` columns): None for all, a list of
-        indices, or an int ``k`` for the ``k`` joints with the longest mean path in the
-        training data (found in ``fit``; relative to the centroid when ``centre`` is set), a
+        indices, or an int ``k`` for the ``k`` joints (all of them if there are fewer) with the
+        longest mean path in the training data (found in ``fit``; relative to the centroid when ``centre`` is set), a
         layout-free choice of the acting hand (``k=1``) or the extremities.
     joint_dim : int, default=3
         Coordinates of one joint. Trajectories whose dimension is not a multiple of it are one
@@ -296,10 +296,10 @@ class ArcLengthResampler(TransformerMixin, BaseEstimator):
         if self.joints is None:
             self.joints_ = list(range(n))
         elif isinstance(self.joints, int | np.integer) and not isinstance(self.joints, bool):
-            if not 1 <= int(self.joints) <= n:
-                raise ConfigError(f"joints={self.joints} must be between 1 and {n} (the joints)")
+            if int(self.joints) < 1:
+                raise ConfigError(f"joints={self.joints} must be at least 1")
             self.joints_ = most_moving_joints(
-                trajectories, int(self.joints), jd, centred=self.centre is not None
+                trajectories, min(int(self.joints), n), jd, centred=self.centre is not None
             )
         else:
             self.joints_ = [int(j) for j in self.joints]

@@ -6,7 +6,11 @@
   ratios (Fig. 10), and subject-wise protocols;
 - :mod:`~aldmp_torch.recognition.metrics`: flat metric dicts and confusion matrices;
 - :mod:`~aldmp_torch.recognition.peers`: DTW 1-NN and MiniRocket on raw trajectories, the
-  methods a user would choose instead of AL-DMP features.
+  methods a user would choose instead of AL-DMP features;
+- :mod:`~aldmp_torch.recognition.recognizers`: speed-invariant recognizers on raw trajectories
+  (an arc-length view in front of MiniRocket, DTW 1-NN or the torch 1-D CNN of
+  :mod:`~aldmp_torch.recognition.cnn`), view ensembles (:mod:`~aldmp_torch.recognition.ensemble`)
+  and :func:`recommended_classifier`, the recognizer to pick.
 
 Feature vectors follow the project's layout ``(n, d*N)`` (dimension-major forcing-term weights);
 raw trajectories are lists of ``(T_i, d)`` arrays.
@@ -22,6 +26,8 @@ from aldmp_torch.recognition.classifiers import (
     resolve_device,
     resolve_dtype,
 )
+from aldmp_torch.recognition.cnn import TorchCNN1DClassifier
+from aldmp_torch.recognition.ensemble import ViewEnsembleClassifier
 from aldmp_torch.recognition.metrics import (
     classification_metrics,
     confusion_matrix,
@@ -36,6 +42,11 @@ from aldmp_torch.recognition.peers import (
     normalize_trajectories,
     to_fixed_length,
 )
+from aldmp_torch.recognition.recognizers import (
+    RECOMMENDED_VIEWS,
+    arc_length_classifier,
+    recommended_classifier,
+)
 from aldmp_torch.recognition.splits import (
     DEFAULT_RATIOS,
     cross_subject_split,
@@ -49,6 +60,10 @@ __all__ = [
     "DEFAULT_RATIOS",
     "DTW1NNClassifier",
     "MiniRocketClassifier",
+    "RECOMMENDED_VIEWS",
+    "TorchCNN1DClassifier",
+    "ViewEnsembleClassifier",
+    "arc_length_classifier",
     "SafeCalibratedClassifierCV",
     "SafeGridSearchCV",
     "TorchLogisticRegression",
@@ -65,6 +80,7 @@ __all__ = [
     "normalize_trajectories",
     "plot_confusion_matrix",
     "ratio_splits",
+    "recommended_classifier",
     "resolve_device",
     "resolve_dtype",
     "to_fixed_length",

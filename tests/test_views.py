@@ -1,0 +1,116 @@
+"""Arc-length views of multi-joint trajectories (aldmp_torch.features.views)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from aldmp_torch.errors import ConfigError, ShapeError
+from aldmp_torch.features.views import (
+    ArcLengthResampler,
+    arc_length_resample,
+    body_centred,
+    most_moving_joints,
+    select_joints,
+)
+
+
+def _skeleton(n_frames=30, n_joints=4, seed=0):
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 1, n_frames)[:, None]
+    base = rng.normal(size=(1, n_joints * 3))
+    motion = np.sin(2 * np.pi * t * (1 + np.arange(n_joints * 3)) / 3)
+    motion[:, 3:6] *= 4.0  # joint 1 moves most
+    return base + motion
+
+
+def _refine(x: np.ndarray, repeats: np.ndarray) -> np.ndarray:
+    """Re-time a polyline without leaving it: insert points on its segments (and pauses)."""
+    out = [x[:1]]
+    for k in range(1, len(x)):
+        r = int(repeats[k - 1])
+        w = np.linspace(0, 1, r + 1)[1:, None]
+        out.append(x[k - 1] * (1 - w) + x[k] * w)
+    return np.concatenate(out)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 1000), st.lists(st.integers(1, 4), min_size=29, max_size=29))
+def test_resampling_is_invariant_to_retiming_along_the_path(seed, repeats):
+    x = _skeleton(seed=seed)
+    retimed = _refine(x, np.asarray(repeats))
+    a = arc_length_resample(x, 40)
+    b = arc_length_resample(retimed, 40)
+    np.testing.assert_allclose(a, b, atol=1e-10)
+
+
+def test_resampling_is_uniform_in_arc_length_and_keeps_end_points():
+    x = _skeleton()
+    out = arc_length_resample(x, 50)
+    chords = np.linalg.norm(np.diff(out, axis=0), axis=1)
+    np.testing.assert_allclose(out[0], x[0])
+    np.testing.assert_allclose(out[-1], x[-1])
+    # chords of a resampled polyline are at most the arc step, and equal on straight parts
+    total = np.linalg.norm(np.diff(x, axis=0), axis=1).sum()
+    assert (chords <= total / 49 + 1e-12).all()
+    still = np.repeat(x[:1], 5, axis=0)
+    np.testing.assert_allclose(arc_length_resample(still, 7), np.repeat(x[:1], 7, axis=0))
+
+
+def test_per_joint_arc_length_resamples_every_joint_by_its_own_length():
+    x = _skeleton()
+    per = arc_length_resample(x, 20, arc_length="per_joint", joint_dim=3)
+    for j in range(4):
+        np.testing.assert_allclose(
+            per[:, 3 * j : 3 * j + 3], arc_length_resample(x[:, 3 * j : 3 * j + 3], 20)
+        )
+    with pytest.raises(ConfigError, match="arc_length"):
+        arc_length_resample(x, 20, arc_length="both")
+
+
+def test_body_centred_needs_no_layout():
+    x = _skeleton()
+    c = body_centred(x, 3)
+    np.testing.assert_allclose(c.reshape(len(x), 4, 3).mean(axis=1), 0.0, atol=1e-12)
+    r = body_centred(x, 3, centre=2, keep_root=True)
+    assert r.shape == (len(x), 15)
+    np.testing.assert_allclose(r[:, 6:9], 0.0)
+    np.testing.assert_allclose(r[:, 12:], x[:, 6:9])
+    s = body_centred(x, 3, scale=True)
+    assert np.isclose(np.sqrt((s.reshape(len(x), 4, 3) ** 2).sum(axis=2).mean()), 1.0)
+    # translation of the whole body does not change centred coordinates
+    np.testing.assert_allclose(body_centred(x + 5.0, 3), c)
+    with pytest.raises(ShapeError, match="joint_dim"):
+        body_centred(x[:, :7], 3)
+
+
+def test_joint_selection_and_most_moving():
+    x = _skeleton()
+    assert most_moving_joints([x, x], 1) == [1]
+    np.testing.assert_array_equal(select_joints(x, [1], 3), x[:, 3:6])
+    with pytest.raises(ConfigError, match="out of range"):
+        select_joints(x, [4], 3)
+
+
+def test_transformer_views_and_shapes():
+    X = [_skeleton(n, seed=i) for i, n in enumerate((20, 35, 50))]
+    panel = ArcLengthResampler(16).fit_transform(X)
+    assert panel.shape == (3, 16, 12)
+    np.testing.assert_allclose(panel[:, 0], 0.0)  # normalize="start"
+    hand = ArcLengthResampler(16, joints=1).fit(X)
+    assert hand.joints_ == [1] and hand.transform(X).shape == (3, 16, 3)
+    rooted = ArcLengthResampler(8, centre="centroid", keep_root=True, flatten=True).fit(X)
+    out = rooted.transform(X)
+    assert out.shape == (3, 8 * 15) and len(rooted.get_feature_names_out()) == out.shape[1]
+    two_d = ArcLengthResampler(8, joints=1).fit([x[:, :2] for x in X])
+    assert two_d.transform([x[:, :2] for x in X]).shape == (3, 8, 2)  # one joint of 2 dims
+    with pytest.raises(ConfigError, match="keep_root"):
+        ArcLengthResampler(keep_root=True).fit(X)
+    with pytest.raises(ShapeError, match="fitted on 12"):
+        hand.transform([x[:, :6] for x in X])
+    np.testing.assert_allclose(
+        ArcLengthResampler(16).fit_transform(np.stack([X[0], X[0]])),
+        ArcLengthResampler(16).fit_transform([X[0], X[0]]),
+    )
