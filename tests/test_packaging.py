@@ -104,3 +104,11 @@ def test_installed_aldmp_run_works_in_an_empty_folder(installed):
         text=True,
     )
     assert bad.returncode == 2 and bad.stderr.strip().startswith("error: unknown dataset 'nope'")
+    features = subprocess.run(
+        [str(installed["venv"] / "bin" / "aldmp-features"), "missing.parquet", "out.parquet"],
+        cwd=work,
+        env=installed["env"],
+        capture_output=True,
+        text=True,
+    )
+    assert features.returncode == 2 and "does not exist" in features.stderr

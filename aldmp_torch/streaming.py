@@ -1,0 +1,403 @@
+"""``aldmp-features``: features of a long-format Parquet data set, streamed to Parquet.
+
+::
+
+    aldmp-features IN.parquet OUT.parquet                      # AL-DMP features, this machine
+    aldmp-features IN_FOLDER/ OUT.parquet --features aldmp dmp --batch-size 8192
+    aldmp-features IN/ OUT.parquet --engine ray                 # a local Ray instance
+    aldmp-features IN/ OUT.parquet --engine ray --address ray://head:10001   # a Ray cluster
+
+The input is read by :class:`~aldmp_torch.datasets.streaming.ParquetTrajectorySource` in
+batches of whole trajectories (see its module for the layout the data must have); each batch
+goes through the feature transformers of ``configs/features/<name>.yaml`` and its rows are
+appended to ``OUT``: ``trajectory_id``, ``label`` and ``subject`` (when the input has them),
+``n_samples``, ``valid`` (False: a problem in the data or a fit that failed; its features are NaN),
+``problem`` (what went wrong, "" when valid), then ``<feature>.<column>`` for every feature
+column (:meth:`get_feature_names_out`). Memory is bounded by the batch, not the data set.
+
+``--engine ray`` maps the same per-unit computation (:func:`unit_features`) over the row-group
+units of :func:`~aldmp_torch.datasets.streaming.plan_units` with Ray Data (the ``ray`` extra),
+in order, and writes the same file: the output is identical to the local run. Ray's own
+``read_parquet`` is not used because its blocks may cut a trajectory in two. On a cluster,
+every node needs ``aldmp_torch`` installed (``pip install aldmp_torch-*.whl``) and read access
+to ``IN``.
+
+Errors a user can make (a missing file, a bad layout, an unknown feature type) end with one
+line ``error: ...`` and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+import numpy as np
+
+from aldmp_torch._resources import package_resource
+from aldmp_torch.errors import ALDMPError, ConfigError, DataError
+
+__all__ = [
+    "feature_specs",
+    "build_transformers",
+    "batch_features",
+    "unit_features",
+    "write_features",
+    "main",
+]
+
+
+def feature_specs(
+    names: Sequence[str], config_dir: str | Path | None = None
+) -> dict[str, dict[str, Any]]:
+    """The transformer specs ``{name: {"_target_": ..., params}}`` of ``features/<name>.yaml``."""
+    from omegaconf import OmegaConf
+
+    folder = Path(config_dir or package_resource("configs")) / "features"
+    available = sorted(p.stem for p in folder.glob("*.yaml"))
+    specs: dict[str, dict[str, Any]] = {}
+    for name in names:
+        if name not in available:
+            raise ConfigError(
+                f"unknown feature type {name!r} (no features/{name}.yaml in {folder.parent}); "
+                f"available: {', '.join(available)}"
+            )
+        loaded = OmegaConf.to_container(OmegaConf.load(folder / f"{name}.yaml"), resolve=True)
+        specs.update(dict(loaded))  # type: ignore[arg-type]
+    return specs
+
+
+def build_transformers(specs: Mapping[str, Mapping[str, Any]], n_dims: int) -> dict[str, Any]:
+    """Transformers built from ``specs``, fitted for ``n_dims``-dimensional trajectories.
+
+    The feature transformers learn nothing from data (``fit`` checks the parameters and records
+    the dimension), so they are fitted on one straight two-sample path: every worker gets the
+    same transformers whatever batch it sees first.
+    """
+    from aldmp_torch._specs import build
+
+    line = np.stack([np.zeros(n_dims), np.ones(n_dims)])[None]  # (1, 2, d)
+    out = {}
+    for name, spec in specs.items():
+        transformer = build(dict(spec), where=f"features.{name}")
+        if hasattr(transformer, "progress"):
+            transformer.set_params(progress=False)
+        out[name] = transformer.fit(line)
+    return out
+
+
+def batch_features(batch: Any, transformers: Mapping[str, Any]) -> Any:
+    """One output table (pyarrow) for a :class:`~aldmp_torch.datasets.streaming.TrajectoryBatch`.
+
+    Invalid trajectories (data problems) are not fitted; their features are NaN. A fit that
+    fails also gives ``valid=False`` with the fit's problem.
+    """
+    import pyarrow as pa
+
+    b = len(batch)
+    valid = batch.valid.copy()
+    reasons: dict[int, list[str]] = {}
+    for p in batch.problems:
+        reasons.setdefault(p.index, []).append(p.reason)
+    index = np.flatnonzero(batch.valid)
+    good = batch if index.size == b else batch.select(batch.valid)
+    columns: dict[str, Any] = {"trajectory_id": pa.array(batch.ids.tolist(), type=pa.string())}
+    if batch.labels is not None:
+        columns["label"] = pa.array(batch.labels)
+    if batch.groups is not None:
+        columns["subject"] = pa.array(batch.groups)
+    feature_columns: dict[str, np.ndarray] = {}
+    for name, transformer in transformers.items():
+        names = transformer.get_feature_names_out()
+        full = np.full((b, len(names)), np.nan)
+        if index.size:
+            feats, ok, problems = transformer.extract(good)
+            full[index] = feats
+            valid[index[~ok]] = False
+            for p in problems:
+                reasons.setdefault(int(index[p.index]), []).append(f"{name}: {p.reason}")
+        for j, column in enumerate(names):
+            feature_columns[f"{name}.{column}"] = full[:, j]
+    problem = np.full(b, "", dtype=object)
+    for i, texts in reasons.items():
+        problem[i] = "; ".join(texts)
+    columns["n_samples"] = pa.array(batch.lengths)
+    columns["valid"] = pa.array(valid)
+    columns["problem"] = pa.array(problem.tolist(), type=pa.string())
+    columns.update({k: pa.array(v) for k, v in feature_columns.items()})
+    return pa.table(columns)
+
+
+def unit_features(
+    source_args: Mapping[str, Any], unit: Any, specs: Mapping[str, Mapping[str, Any]]
+) -> Iterator[Any]:
+    """Output tables of one read unit (the task one Ray worker runs)."""
+    from aldmp_torch.datasets.streaming import ParquetTrajectorySource
+
+    source = ParquetTrajectorySource(**source_args, units=[unit])
+    transformers = build_transformers(specs, len(source.coord_names))
+    for batch in source.iter_unit(unit):
+        yield batch_features(batch, transformers)
+
+
+def _prefetched(items: Iterator[Any], depth: int = 2) -> Iterator[Any]:
+    """``items`` produced by a background thread, at most ``depth`` ahead (bounded memory):
+    reading and decoding the next batch overlaps the fits of the current one."""
+    import queue
+    import threading
+
+    done = object()
+    box: queue.Queue = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+
+    def produce() -> None:
+        try:
+            for item in items:
+                if stop.is_set():
+                    return
+                box.put(item)
+        except BaseException as exc:  # handed to the consumer, raised there
+            box.put(exc)
+            return
+        box.put(done)
+
+    thread = threading.Thread(target=produce, daemon=True, name="aldmp-reader")
+    thread.start()
+    try:
+        while True:
+            item = box.get()
+            if item is done:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        stop.set()
+        while thread.is_alive():  # unblock a producer waiting on a full queue
+            try:
+                box.get_nowait()
+            except queue.Empty:
+                thread.join(0.05)
+
+
+def _local_tables(source: Any, source_args: Mapping[str, Any], specs: Any) -> Iterator[Any]:
+    transformers = build_transformers(specs, len(source.coord_names))
+    for batch in _prefetched(iter(source)):
+        yield batch_features(batch, transformers)
+
+
+def _ray_tables(
+    source: Any,
+    source_args: Mapping[str, Any],
+    specs: Any,
+    *,
+    address: str | None,
+    num_cpus: int | None,
+) -> Iterator[Any]:
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError(
+            "--engine ray needs Ray Data: pip install 'aldmp_torch[ray]' (or 'ray[data]')"
+        ) from None
+    started = False
+    if not ray.is_initialized():
+        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+        if address:
+            kwargs["address"] = address
+        else:
+            kwargs.update(num_cpus=num_cpus, _node_ip_address="127.0.0.1")
+        ray.init(**kwargs)
+        started = True
+    try:
+        context = ray.data.DataContext.get_current()
+        context.execution_options.preserve_order = True
+        context.enable_progress_bars = False
+        items = [{"unit": i} for i in range(len(source.units))]
+        units = list(source.units)
+        args, feature_specs_ = dict(source_args), dict(specs)
+
+        def compute(batch: dict[str, np.ndarray]) -> Any:
+            import pyarrow as pa
+
+            tables = [
+                t for i in batch["unit"] for t in unit_features(args, units[int(i)], feature_specs_)
+            ]
+            return pa.concat_tables(tables)
+
+        ds = ray.data.from_items(items, override_num_blocks=max(1, len(items)))
+        ds = ds.map_batches(compute, batch_size=1, batch_format="numpy")
+        yield from ds.iter_batches(batch_size=None, batch_format="pyarrow")
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def write_features(
+    source_path: str | Path,
+    output: str | Path,
+    *,
+    features: Sequence[str] = ("aldmp",),
+    engine: str = "local",
+    address: str | None = None,
+    num_cpus: int | None = None,
+    progress: bool = True,
+    config_dir: str | Path | None = None,
+    **source_options: Any,
+) -> dict[str, Any]:
+    """Stream ``source_path`` through the feature transformers into the Parquet file ``output``.
+
+    Parameters
+    ----------
+    source_path : path-like
+        Long-format Parquet file or folder.
+    output : path-like
+        Output Parquet file (overwritten).
+    features : sequence of str
+        Feature types (``configs/features/<name>.yaml``).
+    engine : {"local", "ray"}
+    address : str, optional
+        Ray cluster address (``ray.init(address=...)``); None starts a local instance.
+    num_cpus : int, optional
+        CPUs of a local Ray instance.
+    progress : bool
+        A progress bar over the input rows.
+    **source_options
+        Passed to :class:`~aldmp_torch.datasets.streaming.ParquetTrajectorySource`
+        (``batch_trajectories``, ``coords``, ``id_column``, ...).
+
+    Returns
+    -------
+    dict
+        ``n_trajectories``, ``n_invalid``, ``n_rows`` (input samples), ``seconds``,
+        ``trajectories_per_s``, ``output``.
+    """
+    import pyarrow.parquet as pq
+    from tqdm.auto import tqdm
+
+    from aldmp_torch.datasets.streaming import ParquetTrajectorySource
+
+    if engine not in ("local", "ray"):
+        raise ConfigError(f"engine must be 'local' or 'ray', got {engine!r}")
+    specs = feature_specs(features, config_dir)
+    start = time.perf_counter()
+    source = ParquetTrajectorySource(source_path, **source_options)
+    # workers resolve nothing themselves: the same columns in every unit
+    source_args = {**source_options, "path": str(source.path), "coords": source.coord_names}
+    if engine == "local":
+        tables = _local_tables(source, source_args, specs)
+    else:
+        tables = _ray_tables(source, source_args, specs, address=address, num_cpus=num_cpus)
+    output = Path(output)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    n = n_invalid = 0
+    writer = None
+    bar = tqdm(total=source.n_rows, unit="rows", disable=not progress, desc="features")
+    try:
+        for table in tables:
+            if writer is None:
+                writer = pq.ParquetWriter(output, table.schema)
+            writer.write_table(table)
+            n += table.num_rows
+            n_invalid += table.num_rows - int(np.count_nonzero(table.column("valid")))
+            bar.update(int(np.sum(table.column("n_samples"))))
+            bar.set_postfix(trajectories=n, refresh=False)
+    finally:
+        bar.close()
+        if writer is not None:
+            writer.close()
+    if writer is None:
+        raise DataError(f"{source_path}: no trajectories")
+    seconds = time.perf_counter() - start
+    return {
+        "n_trajectories": n,
+        "n_invalid": n_invalid,
+        "n_rows": source.n_rows,
+        "seconds": seconds,
+        "trajectories_per_s": n / seconds if seconds > 0 else float("inf"),
+        "output": str(output),
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# command line
+# --------------------------------------------------------------------------------------------
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:  # one line, exit 2 (no usage block)
+        _fail(f"{message} (see aldmp-features --help)")
+
+
+def _fail(message: str) -> NoReturn:
+    print(f"error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="aldmp-features",
+        description="Features of a long-format Parquet data set (file or folder), streamed in "
+        "batches of whole trajectories to a Parquet file: trajectory_id, label, subject, "
+        "n_samples, valid, problem, <feature>.<column>...",
+    )
+    p.add_argument("input", help="long-format .parquet file or folder of them")
+    p.add_argument("output", help="output .parquet file (overwritten)")
+    p.add_argument(
+        "--features",
+        nargs="+",
+        default=["aldmp"],
+        metavar="NAME",
+        help="feature types from configs/features/ (default: aldmp)",
+    )
+    p.add_argument("--engine", choices=("local", "ray"), default="local")
+    p.add_argument("--address", default=None, help="Ray cluster address (default: local Ray)")
+    p.add_argument("--num-cpus", type=int, default=None, help="CPUs of a local Ray instance")
+    p.add_argument(
+        "--batch-size", type=int, default=4096, help="trajectories a batch (default 4096)"
+    )
+    p.add_argument("--coords", nargs="+", default=None, help="coordinate columns (default: all)")
+    p.add_argument("--id-column", default="trajectory_id")
+    p.add_argument("--time-column", default="t", help="'none' for uniform samples")
+    p.add_argument("--label-column", default="label")
+    p.add_argument("--group-column", default="subject")
+    p.add_argument("--min-samples", type=int, default=2)
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Console script ``aldmp-features``."""
+    args = _parser().parse_args(argv)
+    time_column = None if str(args.time_column).lower() == "none" else args.time_column
+    try:
+        summary = write_features(
+            args.input,
+            args.output,
+            features=args.features,
+            engine=args.engine,
+            address=args.address,
+            num_cpus=args.num_cpus,
+            progress=not args.no_progress,
+            batch_trajectories=args.batch_size,
+            coords=args.coords,
+            id_column=args.id_column,
+            time_column=time_column,
+            label_column=args.label_column,
+            group_column=args.group_column,
+            min_samples=args.min_samples,
+        )
+    except ALDMPError as exc:
+        _fail(str(exc))
+    print(
+        f"{summary['n_trajectories']} trajectories ({summary['n_invalid']} invalid) -> "
+        f"{summary['output']} in {summary['seconds']:.1f} s "
+        f"({summary['trajectories_per_s']:.0f} trajectories/s)"
+    )
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,198 @@
+"""Benchmark of the streaming feature path (issue 14): loader rate, features rate, peak memory.
+
+Writes (once) a long-format Parquet data set of ``--n`` random-walk trajectories of
+``--length`` samples x ``--dim`` coordinates, then measures, each in a fresh process (peak
+RSS = ``VmHWM`` of ``/proc/self/status`` at the end of that process):
+
+- ``loader``: :class:`~aldmp_torch.datasets.streaming.ParquetTrajectorySource` alone
+  (trajectories/s of whole, validated, padded batches);
+- ``in-memory kernel``: ``ALDMPFeatures.extract`` on one ``(m, length, dim)`` array already in
+  memory (``--kernel-n`` trajectories; the reference rate);
+- ``stream local``: ``aldmp-features IN OUT`` (``write_features``, engine local) on all ``--n``;
+- ``stream ray`` (``--ray-n`` > 0): the same on the first ``--ray-n`` trajectories with
+  ``--engine ray`` on a local instance of ``--ray-cpus`` CPUs, and the local engine on the same
+  subset, for Ray's overhead.
+
+Usage::
+
+    nice -n 10 python scripts/bench_streaming.py --n 1000000            # the issue's target
+    nice -n 10 python scripts/bench_streaming.py --n 20000 --ray-n 20000  # quick, with Ray
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def make_data(folder: Path, n: int, length: int, dim: int, chunk: int = 20_000) -> Path:
+    """``folder/part-*.parquet``: n trajectories (ids ``t0000000`` ...), rows in sample order."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    done = folder / "_SUCCESS"
+    if done.is_file() and json.loads(done.read_text()) == [n, length, dim]:
+        return folder
+    folder.mkdir(parents=True, exist_ok=True)
+    for old in folder.glob("part-*.parquet"):
+        old.unlink()
+    rng = np.random.default_rng(0)
+    files_every = 250_000  # trajectories a file
+    writer, current = None, None
+    for a in range(0, n, chunk):
+        b = min(n, a + chunk)
+        m = b - a
+        steps = rng.normal(scale=0.01, size=(m, length, dim))
+        steps[:, :, 0] += 0.02  # a drift: paths that move
+        pos = np.cumsum(steps, axis=1).reshape(-1, dim)
+        ids = np.char.add("t", np.char.zfill(np.arange(a, b).astype(str), 7))
+        table = pa.table(
+            {
+                "trajectory_id": pa.array(np.repeat(ids, length)),
+                "t": np.tile(np.arange(length) / 100.0, m),
+                **{f"x{j}": pos[:, j] for j in range(dim)},
+                "label": np.repeat(np.arange(a, b) % 5, length),
+            }
+        )
+        path = folder / f"part-{a // files_every:03d}.parquet"
+        if path != current:
+            if writer is not None:
+                writer.close()
+            writer, current = pq.ParquetWriter(path, table.schema), path
+        writer.write_table(table, row_group_size=1_000_000)
+    if writer is not None:
+        writer.close()
+    done.write_text(json.dumps([n, length, dim]))
+    return folder
+
+
+_CHILD = r"""
+import json, sys, time
+import numpy as np
+job = json.loads(sys.argv[1])
+def hwm_mb():
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+out = {}
+if job["kind"] == "loader":
+    from aldmp_torch.datasets.streaming import ParquetTrajectorySource
+    t = time.perf_counter(); n = 0
+    for batch in ParquetTrajectorySource(job["data"], batch_trajectories=job["batch"]):
+        n += len(batch)
+    out["seconds"] = time.perf_counter() - t; out["n"] = n
+elif job["kind"] == "kernel":
+    import yaml
+    from aldmp_torch.features import ALDMPFeatures
+    spec = yaml.safe_load(open(job["config"]))["aldmp"]; spec.pop("_target_")
+    spec["progress"] = False
+    rng = np.random.default_rng(1)
+    X = np.cumsum(rng.normal(scale=0.01, size=(job["n"], job["length"], job["dim"])), axis=1)
+    X[..., 0] += np.arange(job["length"]) * 0.02
+    tr = ALDMPFeatures(**spec).fit(X[:10]); tr.extract(X[:200])  # compile / warm up
+    t = time.perf_counter(); tr.extract(X); out["seconds"] = time.perf_counter() - t
+    out["n"] = job["n"]
+else:
+    from aldmp_torch.streaming import write_features
+    if job["engine"] == "local":  # warm the kernel's compilation up outside the timing
+        from aldmp_torch.streaming import build_transformers, feature_specs
+        tr = build_transformers(feature_specs(["aldmp"]), job["dim"])["aldmp"]
+        tr.extract(np.cumsum(np.ones((4, 50, job["dim"])), axis=1))
+    s = write_features(job["data"], job["out"], engine=job["engine"], num_cpus=job.get("cpus"),
+                       progress=False, batch_trajectories=job["batch"])
+    out["seconds"] = s["seconds"]; out["n"] = s["n_trajectories"]
+out["rate"] = out["n"] / out["seconds"]
+out["peak_rss_mb"] = hwm_mb()
+print("RESULT " + json.dumps(out))
+"""
+
+
+def child(job: dict) -> dict:
+    run = subprocess.run(
+        [sys.executable, "-c", _CHILD, json.dumps(job)], capture_output=True, text=True
+    )
+    lines = [x for x in run.stdout.splitlines() if x.startswith("RESULT ")]
+    if run.returncode != 0 or not lines:
+        raise SystemExit(f"{job['kind']} failed:\n{run.stderr[-3000:]}")
+    return json.loads(lines[-1][len("RESULT ") :])
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--n", type=int, default=1_000_000)
+    p.add_argument("--length", type=int, default=200)
+    p.add_argument("--dim", type=int, default=3)
+    p.add_argument("--batch", type=int, default=4096)
+    p.add_argument("--kernel-n", type=int, default=20_000)
+    p.add_argument("--ray-n", type=int, default=0)
+    p.add_argument("--ray-cpus", type=int, default=2)
+    p.add_argument("--workdir", default="/tmp/aldmp_bench_streaming")
+    args = p.parse_args()
+    work = Path(args.workdir)
+    t = time.perf_counter()
+    data = make_data(
+        work / f"data_{args.n}x{args.length}x{args.dim}", args.n, args.length, args.dim
+    )
+    print(f"data: {data} ({time.perf_counter() - t:.0f} s to make or find)")
+    common = {"data": str(data), "batch": args.batch, "dim": args.dim, "length": args.length}
+    rows = []
+    loader = child({**common, "kind": "loader"})
+    rows.append(("loader (Parquet -> batches)", loader))
+    kernel = child(
+        {
+            **common,
+            "kind": "kernel",
+            "n": args.kernel_n,
+            "config": str(ROOT / "configs/features/aldmp.yaml"),
+        }
+    )
+    rows.append((f"in-memory kernel ({args.kernel_n} in one array)", kernel))
+    local = child({**common, "kind": "stream", "engine": "local", "out": str(work / "out.parquet")})
+    rows.append(("stream local (aldmp-features)", local))
+    if args.ray_n:
+        sub = make_data(
+            work / f"data_{args.ray_n}x{args.length}x{args.dim}", args.ray_n, args.length, args.dim
+        )
+        sub_common = {**common, "data": str(sub)}
+        sub_local = child(
+            {
+                **sub_common,
+                "kind": "stream",
+                "engine": "local",
+                "out": str(work / "sub_local.parquet"),
+            }
+        )
+        ray = child(
+            {
+                **sub_common,
+                "kind": "stream",
+                "engine": "ray",
+                "cpus": args.ray_cpus,
+                "out": str(work / "sub_ray.parquet"),
+            }
+        )
+        rows.append((f"stream local, {args.ray_n}", sub_local))
+        rows.append((f"stream ray ({args.ray_cpus} CPUs, local instance), {args.ray_n}", ray))
+        import pyarrow.parquet as pq
+
+        same = pq.read_table(work / "sub_local.parquet").equals(
+            pq.read_table(work / "sub_ray.parquet")
+        )
+        print(f"ray output identical to local: {same}")
+    print(f"\n{args.n} trajectories of {args.length} x {args.dim}, batch {args.batch}")
+    print(f"{'what':58s} {'trajectories/s':>15s} {'seconds':>9s} {'peak RSS MB':>12s}")
+    for name, r in rows:
+        print(f"{name:58s} {r['rate']:15.0f} {r['seconds']:9.1f} {r['peak_rss_mb']:12.0f}")
+    print(f"stream local / in-memory kernel throughput: {local['rate'] / kernel['rate']:.2f}")
+
+
+if __name__ == "__main__":
+    main()
