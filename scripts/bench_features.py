@@ -1,16 +1,27 @@
-"""Benchmark of batched feature extraction against the memory floor of the same run.
+"""Benchmark of batched feature extraction against the memory limits of the same run.
 
-For B trajectories of K samples x d dimensions (float32, CPU by default) it times
+For B trajectories of K samples x d dimensions (float32, CPU by default) it times two memory
+limits,
 
-- the memory floor: one copy of the input tensor,
+- the bandwidth limit: one copy of the input into a preallocated buffer (what a pass over the
+  data costs when the memory is already mapped),
+- the floor: one copy of the input into a fresh allocation (``clone``; it also pays the page
+  faults, as every fit that returns new tensors does),
+
+and the fits:
+
 - AL-DMP weights, fast method (``method="uniform"``) on the fused CPU kernel (the default on
-  CPUs) and on the batched torch code (the reference, also used on GPUs), and the paper's
-  eq. (20) (``"adaptive"``),
+  CPUs) and on the batched torch code (the reference, also used on GPUs), with and without the
+  speed profile, and the paper's eq. (20) (``"adaptive"``),
 - DMP weights and cubic B-spline control points,
 
-and prints trajectories per second and the ratio of each time to the floor, all measured in one
-run (machines here are noisy: compare ratios, not absolute times). ``--million`` also streams
-10^6 trajectories through ``ALDMPFeatures`` in chunks and reports the peak resident memory.
+and prints trajectories per second, the ratio of each time to the floor and to the bandwidth
+limit, and the target of issue 13 (as a multiple of the floor). Every row is measured with the
+process's thread count and with one thread, in the same run (``scaling`` = time on one thread /
+time on all of them); the repeats go round the rows, so that a burst of load from elsewhere hits
+every row alike. Machines here are noisy: compare ratios, not absolute times. ``--million``
+also streams 10^6 trajectories through ``ALDMPFeatures`` in chunks and reports the peak resident
+memory.
 
 Usage::
 
@@ -59,6 +70,13 @@ def make_batch(b: int, k: int, d: int, *, seed: int = 0, device="cpu", dtype=tor
     return out
 
 
+def warmups(x, n: int) -> dict:
+    """First calls that compile (or load from numba's cache) each CPU kernel, by name."""
+    return {
+        "AL-DMP kernel": lambda: fit_aldmp(x, config=ALDMPConfig(n_basis=n), fit_speed=True),
+    }
+
+
 def timed(fn, repeat: int, sync) -> float:
     best = float("inf")
     for _ in range(repeat):
@@ -80,6 +98,7 @@ def main(argv=None) -> None:
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--dtype", default="float32", choices=["float32", "float64"])
     ap.add_argument("--threads", type=int, default=None, help="torch.set_num_threads")
+    ap.add_argument("--no-scaling", action="store_true", help="skip the 1-thread measurements")
     ap.add_argument("--skip-adaptive", action="store_true", help="skip the slow eq. (20) method")
     ap.add_argument("--million", action="store_true", help="also stream 10^6 trajectories")
     ap.add_argument("--stream-only", action="store_true", help=argparse.SUPPRESS)
@@ -98,56 +117,93 @@ def main(argv=None) -> None:
         f"B={b} trajectories x K={args.samples} samples x d={args.dims}, N={n}, {args.dtype}, "
         f"{device}, torch {torch.__version__}, {torch.get_num_threads()} threads"
     )
-    floor = timed(lambda: x.clone(), args.repeat + 1, sync)
-    rows = [("memory floor (one copy of the input)", floor)]
+    buffer = torch.empty_like(x)
+    limits = [
+        ("bandwidth: copy into a preallocated buffer", lambda: buffer.copy_(x)),
+        ("floor: copy into a fresh allocation (clone)", lambda: x.clone()),
+    ]
     if device.type == "cpu":
-        # The kernel is compiled on its first call (or loaded from numba's cache): not timed.
-        t0 = time.perf_counter()
-        fit_aldmp(x[:64], config=ALDMPConfig(n_basis=n), fit_speed=False)
-        print(f"first call (kernel compile or cache load): {time.perf_counter() - t0:.1f} s")
+        # The kernels are compiled on their first call (or loaded from numba's cache): not timed.
+        for name, warm in warmups(x[:64], n).items():
+            t0 = time.perf_counter()
+            warm()
+            print(
+                f"first call of the {name} (kernel compile or cache load): "
+                f"{time.perf_counter() - t0:.1f} s"
+            )
     cases = [
         (
             "AL-DMP weights, uniform (fast)",
+            4,
             lambda: fit_aldmp(x, config=ALDMPConfig(n_basis=n), fit_speed=False),
         ),
         (
             "AL-DMP weights, uniform, torch backend",
+            40,
             lambda: fit_aldmp(x, config=ALDMPConfig(n_basis=n), fit_speed=False, backend="torch"),
         ),
         (
             "AL-DMP weights, uniform, Hermite interpolation",
+            None,
             lambda: fit_aldmp(
                 x, config=ALDMPConfig(n_basis=n, interpolation="hermite"), fit_speed=False
             ),
         ),
         (
             "AL-DMP weights + speed profile v, uniform",
+            6,
             lambda: fit_aldmp(x, config=ALDMPConfig(n_basis=n), fit_speed=True),
         ),
         (
             "AL-DMP weights + speed profile v, torch backend",
+            None,
             lambda: fit_aldmp(x, config=ALDMPConfig(n_basis=n), fit_speed=True, backend="torch"),
         ),
-        ("DMP weights", lambda: fit_dmp(x, config=DMPConfig(n_basis=n))),
-        ("B-spline control points", lambda: fit_bspline(x, config=BSplineConfig(n_basis=n))),
+        ("DMP weights", 6, lambda: fit_dmp(x, config=DMPConfig(n_basis=n))),
+        ("B-spline control points", 6, lambda: fit_bspline(x, config=BSplineConfig(n_basis=n))),
     ]
     if not args.skip_adaptive:
         small = x[: max(1, b // 10)]
         cases.append(
             (
                 "AL-DMP weights, adaptive eq. (20) [on B/10]",
+                None,
                 lambda: fit_aldmp(
                     small, config=ALDMPConfig(n_basis=n, method="adaptive"), fit_speed=False
                 ),
             )
         )
-    for name, fn in cases:
-        fn_b = b // 10 if "B/10" in name else b
-        t = timed(fn, args.repeat, sync)
-        rows.append((name, t * b / fn_b))
-    print(f"{'':48s} {'seconds':>9s} {'traj/s':>12s} {'x floor':>8s}")
-    for name, t in rows:
-        print(f"{name:48s} {t:9.3f} {b / t:12,.0f} {t / floor:8.1f}")
+    threads = torch.get_num_threads()
+    settings = [threads] if threads == 1 or args.no_scaling else [threads, 1]
+    every = [(name, fn) for name, fn in limits] + [(name, fn) for name, _, fn in cases]
+    best: dict[tuple[str, int], float] = {}
+    for th in settings:
+        torch.set_num_threads(th)
+        for _ in range(args.repeat):
+            for name, fn in every:
+                scale = b / max(1, b // 10) if "B/10" in name else 1.0  # per B trajectories
+                t = timed(fn, 1, sync) * scale
+                best[(name, th)] = min(best.get((name, th), float("inf")), t)
+    torch.set_num_threads(threads)
+    bandwidth, floor = (best[(name, threads)] for name, _ in limits)
+    head = f"{'':48s} {'seconds':>8s} {'traj/s':>10s} {'x floor':>8s} {'target':>6s} {'x bw':>6s}"
+    if len(settings) > 1:
+        head += f" {'1 thread':>8s} {'scaling':>7s}"
+    print(head)
+    targets = {name: target for name, target, _ in cases}
+    for name, _ in every:
+        t = best[(name, threads)]
+        target = targets.get(name)
+        line = f"{name:48s} {t:8.3f} {b / t:10,.0f} {t / floor:8.1f} "
+        line += f"{'' if target is None else target:>6} {t / bandwidth:6.1f}"
+        if len(settings) > 1:
+            t1 = best[(name, 1)]
+            line += f" {t1:8.3f} {t1 / t:7.2f}"
+        print(line)
+    print(
+        f"(x floor: time / fresh copy of the input; target: issue 13, as x floor; x bw: time / "
+        f"copy into a preallocated buffer; scaling: 1-thread time / {threads}-thread time)"
+    )
 
     if args.million:
         # In a fresh process, so that its peak memory is its own and not the batches' above.

@@ -308,3 +308,22 @@ def test_rollouts_follow_the_device(fitted):
     torch.testing.assert_close(gpu.positions.cpu(), roll.positions, rtol=1e-8, atol=1e-10)
     d = aldmp_to_dmp(params.to("cuda"))
     assert rollout_dmp(d).positions.device.type == "cuda"
+
+
+def test_small_rollouts_run_on_one_thread_and_restore_the_setting():
+    """The step loop of a small batch runs on one intra-op thread; the setting is restored and
+    the result is the same as with the caller's thread count."""
+    from aldmp_torch.primitives import fit_aldmp, rollout_aldmp
+    from aldmp_torch.primitives._threads import intra_op_threads, threads_for
+
+    assert threads_for(10) == 1 and threads_for(10**6) is None
+    u = torch.linspace(0, 1, 60, dtype=torch.float64)
+    pos = torch.stack([u, torch.sin(3 * u), u**2], -1).unsqueeze(0).repeat(3, 1, 1)
+    pos = pos + 0.01 * torch.arange(3, dtype=torch.float64).view(3, 1, 1)
+    params = fit_aldmp(pos)
+    before = torch.get_num_threads()
+    one = rollout_aldmp(params)
+    assert torch.get_num_threads() == before
+    with intra_op_threads(1):
+        ref = rollout_aldmp(params)
+    assert torch.equal(one.positions, ref.positions) and torch.equal(one.lengths, ref.lengths)

@@ -10,6 +10,7 @@ import torch
 from torch import Tensor
 
 from ..errors import ConfigError
+from ._threads import intra_op_threads, threads_for
 from .aldmp import ALDMPParams
 from .basis import forcing_term, speed_profile
 from .dmp import DMPConfig, DMPParams, fit_dmp
@@ -107,9 +108,23 @@ def rollout_aldmp(
         speed_fn = lambda ph: const  # noqa: E731
     t = torch.zeros(b, dtype=dtype, device=device)
     active = torch.ones(b, dtype=torch.bool, device=device)
-    ys, vs, ts, xs = [y], [], [t], [x]
     lengths = torch.ones(b, dtype=torch.long, device=device)
-    for _ in range(max_steps):
+    # Every step is a few dozen operations on (B, d) and (B, N) tensors: small ones run on one
+    # thread (see _threads.py).
+    with intra_op_threads(threads_for(b * params.weights.shape[-1] * d, device)):
+        ys, vs, ts, xs, lengths = _aldmp_steps(
+            params, y, z, x, t, active, lengths, step, floor, limit, speed_fn, x_end, max_steps
+        )
+    velocities = torch.stack(vs, 1)
+    return Rollout(torch.stack(ys, 1), velocities, torch.stack(ts, 1), torch.stack(xs, 1), lengths)
+
+
+def _aldmp_steps(params, y, z, x, t, active, lengths, step, floor, limit, speed_fn, x_end, n):
+    """The Euler steps of :func:`rollout_aldmp`; returns the lists of states and the lengths."""
+    cfg = params.config
+    L = params.length
+    ys, vs, ts, xs = [y], [], [t], [x]
+    for _ in range(n):
         f = forcing_term(x, params.weights, params.amplitude, cfg.alpha_x)
         Lc = L.unsqueeze(-1)
         z_s = (cfg.alpha_z * (cfg.beta * (params.goal - y) - z) + f) / Lc  # eq. (9)
@@ -136,8 +151,7 @@ def rollout_aldmp(
         if not bool(active.any()):
             break
     vs.append(torch.zeros_like(y))
-    velocities = torch.stack(vs, 1)
-    return Rollout(torch.stack(ys, 1), velocities, torch.stack(ts, 1), torch.stack(xs, 1), lengths)
+    return ys, vs, ts, xs, lengths
 
 
 def rollout_dmp(
@@ -172,22 +186,23 @@ def rollout_dmp(
     ys, vs, ts, xs = [y], [], [t], [x]
     lengths = torch.ones(b, dtype=torch.long, device=y.device)
     tc = tau.unsqueeze(-1)
-    for _ in range(n_steps):
-        active = t < horizon - 0.5 * step
-        f = forcing_term(x, params.weights, params.amplitude, cfg.alpha_x)
-        z_t = (cfg.alpha_z * (cfg.beta * (params.goal - y) - z) + f) / tc  # eq. (1)
-        y_t = z / tc  # eq. (2)
-        x_t = -cfg.alpha_x * x / tau  # eq. (3)
-        a = active.unsqueeze(-1)
-        vs.append(torch.where(a, y_t, torch.zeros_like(y_t)))
-        y = torch.where(a, y + y_t * step.unsqueeze(-1), y)
-        z = torch.where(a, z + z_t * step.unsqueeze(-1), z)
-        x = torch.where(active, x + x_t * step, x)
-        t = torch.where(active, t + step, t)
-        lengths = lengths + active.to(torch.long)
-        ys.append(y)
-        ts.append(t)
-        xs.append(x)
+    with intra_op_threads(threads_for(b * params.weights.shape[-1] * d, y.device)):
+        for _ in range(n_steps):
+            active = t < horizon - 0.5 * step
+            f = forcing_term(x, params.weights, params.amplitude, cfg.alpha_x)
+            z_t = (cfg.alpha_z * (cfg.beta * (params.goal - y) - z) + f) / tc  # eq. (1)
+            y_t = z / tc  # eq. (2)
+            x_t = -cfg.alpha_x * x / tau  # eq. (3)
+            a = active.unsqueeze(-1)
+            vs.append(torch.where(a, y_t, torch.zeros_like(y_t)))
+            y = torch.where(a, y + y_t * step.unsqueeze(-1), y)
+            z = torch.where(a, z + z_t * step.unsqueeze(-1), z)
+            x = torch.where(active, x + x_t * step, x)
+            t = torch.where(active, t + step, t)
+            lengths = lengths + active.to(torch.long)
+            ys.append(y)
+            ts.append(t)
+            xs.append(x)
     vs.append(torch.zeros_like(y))
     return Rollout(
         torch.stack(ys, 1), torch.stack(vs, 1), torch.stack(ts, 1), torch.stack(xs, 1), lengths

@@ -1,0 +1,42 @@
+"""How many torch intra-op threads a loop of small tensor operations should use.
+
+The step loops (Euler integration of Algorithm 1 and of DMPs) run thousands of operations on
+(B, d) and (B, N) tensors. Below some tens of thousands of elements an operation gains nothing
+from a second thread, and every parallel region still synchronises the thread pool: on a busy
+machine, where the second core is taken, that wait made a 32-trajectory rollout 30-70 times
+slower with 2 threads than with 1 (``scripts/bench_features.py`` reports the scaling).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import torch
+
+#: Elements per operation below which one thread is used (torch's own grain size is 32768).
+SMALL_OP_ELEMENTS = 65536
+
+
+@contextmanager
+def intra_op_threads(n: int | None) -> Iterator[None]:
+    """Run the block with ``n`` torch intra-op threads (None: leave the setting alone)."""
+    before = torch.get_num_threads()
+    if n is None or int(n) == before:
+        yield
+        return
+    torch.set_num_threads(int(n))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+def threads_for(elements: int, device: torch.device | str = "cpu") -> int | None:
+    """Thread count for a loop whose operations touch about ``elements`` values each.
+
+    One thread for small CPU operations, else None (the process setting).
+    """
+    if torch.device(device).type != "cpu" or elements >= SMALL_OP_ELEMENTS:
+        return None
+    return 1
