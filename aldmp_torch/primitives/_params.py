@@ -123,3 +123,19 @@ def run_chunked(fit, positions, timestamps, lengths, chunk_size, **kwargs):
     if on_error == "raise" and out.problems:
         raise InvalidTrajectoryError(out.problems)
     return out
+
+
+def scatter_deferred(results: dict, ok: Tensor, refit) -> list[TrajectoryProblem]:
+    """Fill the rows an accelerator left (``~ok``) from the reference fit of those rows.
+
+    ``results`` maps field names to the accelerator's tensors (changed in place); ``refit(idx)``
+    returns the reference parameters of the trajectories ``idx`` (``on_error="skip"``). Returns
+    their problems, renumbered to the chunk.
+    """
+    if bool(ok.all()):
+        return []
+    idx = torch.nonzero(~ok).flatten()
+    sub = refit(idx)
+    for name, out in results.items():
+        out[idx] = getattr(sub, name)
+    return [dataclasses.replace(p, index=int(idx[p.index])) for p in sub.problems]

@@ -40,3 +40,25 @@ def threads_for(elements: int, device: torch.device | str = "cpu") -> int | None
     if torch.device(device).type != "cpu" or elements >= SMALL_OP_ELEMENTS:
         return None
     return 1
+
+
+def run_in_threads(work, n: int, min_per_thread: int = 256) -> None:
+    """Call ``work(lo, hi)`` on contiguous ranges of ``range(n)``, one per torch intra-op thread.
+
+    The numba kernels release the GIL, so plain threads run them in parallel; the thread count
+    follows ``torch.get_num_threads()`` so that one setting governs every backend.
+    """
+    threads = max(1, min(torch.get_num_threads(), n // min_per_thread))
+    if threads == 1:
+        work(0, n)
+        return
+    work(0, 0)  # compiles (or loads from the cache) once, before the threads share it
+    from concurrent.futures import ThreadPoolExecutor
+
+    bounds = [n * i // threads for i in range(threads + 1)]
+    with ThreadPoolExecutor(threads) as pool:
+        futures = [
+            pool.submit(work, lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)
+        ]
+        for fut in futures:
+            fut.result()

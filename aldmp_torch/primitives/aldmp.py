@@ -567,6 +567,7 @@ def _fit_chunk_kernel(
     fit_speed: bool,
 ) -> ALDMPParams:
     """One chunk by the fused CPU kernel; trajectories it defers are fitted by the torch code."""
+    from ._threads import run_in_threads
     from ._uniform_kernel import STATUS_OK, uniform_targets
 
     raise_or_keep([], on_error)  # validates on_error before any work
@@ -606,7 +607,7 @@ def _fit_chunk_kernel(
     outputs = (f.numpy(), L.numpy(), z0.numpy(), dur.numpy(), pause.numpy())
     speed = (centers.numpy(), basis_widths(centers).numpy(), float(cfg.alpha_x))
     speed = speed + (float(cfg.regularization), v.numpy(), fit_speed, status.numpy())
-    _run_in_threads(lambda lo, hi: uniform_targets(*args, lo, hi, *options, *outputs, *speed), b)
+    run_in_threads(lambda lo, hi: uniform_targets(*args, lo, hi, *options, *outputs, *speed), b)
 
     ok = status == STATUS_OK
     start = pos[:, 0].clone()
@@ -648,28 +649,6 @@ def _fit_chunk_kernel(
         problems = [replace(p, index=int(idx[p.index])) for p in sub.problems]
     raise_or_keep(problems, on_error)
     return ALDMPParams(**results, problems=problems, config=cfg)
-
-
-def _run_in_threads(work, n: int, min_per_thread: int = 256) -> None:
-    """Call ``work(lo, hi)`` on contiguous ranges of ``range(n)``, one per torch intra-op thread.
-
-    The kernel releases the GIL, so plain threads run it in parallel; the thread count follows
-    ``torch.get_num_threads()`` so that one setting governs both backends.
-    """
-    threads = max(1, min(torch.get_num_threads(), n // min_per_thread))
-    if threads == 1:
-        work(0, n)
-        return
-    work(0, 0)  # compiles (or loads from the cache) once, before the threads share it
-    from concurrent.futures import ThreadPoolExecutor
-
-    bounds = [n * i // threads for i in range(threads + 1)]
-    with ThreadPoolExecutor(threads) as pool:
-        futures = [
-            pool.submit(work, lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)
-        ]
-        for fut in futures:
-            fut.result()
 
 
 def _forcing_targets(y, dy, d2y, L, goal, amp, x, cfg: ALDMPConfig) -> Tensor:

@@ -14,8 +14,9 @@ import torch
 from torch import Tensor
 
 from ..errors import ConfigError, TrajectoryProblem
-from ._batch import _gather_last, hermite_resample, prepare_batch, raise_or_keep
-from ._params import TensorParams, nan_invalid, run_chunked
+from ._batch import _gather_last, coerce_inputs, hermite_resample, prepare_batch, raise_or_keep
+from ._params import TensorParams, nan_invalid, run_chunked, scatter_deferred
+from ._time_kernel import KERNEL_CHUNK_SIZE, use_time_kernel
 from .basis import ridge_projection
 
 __all__ = ["BSplineConfig", "BSplineParams", "fit_bspline", "evaluate_bspline", "bspline_basis"]
@@ -103,6 +104,7 @@ def fit_bspline(
     dt: float = 1.0,
     on_error: str = "raise",
     chunk_size: int | None = None,
+    backend: str = "auto",
 ) -> BSplineParams:
     """Least-squares cubic B-spline control points over normalised time, batched.
 
@@ -116,12 +118,23 @@ def fit_bspline(
     on_error : {"raise", "skip"}
     chunk_size : int, optional
         Trajectories processed at once (default 8192 on CPU, where large temporaries are slow
-        to allocate, and 131072 on GPUs); results do not depend on it.
+        to allocate, 65536 for the fused CPU kernel and 131072 on GPUs); results do not depend
+        on it.
+    backend : {"auto", "torch", "numba"}
+        ``"torch"``: batched tensor operations (any device, differentiable). ``"numba"``: the
+        fused CPU kernel of ``_time_kernel.py`` (validation, Bessel tangents and the resampling
+        in one pass per trajectory, float64 inside; the projection stays in torch; same results
+        to rounding, trajectories it cannot fit with certainty are left to the torch code).
+        ``"auto"``: the kernel for CPU tensors that need no gradient when numba is installed.
 
     Returns
     -------
     BSplineParams
     """
+    if not torch.is_tensor(positions):
+        positions = torch.as_tensor(positions)
+    if chunk_size is None and positions.dim() == 3 and use_time_kernel(backend, positions):
+        chunk_size = KERNEL_CHUNK_SIZE
     return run_chunked(
         _fit_bspline_chunk,
         positions,
@@ -131,6 +144,7 @@ def fit_bspline(
         on_error=on_error,
         dt=dt,
         config=config,
+        backend=backend,
     )
 
 
@@ -142,9 +156,14 @@ def _fit_bspline_chunk(
     *,
     dt: float = 1.0,
     on_error: str = "raise",
+    backend: str = "torch",
 ) -> BSplineParams:
     """One chunk of :func:`fit_bspline`."""
     cfg = (config or BSplineConfig()).check()
+    if backend != "torch":
+        positions, timestamps, lengths = coerce_inputs(positions, timestamps, lengths, dt=dt)
+        if use_time_kernel(backend, positions):
+            return _fit_bspline_kernel(positions, timestamps, lengths, cfg, dt, on_error)
     batch = prepare_batch(positions, timestamps, lengths, dt=dt, min_samples=cfg.min_samples)
     raise_or_keep(batch.problems, on_error)
     pos, t, n = batch.positions, batch.timestamps, batch.lengths
@@ -158,6 +177,50 @@ def _fit_bspline_chunk(
     cp = torch.einsum("bjd,jn->bdn", y, proj)
     cp, t0, duration = nan_invalid(batch.valid, cp, t0, duration)
     return BSplineParams(cp, t0, duration, batch.valid, batch.problems, cfg)
+
+
+def _fit_bspline_kernel(positions, timestamps, lengths, cfg: BSplineConfig, dt, on_error):
+    """One chunk by the fused CPU kernel; trajectories it defers are fitted by the torch code."""
+    from ._time_kernel import VALUES, run_time_kernel
+
+    raise_or_keep([], on_error)  # validates on_error before any work
+    b, k, d = positions.shape
+    if b == 0 or k < max(cfg.min_samples, 3):  # nothing the kernel could fit
+        return _fit_bspline_chunk(positions, timestamps, lengths, cfg, dt=dt, on_error=on_error)
+    dtype = positions.dtype
+    n_out = cfg.resample_size
+    y, _, ok = run_time_kernel(
+        positions, timestamps, lengths, dt=dt, min_samples=cfg.min_samples, n_out=n_out, what=VALUES
+    )
+    u = torch.linspace(0.0, 1.0, n_out, dtype=dtype)
+    proj = ridge_projection(bspline_basis(u, cfg.n_basis, cfg.degree), cfg.regularization)
+    cp = (y.reshape(b * d, n_out) @ proj).reshape(b, d, -1)
+    if timestamps is None:
+        t0 = torch.zeros(b, dtype=dtype)
+        duration = (lengths - 1).clamp_min(0).to(dtype) * dt
+    else:
+        t0 = timestamps[:, 0].clone()
+        duration = _gather_last(timestamps, lengths) - t0
+    results = {
+        "control_points": cp,
+        "t0": t0,
+        "duration": duration,
+        "valid": torch.ones(b, dtype=torch.bool),
+    }
+    problems = scatter_deferred(
+        results,
+        ok,
+        lambda idx: _fit_bspline_chunk(
+            positions[idx],
+            None if timestamps is None else timestamps[idx],
+            lengths[idx],
+            cfg,
+            dt=dt,
+            on_error="skip",
+        ),
+    )
+    raise_or_keep(problems, on_error)
+    return BSplineParams(**results, problems=problems, config=cfg)
 
 
 def evaluate_bspline(params: BSplineParams, n_samples: int = 100) -> Tensor:

@@ -81,7 +81,7 @@ DEFAULTS: dict[str, Any] = {
     "min_speed": 0.05,
     "max_speed": 10.0,
     "n_eval": 200,
-    "chunk_size": 32,
+    "chunk_size": 256,
     "subsets": "pooled",
     "datasets": None,
     "on_error": "skip",

@@ -18,7 +18,7 @@ steps: 1000            # Euler steps per reproduced movement (dt = duration / st
 min_speed: 0.05        # speed clip of Algorithm 1, as fractions of the mean speed L / T: it changes
 max_speed: 10.0        #   the timing only, never the path (eqs. 37-39), and keeps Euler steps short
 n_eval: 200            # samples along arc length for the MSE of eq. 46
-chunk_size: 32         # held-out queries generalized and integrated together
+chunk_size: 256        # held-out queries generalized and integrated together (results do not depend on it)
 subsets: pooled        # pooled | groups (one subset per group, e.g. participant) | groups_and_pooled
 datasets: null         # name -> data set config (with optional `subsets`); null: the `dataset` group
 on_error: skip         # demonstrations that cannot be fitted: skip (reported) | raise

@@ -1,0 +1,261 @@
+"""Fused CPU kernel of the fits over normalised time (B-spline control points, DMP weights).
+
+The torch code of :func:`~aldmp_torch.primitives.fit_bspline` and
+:func:`~aldmp_torch.primitives.fit_dmp` validates the batch, builds the C1 cubic Hermite
+interpolant of each trajectory over its timestamps (Bessel tangents inside, three-point slopes
+at the ends: ``_batch.hermite_resample``) and evaluates it at points uniform in ``t / T``, in
+about thirty batched passes over (B, K, d) tensors. This kernel does that per trajectory in one
+pass with scalar float64 arithmetic and writes the resampled values (or the forcing targets of
+the DMP) time last, ``(B, d, J)``, ready for the projection onto the basis, which stays a matrix
+product in torch.
+
+The kernel is an accelerator checked against the torch reference (tests/test_time_kernel.py):
+every trajectory it does not fit with certainty (too few samples, NaN/Inf, timestamps that do
+not increase strictly, and for the DMP a path too short for ``scaling="length"`` or
+start == goal under ``scaling="goal"``, with a margin) gets a non-zero status and is fitted by the
+torch code, which also words the problem report; so both backends reject the same trajectories.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._uniform_kernel import HAVE_NUMBA, STATUS_DEFER, STATUS_OK, _jit
+
+__all__ = ["HAVE_NUMBA", "STATUS_OK", "time_targets"]
+
+#: What the kernel writes per resampled point.
+VALUES = 0  # y (B-spline)
+DMP_TARGETS = 1  # T^2 y'' + a_z T y' + a_z b_z y (eq. 1 before - a_z b_z g and / (amp x))
+
+
+@_jit
+def time_targets(
+    pos,
+    t,
+    has_t,
+    dt,
+    lengths,
+    lo,
+    hi,
+    min_samples,
+    what,
+    alpha_z,
+    beta,
+    check_length,
+    check_goal,
+    eps,
+    out,
+    arc_out,
+    status,
+):
+    """Resample trajectories ``lo .. hi - 1`` at ``J`` points uniform in ``t / T``.
+
+    Parameters
+    ----------
+    pos : ndarray, shape (B, K, d), float32 or float64
+    t : ndarray, shape (B, K)
+        Timestamps when ``has_t``; otherwise the samples are ``dt`` apart from 0.
+    lengths : ndarray of int64, shape (B,)
+    lo, hi : int
+        Range of trajectories to process (threads split the batch by range).
+    min_samples : int
+    what : int
+        ``VALUES`` (y) or ``DMP_TARGETS``.
+    alpha_z, beta : float
+        Gains of the DMP (``DMP_TARGETS`` only).
+    check_length, check_goal : bool
+        Defer paths too short to measure (``scaling="length"``) or with start == goal in a
+        dimension (``scaling="goal"``) to the torch code, with a margin around its thresholds.
+    eps : float
+        Machine epsilon of the input dtype.
+    out : ndarray, shape (B, d, J)
+    arc_out : ndarray, shape (B,)
+        Chord length of the path (written for every fitted trajectory).
+    status : ndarray of int8, shape (B,)
+        ``STATUS_OK`` or ``STATUS_DEFER`` (outputs unset).
+    """
+    k_pad = pos.shape[1]
+    d = pos.shape[2]
+    n_out = out.shape[2]
+    ab = alpha_z * beta
+    tt = np.empty(k_pad)
+    m = np.empty((k_pad, d))
+    for b in range(lo, hi):
+        n = lengths[b]
+        status[b] = STATUS_DEFER
+        if n < min_samples or n < 3:
+            continue
+        if has_t:
+            # Strictly increasing with finite ends means finite everywhere (NaN fails ">").
+            increasing = True
+            for k in range(n):
+                tt[k] = t[b, k]
+                if k > 0 and not tt[k] > tt[k - 1]:
+                    increasing = False
+            if not (increasing and math.isfinite(tt[0]) and math.isfinite(tt[n - 1])):
+                continue
+        else:
+            for k in range(n):
+                tt[k] = k * dt
+        # Chords (a NaN/Inf position, or an overflow, makes the total non-finite: defer).
+        total = 0.0
+        for k in range(n - 1):
+            acc = 0.0
+            for j in range(d):
+                e = float(pos[b, k + 1, j]) - float(pos[b, k, j])
+                acc += e * e
+            total += math.sqrt(acc)
+        if not math.isfinite(total):
+            continue
+        if check_length or check_goal:
+            scale = 1e-30
+            for j in range(d):
+                scale = max(scale, abs(float(pos[b, 0, j])), abs(float(pos[b, n - 1, j])))
+            if check_length and total <= 400.0 * eps * scale:
+                continue
+            if check_goal:
+                limit = 4e-6 * max(total, scale * eps)
+                coincide = False
+                for j in range(d):
+                    if abs(float(pos[b, n - 1, j]) - float(pos[b, 0, j])) <= limit:
+                        coincide = True
+                if coincide:
+                    continue
+        # Tangents: three-point slopes at the ends, Bessel (parabola through neighbours) inside.
+        h0, h1 = tt[1] - tt[0], tt[2] - tt[1]
+        ha, hb = tt[n - 2] - tt[n - 3], tt[n - 1] - tt[n - 2]
+        for j in range(d):
+            d0 = float(pos[b, 1, j]) - float(pos[b, 0, j])
+            d1 = float(pos[b, 2, j]) - float(pos[b, 1, j])
+            m[0, j] = ((2 * h0 + h1) / (h0 * (h0 + h1))) * d0 - (h0 / (h1 * (h0 + h1))) * d1
+            da = float(pos[b, n - 2, j]) - float(pos[b, n - 3, j])
+            db = float(pos[b, n - 1, j]) - float(pos[b, n - 2, j])
+            m[n - 1, j] = ((2 * hb + ha) / (hb * (ha + hb))) * db - (hb / (ha * (ha + hb))) * da
+        for k in range(1, n - 1):
+            hl, hr = tt[k] - tt[k - 1], tt[k + 1] - tt[k]
+            wl, wr = hr / (hl * (hl + hr)), hl / (hr * (hl + hr))
+            for j in range(d):
+                yk = float(pos[b, k, j])
+                m[k, j] = wl * (yk - float(pos[b, k - 1, j])) + wr * (float(pos[b, k + 1, j]) - yk)
+        # Evaluation at t0 + T u_q (u uniform in [0, 1]) in the Hermite form of each segment.
+        t0 = tt[0]
+        span = tt[n - 1] - t0
+        i = 0
+        for q in range(n_out):
+            target = t0 + span * (q / (n_out - 1))
+            while i + 1 <= n - 2 and tt[i + 1] <= target:
+                i += 1
+            hs = tt[i + 1] - tt[i]
+            tau = min(max((target - tt[i]) / hs, 0.0), 1.0)
+            t2 = tau * tau
+            t3 = t2 * tau
+            if what == VALUES:
+                c0, c1 = 2 * t3 - 3 * t2 + 1, -2 * t3 + 3 * t2
+                cm0, cm1 = (t3 - 2 * t2 + tau) * hs, (t3 - t2) * hs
+            else:
+                # y, T y' and T^2 y'' are linear in y0, y1, m0, m1: one coefficient each.
+                r = span / hs
+                dh01, d2h01 = 6 * t2 - 6 * tau, 12 * tau - 6  # of y0 - y1
+                c_diff = r * r * d2h01 + alpha_z * r * dh01
+                c0 = ab * (2 * t3 - 3 * t2 + 1) + c_diff
+                c1 = ab * (-2 * t3 + 3 * t2) - c_diff
+                cm0 = (
+                    span * (r * (6 * tau - 4) + alpha_z * (3 * t2 - 4 * tau + 1))
+                    + ab * (t3 - 2 * t2 + tau) * hs
+                )
+                cm1 = (
+                    span * (r * (6 * tau - 2) + alpha_z * (3 * t2 - 2 * tau)) + ab * (t3 - t2) * hs
+                )
+            for j in range(d):
+                out[b, j, q] = (
+                    c0 * float(pos[b, i, j])
+                    + c1 * float(pos[b, i + 1, j])
+                    + cm0 * m[i, j]
+                    + cm1 * m[i + 1, j]
+                )
+        arc_out[b] = total
+        status[b] = STATUS_OK
+
+
+def kernel_reasons(positions) -> list[str]:
+    """Why the fused CPU kernels cannot fit ``positions`` (empty list: they can)."""
+    import torch
+
+    reasons = []
+    if not HAVE_NUMBA:
+        reasons.append("numba is not installed (pip install numba)")
+    if positions.device.type != "cpu":
+        reasons.append(f"the input is on {positions.device} (the kernel runs on CPUs)")
+    if positions.requires_grad:
+        reasons.append("the input requires grad (the kernel is not differentiable)")
+    if positions.dtype not in (torch.float32, torch.float64):
+        reasons.append(f"dtype {positions.dtype} (the kernel takes float32 or float64)")
+    return reasons
+
+
+def run_time_kernel(positions, timestamps, lengths, *, dt, min_samples, n_out, what, **dmp):
+    """Run :func:`time_targets` over a (coerced) chunk on the torch intra-op threads.
+
+    ``dmp`` holds ``alpha_z``, ``beta``, ``check_length`` and ``check_goal`` for
+    ``what=DMP_TARGETS``.
+
+    Returns
+    -------
+    out : Tensor, shape (B, d, n_out), dtype of the input
+    arc : Tensor of float64, shape (B,)
+        Chord length of each fitted path.
+    ok : Tensor of bool, shape (B,)
+        Fitted here; the others are left to the torch code.
+    """
+    import torch
+
+    from ._threads import run_in_threads
+
+    b, _, d = positions.shape
+    pos = positions.detach().contiguous()
+    t = None if timestamps is None else timestamps.detach().contiguous()
+    out = torch.empty(b, d, n_out, dtype=pos.dtype)
+    arc = torch.empty(b, dtype=torch.float64)
+    status = torch.empty(b, dtype=torch.int8)
+    args = (
+        pos.numpy(),
+        (t if t is not None else pos.new_zeros(1, 1)).numpy(),
+        t is not None,
+        float(dt),
+        lengths.contiguous().numpy(),
+    )
+    options = (
+        int(min_samples),
+        int(what),
+        float(dmp.get("alpha_z", 0.0)),
+        float(dmp.get("beta", 0.0)),
+        bool(dmp.get("check_length", False)),
+        bool(dmp.get("check_goal", False)),
+        float(torch.finfo(pos.dtype).eps),
+    )
+    outputs = (out.numpy(), arc.numpy(), status.numpy())
+    run_in_threads(lambda lo, hi: time_targets(*args, lo, hi, *options, *outputs), b)
+    return out, arc, status == STATUS_OK
+
+
+BACKENDS = ("auto", "torch", "numba")
+#: Trajectories per chunk on the kernels: they keep no temporaries of the size of the input, so
+#: large chunks only amortise the per-chunk work (the projection, thread start-up).
+KERNEL_CHUNK_SIZE = 65536
+
+
+def use_time_kernel(backend: str, positions) -> bool:
+    """Whether the fused CPU kernel runs a chunk (ConfigError when ``"numba"`` cannot)."""
+    from ..errors import ConfigError
+
+    if backend not in BACKENDS:
+        raise ConfigError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "torch":
+        return False
+    reasons = kernel_reasons(positions)
+    if backend == "numba" and reasons:
+        raise ConfigError("backend='numba' cannot run: " + "; ".join(reasons))
+    return not reasons

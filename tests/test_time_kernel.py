@@ -1,0 +1,114 @@
+"""The fused CPU kernel of the fits over normalised time against the torch reference.
+
+The kernel (``aldmp_torch/primitives/_time_kernel.py``) resamples each trajectory on its C1
+Hermite interpolant over time, as ``_batch.hermite_resample`` does; the fits keep the projection
+in torch. It must give the torch code's results to rounding, leave every trajectory it cannot fit
+with certainty to it, and so report exactly the same problems. In float64 both evaluate the same
+formulas in the same precision (the kernel groups the terms differently): 1e-9 relative. In
+float32 the kernel works in float64 inside and is compared with the float64 reference.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from test_uniform_kernel import _random_batch  # the same random ragged, partly spoilt batches
+
+from aldmp_torch.errors import ConfigError, InvalidTrajectoryError
+from aldmp_torch.primitives import BSplineConfig, BSplineParams, fit_bspline
+from aldmp_torch.primitives._time_kernel import HAVE_NUMBA
+
+pytestmark = [
+    pytest.mark.skipif(not HAVE_NUMBA, reason="numba is not installed"),
+    pytest.mark.usefixtures("single_thread"),
+]
+
+
+def _fields(cls) -> tuple[str, ...]:
+    return tuple(
+        f.name for f in dataclasses.fields(cls) if f.name not in ("valid", "problems", "config")
+    )
+
+
+def _assert_same(kernel, ref, fields, rtol=1e-9):
+    assert kernel.valid.tolist() == ref.valid.tolist()
+    assert [dataclasses.astuple(p) for p in kernel.problems] == [
+        dataclasses.astuple(p) for p in ref.problems
+    ]
+    for name in fields:
+        a, b = getattr(kernel, name), getattr(ref, name)
+        assert a.dtype == b.dtype and a.shape == b.shape, name
+        atol = rtol * float(b.abs().nan_to_num().max())
+        torch.testing.assert_close(a, b, rtol=rtol, atol=atol, equal_nan=True)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    b=st.integers(1, 12),
+    k_max=st.integers(3, 60),
+    d=st.integers(1, 4),
+    spoil=st.booleans(),
+    timed=st.booleans(),
+    n_basis=st.integers(4, 12),
+)
+def test_bspline_kernel_equals_the_torch_reference(seed, b, k_max, d, spoil, timed, n_basis):
+    """Random ragged batches (garbage padding, non-uniform times, some spoilt trajectories):
+    same values to rounding, same validity, same problem reports."""
+    pos, t, lengths = _random_batch(np.random.default_rng(seed), b, k_max, d, spoil)
+    cfg = BSplineConfig(n_basis=n_basis)
+    t = t if timed else None
+    kernel = fit_bspline(pos, t, lengths, cfg, dt=0.01, on_error="skip", backend="numba")
+    ref = fit_bspline(pos, t, lengths, cfg, dt=0.01, on_error="skip", backend="torch")
+    _assert_same(kernel, ref, _fields(BSplineParams))
+
+
+def test_bspline_kernel_raises_the_same_error(kit):
+    demos = [kit.make_demo("curved_2d", "minimum_jerk"), kit.make_demo("helix_3d", "bounded_speed")]
+    pos, t, lengths = kit.pad_batch(demos)
+    pos[1, 20, 2] = float("inf")
+    t[0, 5] = t[0, 4]
+    with pytest.raises(InvalidTrajectoryError) as by_kernel:
+        fit_bspline(pos, t, lengths, backend="numba")
+    with pytest.raises(InvalidTrajectoryError) as by_torch:
+        fit_bspline(pos, t, lengths, backend="torch")
+    assert str(by_kernel.value) == str(by_torch.value)
+    assert [p.index for p in by_kernel.value.problems] == [0, 1]
+
+
+def test_bspline_float32_kernel_is_within_float32_rounding_of_the_float64_reference(kit):
+    demos = [kit.make_demo(p, tm) for p in ("curved_2d", "sharp_2d") for tm in kit.TIMINGS]
+    pos, t, lengths = kit.pad_batch(demos)
+    ref = fit_bspline(pos, t, lengths, backend="torch")
+    k32 = fit_bspline(pos.float(), t.float(), lengths, backend="numba")
+    assert k32.control_points.dtype == torch.float32
+    assert kit.rel_change(k32.control_points, ref.control_points) < 1e-5
+
+
+def test_bspline_kernel_chunks_and_threads_do_not_change_the_results():
+    pos, t, lengths = _random_batch(np.random.default_rng(3), 600, 50, 3, spoil=True)
+    one = fit_bspline(pos, t, lengths, backend="numba", on_error="skip")
+    chunked = fit_bspline(pos, t, lengths, backend="numba", on_error="skip", chunk_size=250)
+    torch.set_num_threads(2)  # the single_thread fixture restores the setting afterwards
+    two = fit_bspline(pos, t, lengths, backend="numba", on_error="skip")
+    for other in (chunked, two):
+        for name in _fields(BSplineParams):
+            a, b = getattr(one, name).nan_to_num(7.0), getattr(other, name).nan_to_num(7.0)
+            assert torch.equal(a, b), name
+        assert one.problems == other.problems
+
+
+def test_bspline_backend_choice_and_its_limits(demo_2d):
+    pos, t = demo_2d.batch()
+    pos = pos.clone().requires_grad_(True)
+    fit_bspline(pos, t).control_points.sum().backward()  # "auto" takes torch for gradients
+    assert pos.grad is not None and bool(torch.isfinite(pos.grad).all())
+    with pytest.raises(ConfigError, match="requires grad"):
+        fit_bspline(pos, t, backend="numba")
+    with pytest.raises(ConfigError, match="backend must be one of"):
+        fit_bspline(pos.detach(), t, backend="cuda")
