@@ -1,7 +1,8 @@
 """What an experiment function may log while it runs, independent of any tracking backend.
 
 Experiment functions (``aldmp_torch.recognition.experiment``, ``aldmp_torch.skills.experiment``)
-take a :class:`RunLogger` and log results as soon as they exist, so that a run that dies part way
+take a :class:`RunLogger` and log results (and fitted models, :meth:`RunLogger.log_model`) as
+soon as they exist, so that a run that dies part way
 loses none of the finished results. ``aldmp_torch.tracking`` implements the protocol on MLflow;
 :class:`NullLogger` keeps everything in memory (tests, notebooks).
 """
@@ -37,6 +38,9 @@ class RunLogger(Protocol):
     def set_tags(self, tags: Mapping[str, str]) -> None:
         """Record string tags."""
 
+    def log_model(self, model: Any, name: str, tags: Mapping[str, str] | None = None) -> Any:
+        """Record a fitted model (a ``TrajectoryClassifier``) under ``name``."""
+
 
 class NullLogger:
     """A :class:`RunLogger` that keeps everything in memory (for tests and interactive use)."""
@@ -49,6 +53,7 @@ class NullLogger:
         self.tables: dict[str, Any] = {}
         self.artifacts: list[tuple[str, str | None]] = []
         self.tags: dict[str, str] = {}
+        self.models: dict[str, Any] = {}
 
     def log_params(self, params: Mapping[str, Any]) -> None:
         self.params.update(params)
@@ -69,3 +74,6 @@ class NullLogger:
 
     def set_tags(self, tags: Mapping[str, str]) -> None:
         self.tags.update({k: str(v) for k, v in tags.items()})
+
+    def log_model(self, model: Any, name: str, tags: Mapping[str, str] | None = None) -> None:
+        self.models[name] = model

@@ -112,6 +112,26 @@ def import_mlflow(telemetry: bool = False) -> Any:
     return mlflow
 
 
+@contextmanager
+def use_tracking_uri(mlflow: Any, uri: str) -> Iterator[None]:
+    """Point MLflow's fluent API at ``uri`` for the block.
+
+    The previous URI and ``$MLFLOW_TRACKING_URI`` (which ``mlflow.set_tracking_uri`` also
+    changes) are restored afterwards.
+    """
+    env = os.environ.get("MLFLOW_TRACKING_URI")
+    previous = mlflow.get_tracking_uri() if mlflow.is_tracking_uri_set() else None
+    mlflow.set_tracking_uri(uri)
+    try:
+        yield
+    finally:
+        mlflow.set_tracking_uri(previous)  # None: back to "not set"
+        if env is None:
+            os.environ.pop("MLFLOW_TRACKING_URI", None)
+        else:
+            os.environ["MLFLOW_TRACKING_URI"] = env
+
+
 def resolve_tracking_uri(uri: str | None = None) -> str:
     """The tracking URI to use: ``uri``, else ``$MLFLOW_TRACKING_URI``, else MLflow's default.
 
@@ -396,6 +416,14 @@ class MlflowRunLogger:
     def log_text(self, text: str, name: str) -> None:
         """Record ``text`` as the artifact file ``name`` (e.g. ``"config/resolved.yaml"``)."""
         self.client.log_text(self.run_id, text, name)
+
+    def log_model(
+        self, model: Any, name: str, tags: Mapping[str, str] | None = None
+    ) -> dict[str, str]:
+        """Log a fitted ``TrajectoryClassifier`` as an MLflow model of this run."""
+        from aldmp_torch.export.mlflow_model import log_trajectory_classifier
+
+        return log_trajectory_classifier(model, name, logger=self, tags=tags)
 
     def set_tags(self, tags: Mapping[str, str]) -> None:
         from mlflow.entities import RunTag

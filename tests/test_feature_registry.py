@@ -6,7 +6,6 @@ import pytest
 from sklearn.base import BaseEstimator, TransformerMixin
 
 from aldmp_torch.errors import ConfigError, ModelError
-from aldmp_torch.export.model import build_features, feature_spec
 from aldmp_torch.features import ALDMPFeatures, BSplineFeatures, DMPFeatures, registry
 from aldmp_torch.features.registry import (
     feature_type,
@@ -14,6 +13,7 @@ from aldmp_torch.features.registry import (
     feature_types,
     register_feature,
 )
+from aldmp_torch.recognition.trajectory_classifier import build_features, feature_spec
 
 
 def test_the_library_types_are_registered():

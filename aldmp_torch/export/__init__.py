@@ -1,11 +1,12 @@
 """Trained trajectory classifiers for use elsewhere: MLflow models, a registry, standalone export.
 
-- :class:`TrajectoryClassifier` (:mod:`~aldmp_torch.export.model`): feature transformer +
-  classifier whose input is raw trajectories (ragged, optional timestamps) and whose output is
-  labels and per-class probabilities or scores;
-- :mod:`~aldmp_torch.export.mlflow_model`: pickle-free save / load and
-  :func:`log_trajectory_classifier` (an MLflow ``python_function`` model with a long-format
-  input signature);
+- :class:`TrajectoryClassifier` (defined in :mod:`aldmp_torch.recognition.trajectory_classifier`,
+  re-exported here): feature transformer + classifier whose input is raw trajectories (ragged,
+  optional timestamps) and whose output is labels and per-class probabilities or scores;
+- :mod:`~aldmp_torch.export.model_file`: the pickle-free, checksummed model folder (no MLflow);
+- :mod:`~aldmp_torch.export.mlflow_model`: the MLflow flavour, :func:`log_trajectory_classifier`
+  (a ``python_function`` model with a long-format input signature) and :func:`load_model` from
+  folders or MLflow URIs;
 - :mod:`~aldmp_torch.export.registry`: register a run's model, aliases such as ``champion``,
   ``aldmp-register``;
 - :mod:`~aldmp_torch.export.standalone`: ``aldmp-export``, an ONNX folder that needs only numpy
@@ -18,15 +19,6 @@ MLflow, onnx, skl2onnx and onnxruntime are imported only inside the functions th
 from __future__ import annotations
 
 from typing import Any
-
-from aldmp_torch.export.model import (
-    Prediction,
-    TrajectoryClassifier,
-    as_trajectory_input,
-    build_features,
-    feature_spec,
-    trajectories_from_long,
-)
 
 __all__ = [
     "FEATURE_CLASSES",
@@ -46,7 +38,14 @@ __all__ = [
     "load_export",
 ]
 
+_TRAJECTORY_CLASSIFIER = "aldmp_torch.recognition.trajectory_classifier"
 _LAZY = {
+    "Prediction": _TRAJECTORY_CLASSIFIER,
+    "TrajectoryClassifier": _TRAJECTORY_CLASSIFIER,
+    "as_trajectory_input": _TRAJECTORY_CLASSIFIER,
+    "build_features": _TRAJECTORY_CLASSIFIER,
+    "feature_spec": _TRAJECTORY_CLASSIFIER,
+    "trajectories_from_long": _TRAJECTORY_CLASSIFIER,
     "save_model": "aldmp_torch.export.mlflow_model",
     "load_model": "aldmp_torch.export.mlflow_model",
     "log_trajectory_classifier": "aldmp_torch.export.mlflow_model",

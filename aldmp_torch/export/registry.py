@@ -108,10 +108,10 @@ def register_model(
             client.get_registered_model(name)
     import mlflow
 
-    from .mlflow_model import _tracking
+    from aldmp_torch.tracking import use_tracking_uri
 
     # MLflow resolves a models:/ source through its global tracking URI: point it at the store.
-    with _tracking(mlflow, store):
+    with use_tracking_uri(mlflow, store):
         version = client.create_model_version(
             name,
             source=uri,

@@ -49,7 +49,6 @@ import torch
 from torch import Tensor
 
 from aldmp_torch.errors import ALDMPError, ConfigError, ModelError
-from aldmp_torch.export.model import TrajectoryClassifier
 from aldmp_torch.export.runtime import (
     FORMAT,
     FORMAT_VERSION,
@@ -76,6 +75,7 @@ from aldmp_torch.primitives.basis import normalized_basis, ridge_projection
 from aldmp_torch.primitives.bspline import bspline_basis
 from aldmp_torch.primitives.smoothing import gaussian_smooth
 from aldmp_torch.problems import Problem, status_table, template_table
+from aldmp_torch.recognition.trajectory_classifier import TrajectoryClassifier
 
 __all__ = [
     "SCAN_STEPS",
@@ -744,7 +744,7 @@ class _Logits(torch.nn.Module):
 
 def _unwrap(clf: Any) -> tuple[Any, str]:
     """The estimator to convert and the post-processing of its scores."""
-    from aldmp_torch.export.mlflow_model import _strip_grid_search
+    from aldmp_torch.export.model_file import _strip_grid_search
     from aldmp_torch.recognition.classifiers import SafeCalibratedClassifierCV, SafeGridSearchCV
 
     post = "none"
@@ -986,7 +986,7 @@ def export_standalone(
             raise ModelError("no example trajectory could be encoded; pass example=...")
         classifier_entry = export_classifier_onnx(model, folder / "classifier.onnx", sample)
         shutil.copyfile(Path(__file__).with_name("runtime.py"), folder / "aldmp_runtime.py")
-        from aldmp_torch.export.mlflow_model import _classes_record
+        from aldmp_torch.export.model_file import _classes_record
 
         manifest: dict[str, Any] = {
             "format": FORMAT,

@@ -10,7 +10,9 @@
 - :mod:`~aldmp_torch.recognition.recognizers`: speed-invariant recognizers on raw trajectories
   (an arc-length view in front of MiniRocket, DTW 1-NN or the torch 1-D CNN of
   :mod:`~aldmp_torch.recognition.cnn`), view ensembles (:mod:`~aldmp_torch.recognition.ensemble`)
-  and :func:`recommended_classifier`, the recognizer to pick.
+  and :func:`recommended_classifier`, the recognizer to pick;
+- :mod:`~aldmp_torch.recognition.trajectory_classifier`: :class:`TrajectoryClassifier`, features +
+  classifier on raw trajectories (the object that is saved, logged and exported).
 
 Feature vectors follow the project's layout ``(n, d*N)`` (dimension-major forcing-term weights);
 raw trajectories are lists of ``(T_i, d)`` arrays.
@@ -54,6 +56,7 @@ from aldmp_torch.recognition.splits import (
     n_train_per_class,
     ratio_splits,
 )
+from aldmp_torch.recognition.trajectory_classifier import TrajectoryClassifier
 
 __all__ = [
     "CLASSIFIER_KINDS",
@@ -68,6 +71,7 @@ __all__ = [
     "SafeGridSearchCV",
     "TorchLogisticRegression",
     "TorchMLPClassifier",
+    "TrajectoryClassifier",
     "as_trajectory_list",
     "check_trajectories",
     "classification_metrics",

@@ -832,18 +832,23 @@ def run(cfg: Mapping[str, Any], logger: RunLogger | None = None) -> dict[str, fl
 
     # trained models, refitted on every usable trajectory (opt out: model_logging: false)
     if cfg.get("model_logging", True):
-        from aldmp_torch.export.mlflow_model import log_recognition_model
+        from aldmp_torch.recognition.trajectory_classifier import TrajectoryClassifier
 
+        units = (getattr(ts, "metadata", None) or {}).get("units")
         for model in models:
             if model.is_peer:  # methods on raw trajectories are not exported
                 continue
             estimator = model.make(seeds[0]).fit(X[model.feature, ORIGINAL][used], labels)
-            log_recognition_model(
-                logger,
-                f"{model.feature}-{model.classifier}",
+            fitted = TrajectoryClassifier.from_fitted(
                 build(features[model.feature], where=f"features.{model.feature}"),
                 estimator,
-                ts,
+                n_dims=int(ts.dim),
+                coord_names=list(ts.coord_names),
+                units=units,
+            )
+            logger.log_model(
+                fitted,
+                f"{model.feature}-{model.classifier}",
                 tags={"aldmp.dataset_fingerprint": ts.fingerprint()},
             )
 
