@@ -460,3 +460,114 @@ def test_device_follows_the_input(demo_3d, method):
         scale = 1e-6 * (1.0 + float(ref.abs().max()))
         torch.testing.assert_close(value.cpu(), ref, rtol=1e-6, atol=scale)
     assert gpu.valid.device.type == "cuda"
+
+
+# --------------------------------------------------------------------------------------------
+# issue 11: dtypes that cannot hold the fit, clock times, conditioning of scaling="goal"
+# --------------------------------------------------------------------------------------------
+
+
+def _curve(k: int = 60, seed: int = 0) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    u = torch.linspace(0.0, 1.0, k, dtype=torch.float64)
+    y = torch.stack([torch.sin(3 * u) + 0.5 * u, torch.cos(2 * u) - u * u], -1)
+    return (y + 1e-4 * torch.randn(k, 2, generator=g, dtype=torch.float64))[None]
+
+
+def _rel(a, b) -> float:
+    a, b = a.double().flatten(), b.double().flatten()
+    return float((a - b).norm() / b.norm())
+
+
+@pytest.mark.parametrize("backend", ["auto", "torch"])
+@pytest.mark.parametrize("magnitude", [1e30, 1e-25])
+def test_float32_coordinates_whose_squared_chords_overflow_or_underflow_are_fitted(
+    backend, magnitude
+):
+    # 1e30**2 overflows float32 ("only 1 samples move" before), 1e-25**2 underflows ("never
+    # moves"): such trajectories are fitted in float64, as the fused kernel does.
+    pos = _curve()
+    ref = fit_aldmp(pos, backend="torch")
+    p = fit_aldmp((pos * magnitude).float(), backend=backend)
+    assert bool(p.valid.all()) and p.weights.dtype == torch.float32
+    assert _rel(p.weights, ref.weights) < 1e-3  # scaling="length": invariant to the magnitude
+    torch.testing.assert_close(p.length.double(), ref.length * magnitude, rtol=1e-5, atol=0)
+
+
+@pytest.mark.parametrize("backend", ["auto", "torch"])
+def test_results_beyond_the_float32_range_are_reported(backend):
+    pos = (_curve() / _curve().abs().max() * 3e38).float()  # the path is longer than 3.4e38
+    good = _curve(seed=1).float()
+    p = fit_aldmp(torch.cat([pos, good]), backend=backend, on_error="skip")
+    assert p.valid.tolist() == [False, True]
+    (problem,) = p.problems
+    assert problem.index == 0 and "exceed the range of torch.float32" in problem.reason
+    assert "use float64 or rescale the data" in problem.reason
+    torch.testing.assert_close(p.weights[1:], fit_aldmp(good, backend=backend).weights)
+
+
+def test_a_path_below_the_float32_rounding_is_still_reported_as_such():
+    pos = (1e4 + 1e-2 * _curve()).float()  # moves by a few roundings of 1e4 in float32
+    p = fit_aldmp(pos, on_error="skip")
+    assert not bool(p.valid[0])
+    assert "rounding level" in p.problems[0].reason and "float64" in p.problems[0].reason
+
+
+@pytest.mark.parametrize("half", [torch.float16, torch.bfloat16])
+def test_half_precision_input_is_fitted_in_float32_and_returned_in_its_dtype(half):
+    pos = _curve().to(half)
+    p = fit_aldmp(pos, on_error="skip")
+    ref = fit_aldmp(pos.float())
+    assert p.weights.dtype == half
+    assert bool(p.valid.all()) and torch.isfinite(p.weights.float()).all()
+    torch.testing.assert_close(p.weights.float(), ref.weights.to(half).float())
+
+
+def test_half_precision_results_beyond_its_range_are_reported():
+    pos = (_curve() * 3e4).to(torch.float16)  # L and z0 exceed 65504
+    p = fit_aldmp(pos, on_error="skip")
+    assert not bool(p.valid[0]) and "exceed the range of torch.float16" in p.problems[0].reason
+
+
+@settings(max_examples=10, deadline=None)
+@given(offset=st.sampled_from([1e4, 3e4, 1e5, 1.7e9]), backend=st.sampled_from(["auto", "torch"]))
+def test_float64_clock_times_do_not_change_float32_fits(offset, backend):
+    # Timestamps are made relative in float64 before the positions' float32 applies: before,
+    # offsets of 1e4-1e5 s changed float32 DMP features by 9-57 %.
+    pos = _curve().float()
+    t = (torch.arange(60, dtype=torch.float64) / 30.0)[None]
+    ref = fit_aldmp(pos, t, backend=backend)
+    p = fit_aldmp(pos, t + offset, backend=backend)
+    tol = 1e-4 if offset > 1e6 else 1e-6  # float64 rounds 1.7e9 s to 2e-7 s
+    assert _rel(p.speed_weights, ref.speed_weights) < tol
+    assert _rel(p.weights, ref.weights) == 0.0  # the path does not depend on the timing
+    torch.testing.assert_close(p.duration, ref.duration)
+
+
+@pytest.mark.parametrize("backend", ["auto", "torch"])
+def test_float32_epoch_times_collapsed_before_the_call_are_reported_with_the_remedy(backend):
+    t = (1.7e9 + torch.arange(60, dtype=torch.float64) / 30.0).float()[None]
+    p = fit_aldmp(_curve().float(), t, backend=backend, on_error="skip")
+    (problem,) = p.problems
+    assert "not strictly increasing" in problem.reason and "torch.float32" in problem.reason
+    assert "1.7e+09" in problem.reason and "subtract the start time" in problem.reason
+
+
+@pytest.mark.parametrize("fit", [fit_aldmp, fit_dmp])
+def test_goal_scaling_warns_when_start_and_goal_nearly_coincide(fit):
+    from aldmp_torch.primitives import DMPConfig, IllConditionedWarning
+
+    u = torch.linspace(0.0, 1.0, 80, dtype=torch.float64)
+    loop = torch.stack([torch.sin(2 * math.pi * u), 1 - torch.cos(2 * math.pi * u)], -1)
+    near = loop + 1e-4 * torch.stack([u, u], -1)  # |g - y0| = 1e-4, L about 6.3
+    far = torch.stack([u, u * u], -1)
+    cfg = ALDMPConfig(scaling="goal") if fit is fit_aldmp else DMPConfig(scaling="goal")
+    with pytest.warns(IllConditionedWarning, match=r"1 trajectory \(index \[0\]\).*index 0"):
+        p = fit(torch.stack([near, far]), config=cfg)
+    assert bool(p.valid.all())  # valid, but warned: the weights are amplified ~6e4 times
+    assert float(p.weights[0].abs().max()) > 1e3 * float(p.weights[1].abs().max())
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", IllConditionedWarning)
+        fit(far[None], config=cfg)

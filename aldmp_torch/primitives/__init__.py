@@ -6,7 +6,7 @@ with optional ``timestamps (B, K)`` and ``lengths (B,)`` for ragged batches; out
 dtype and device of ``positions``.
 """
 
-from .aldmp import ALDMPConfig, ALDMPParams, amplitude_of, fit_aldmp
+from .aldmp import ALDMPConfig, ALDMPParams, IllConditionedWarning, amplitude_of, fit_aldmp
 from .arclength import arc_length, sample_speed
 from .basis import (
     basis_centers,
@@ -28,6 +28,7 @@ __all__ = [
     "BSplineParams",
     "DMPConfig",
     "DMPParams",
+    "IllConditionedWarning",
     "Rollout",
     "aldmp_to_dmp",
     "amplitude_of",

@@ -43,6 +43,7 @@ over all samples, pauses included, since they are part of the timing.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field, replace
 
 import torch
@@ -52,6 +53,7 @@ from ..errors import ConfigError, TrajectoryProblem
 from ..problems import Problem
 from ._batch import (
     _gather_last,
+    cast_results,
     coerce_inputs,
     gather_time,
     mark_bad,
@@ -63,7 +65,7 @@ from ._params import TensorParams, default_chunk_size, nan_invalid, run_chunked
 from ._spline import bessel_tangents, spline_tangents
 from .basis import basis_centers, basis_widths, normalized_basis, ridge_projection
 
-__all__ = ["ALDMPConfig", "ALDMPParams", "fit_aldmp", "SCALINGS"]
+__all__ = ["ALDMPConfig", "ALDMPParams", "IllConditionedWarning", "fit_aldmp", "SCALINGS"]
 
 SCALINGS = ("length", "goal", "none")
 
@@ -273,11 +275,65 @@ def scaling_problems(
     return bad, problems
 
 
+class IllConditionedWarning(UserWarning):
+    """Fitted parameters that are valid but dominated by the conditioning of the problem."""
+
+
+#: ``scaling="goal"`` warns when ``L / |g - y0|`` exceeds this in some dimension.
+GOAL_CONDITIONING_LIMIT = 100.0
+
+
+def warn_ill_conditioned(
+    scaling: str, valid: Tensor, start: Tensor, goal: Tensor, length: Tensor
+) -> None:
+    """Warn (:class:`IllConditionedWarning`) when ``scaling="goal"`` amplifies the forcing term.
+
+    The paper's scaling ``diag(g - y0)`` (eq. 4) divides the forcing term by ``g - y0``: where a
+    trajectory ends almost where it started in some dimension its weights grow like
+    ``L / |g - y0|`` (3.5e8 at 1e-6) and describe the noise of that ratio more than the movement.
+    Exactly coinciding ends are reported as problems by :func:`scaling_problems`; this warns from
+    ``L / |g - y0| > GOAL_CONDITIONING_LIMIT`` on.
+    """
+    if scaling != "goal" or not bool(valid.any()):
+        return
+    with torch.no_grad():
+        gap = (goal - start).abs().double()
+        ratio = length.double().unsqueeze(-1) / gap.clamp_min(torch.finfo(torch.float64).tiny)
+        ratio = torch.where(valid.unsqueeze(-1), ratio.nan_to_num(0.0), torch.zeros_like(ratio))
+        worst = ratio.amax(-1)
+        rows = torch.nonzero(worst > GOAL_CONDITIONING_LIMIT).flatten()
+    if rows.numel() == 0:
+        return
+    i = int(rows[worst[rows].argmax()])
+    j = int(ratio[i].argmax())
+    listed = rows[:10].tolist()
+    warnings.warn(
+        f"{rows.numel()} trajector{'y' if rows.numel() == 1 else 'ies'} (index {listed}"
+        f"{' ...' if rows.numel() > 10 else ''}) end within "
+        f"{100 / GOAL_CONDITIONING_LIMIT:g} % of the path length of their start in some "
+        f"dimension (worst: index {i}, dimension {j}, |g - y0| = {float(gap[i, j]):.3g} for "
+        f"L = {float(length[i]):.3g}): scaling='goal' divides the forcing term by g - y0 "
+        f"(eq. 4), which amplifies their weights by up to {float(worst[i]):.3g} and makes them "
+        "mostly noise; use scaling='length'",
+        IllConditionedWarning,
+        stacklevel=3,
+    )
+
+
 def _degenerate_problems(
-    batch, L: Tensor, start: Tensor, goal: Tensor, n_moving: Tensor, scaling: str, min_samples: int
+    batch,
+    L: Tensor,
+    start: Tensor,
+    goal: Tensor,
+    n_moving: Tensor,
+    scaling: str,
+    min_samples: int,
+    data_dtype: torch.dtype | None = None,
 ) -> tuple[Tensor, list[TrajectoryProblem]]:
     """Problems that show only after the arc length is known."""
-    bad, problems = scaling_problems(batch.valid, L, start, goal, scaling, require_motion=True)
+    bad, problems = scaling_problems(
+        batch.valid, L, start, goal, scaling, require_motion=True, dtype=data_dtype
+    )
     few = batch.valid & ~bad & (n_moving < min_samples)
     for i in torch.nonzero(few).flatten().tolist():
         problems.append(
@@ -411,7 +467,7 @@ def fit_aldmp(
         positions = torch.as_tensor(positions)  # once, for the chunk size and the fit
     if chunk_size is None:
         chunk_size = aldmp_chunk_size(positions, config, backend)
-    return run_chunked(
+    params = run_chunked(
         _fit_aldmp_chunk,
         positions,
         timestamps,
@@ -423,6 +479,10 @@ def fit_aldmp(
         fit_speed=fit_speed,
         backend=backend,
     )
+    warn_ill_conditioned(
+        params.config.scaling, params.valid, params.start, params.goal, params.length
+    )
+    return params
 
 
 BACKENDS = ("auto", "torch", "numba")
@@ -475,13 +535,99 @@ def _fit_aldmp_chunk(
     fit_speed: bool = True,
     backend: str = "torch",
 ) -> ALDMPParams:
-    """One chunk of :func:`fit_aldmp`."""
+    """One chunk of :func:`fit_aldmp`: the fit in a dtype that can hold it, cast back.
+
+    float16 and bfloat16 input is fitted in float32 and returned in its own dtype. In float32 the
+    squared chord lengths overflow for coordinates beyond about 1e19 and underflow below about
+    1e-19 (the path then seemed not to move, or to move in one sample only); those trajectories
+    are fitted again in float64 (as the fused kernel does anyway), with the rounding tests still
+    those of float32. Results the input dtype cannot represent are reported
+    (:func:`~._batch.cast_results`), never returned as valid.
+    """
+    cfg = (config or ALDMPConfig()).check()
+    raise_or_keep([], on_error)  # validates on_error before any work
+    positions = coerce_inputs(positions, None, lengths, dt=dt)[0]  # dtype and shape checks
+    out_dtype = positions.dtype
+    kw = dict(dt=dt, on_error="skip", fit_speed=fit_speed, backend=backend)
+    if out_dtype not in (torch.float32, torch.float64):
+        p = _fit_chunk(positions.float(), timestamps, lengths, cfg, **kw, data_dtype=out_dtype)
+        p = _cast_params(p, out_dtype)
+        raise_or_keep(p.problems, on_error)
+        return p
+    p = _fit_chunk(positions, timestamps, lengths, cfg, **kw)
+    if out_dtype == torch.float32 and p.problems:
+        p = _refit_overflowing(p, positions, timestamps, lengths, cfg, kw)
+    raise_or_keep(p.problems, on_error)
+    return p
+
+
+def _cast_params(p: ALDMPParams, dtype: torch.dtype) -> ALDMPParams:
+    """``p`` cast to ``dtype``; rows ``dtype`` cannot represent become reported problems."""
+    tensors = {name: getattr(p, name) for name in p._tensor_fields() if name != "valid"}
+    out, valid, problems = cast_results(p.valid, p.problems, dtype, tensors)
+    return replace(p, **out, valid=valid, problems=problems)
+
+
+def _refit_overflowing(p: ALDMPParams, positions, timestamps, lengths, cfg, kw) -> ALDMPParams:
+    """Fit again in float64 the float32 trajectories whose squared chords over- or underflow."""
+    codes = (Problem.NEVER_MOVES, Problem.FEW_MOVING)
+    cand = sorted({q.index for q in p.problems if q.code in codes})
+    if not cand:
+        return p
+    idx = torch.tensor(cand, dtype=torch.long, device=positions.device)
+    sub = positions[idx].double()
+    n = sub.shape[1] if lengths is None else torch.as_tensor(lengths)[idx.cpu()].to(idx.device)
+    pair = torch.arange(1, sub.shape[1], device=sub.device).unsqueeze(0) < torch.as_tensor(
+        n, device=sub.device
+    ).reshape(-1, 1)
+    sq = ((sub[:, 1:] - sub[:, :-1]) ** 2).sum(-1)
+    fin = torch.finfo(torch.float32)
+    flow = ((sq > fin.max) | ((sq > 0) & (sq < fin.tiny))) & pair
+    rescue = idx[flow.any(1)]
+    if rescue.numel() == 0:
+        return p
+    t = None if timestamps is None else torch.as_tensor(timestamps)[rescue.cpu()]
+    n_r = None if lengths is None else torch.as_tensor(lengths)[rescue.cpu()]
+    q = _fit_chunk(positions[rescue].double(), t, n_r, cfg, **kw, data_dtype=torch.float32)
+    q = _cast_params(q, torch.float32)
+    changes = {}
+    for name in p._tensor_fields():
+        value = getattr(p, name).clone()
+        value[rescue] = getattr(q, name).to(value.device)
+        changes[name] = value
+    rows = set(rescue.tolist())
+    problems = [x for x in p.problems if x.index not in rows]
+    problems += [replace(x, index=int(rescue[x.index])) for x in q.problems]
+    return replace(p, **changes, problems=sorted(problems, key=lambda x: x.index))
+
+
+def _fit_chunk(
+    positions: Tensor,
+    timestamps: Tensor | None = None,
+    lengths: Tensor | None = None,
+    config: ALDMPConfig | None = None,
+    *,
+    dt: float = 1.0,
+    on_error: str = "raise",
+    fit_speed: bool = True,
+    backend: str = "torch",
+    data_dtype: torch.dtype | None = None,
+) -> ALDMPParams:
+    """One chunk in the dtype of ``positions``; ``data_dtype`` (default: that dtype) is the one
+    the data were given in, whose rounding the degeneracy tests allow for."""
     cfg = (config or ALDMPConfig()).check()
     if backend != "torch":
-        positions, timestamps, lengths = coerce_inputs(positions, timestamps, lengths, dt=dt)
+        raw_t = timestamps  # the deferred trajectories' problems quote the times as given
+        positions, timestamps, lengths = coerce_inputs(
+            positions, timestamps, lengths, dt=dt, relative_time=True
+        )
         if _use_kernel(backend, positions, cfg):
-            return _fit_chunk_kernel(positions, timestamps, lengths, cfg, dt, on_error, fit_speed)
-    batch = prepare_batch(positions, timestamps, lengths, dt=dt, min_samples=cfg.min_samples)
+            return _fit_chunk_kernel(
+                positions, timestamps, lengths, cfg, dt, on_error, fit_speed, data_dtype, raw_t
+            )
+    batch = prepare_batch(
+        positions, timestamps, lengths, dt=dt, min_samples=cfg.min_samples, relative_time=True
+    )
     for _ in range(2):
         # Work in a (B, d, K) layout: time last, so that gathers and the final projection are
         # contiguous along time.
@@ -496,7 +642,7 @@ def _fit_aldmp_chunk(
         )
         start, goal = batch.positions[:, 0], _gather_last(batch.positions, batch.lengths)
         bad, problems = _degenerate_problems(
-            batch, L_raw, start, goal, n_moving, cfg.scaling, cfg.min_samples
+            batch, L_raw, start, goal, n_moving, cfg.scaling, cfg.min_samples, data_dtype
         )
         if not bad.any():
             break
@@ -565,16 +711,29 @@ def _fit_chunk_kernel(
     dt: float,
     on_error: str,
     fit_speed: bool,
+    data_dtype: torch.dtype | None = None,
+    raw_t=None,
 ) -> ALDMPParams:
-    """One chunk by the fused CPU kernel; trajectories it defers are fitted by the torch code."""
+    """One chunk by the fused CPU kernel; trajectories it defers are fitted by the torch code.
+
+    ``timestamps`` are relative to each trajectory's start (:func:`~._batch.coerce_inputs`);
+    ``raw_t`` are those given, for the deferred trajectories' problem reports.
+    """
     from ._threads import run_in_threads
     from ._uniform_kernel import STATUS_OK, uniform_targets
 
     raise_or_keep([], on_error)  # validates on_error before any work
     b, k, d = positions.shape
     if b == 0 or k < cfg.min_samples:  # nothing the kernel could fit
-        return _fit_aldmp_chunk(
-            positions, timestamps, lengths, cfg, dt=dt, on_error=on_error, fit_speed=fit_speed
+        return _fit_chunk(
+            positions,
+            timestamps if raw_t is None else raw_t,
+            lengths,
+            cfg,
+            dt=dt,
+            on_error=on_error,
+            fit_speed=fit_speed,
+            data_dtype=data_dtype,
         )
     dtype = positions.dtype
     pos = positions.detach().contiguous()
@@ -598,7 +757,7 @@ def _fit_chunk_kernel(
         float(cfg.stationary_threshold),
         float(cfg.thinning_step),
         int(cfg.min_samples),
-        float(torch.finfo(dtype).eps),
+        float(torch.finfo(data_dtype or dtype).eps),
         cfg.scaling == "goal",
         cfg.interpolation == "spline",
         float(cfg.alpha_z),
@@ -634,15 +793,20 @@ def _fit_chunk_kernel(
     problems: list[TrajectoryProblem] = []
     if not bool(ok.all()):
         idx = torch.nonzero(~ok).flatten()
-        sub = _fit_aldmp_chunk(
+        if t is not None and raw_t is not None:
+            t_sub = torch.as_tensor(raw_t)[idx.to(torch.as_tensor(raw_t).device)]
+        else:
+            t_sub = None if t is None else t[idx]
+        sub = _fit_chunk(
             pos[idx],
-            None if t is None else t[idx],
+            t_sub,
             lens[idx],
             cfg,
             dt=dt,
             on_error="skip",
             fit_speed=fit_speed,
             backend="torch",
+            data_dtype=data_dtype,
         )
         for name, out in results.items():
             out[idx] = getattr(sub, name)

@@ -152,7 +152,9 @@ def fit_dmp(
     -------
     DMPParams
     """
-    return run_chunked(
+    from .aldmp import warn_ill_conditioned
+
+    params = run_chunked(
         _fit_dmp_chunk,
         positions,
         timestamps,
@@ -162,6 +164,10 @@ def fit_dmp(
         dt=dt,
         config=config,
     )
+    warn_ill_conditioned(
+        params.config.scaling, params.valid, params.start, params.goal, params.length
+    )
+    return params
 
 
 def _fit_dmp_chunk(
