@@ -52,6 +52,7 @@ __all__ = [
     "run_task",
     "run_compare",
     "check_overrides",
+    "check_run_settings",
     "runs_main",
 ]
 
@@ -180,6 +181,37 @@ def _precompose(overrides: Sequence[str], config_name: str, config_dir: str) -> 
         raise ConfigError(" ".join(line.strip() for line in message if line.strip())) from None
 
 
+#: Settings of ``train.yaml`` shared by every task: key -> (allowed types, what to write).
+_RUN_SETTINGS: dict[str, tuple[tuple[type, ...], str]] = {
+    "seed": ((int,), "an integer"),
+    "progress": ((bool,), "true or false"),
+    "print_table": ((bool,), "true or false"),
+    "model_logging": ((bool,), "true or false"),
+    "name": ((str,), "a name"),
+    "objective": ((str, type(None)), "a metric name or null"),
+}
+
+
+def check_run_settings(cfg: dict[str, Any]) -> None:
+    """Check the top-level settings of ``train.yaml`` (``seed``, ``model_logging``, ...).
+
+    Raises
+    ------
+    ConfigError
+        Naming the key, the value given and what is allowed.
+    """
+    for key, (types, what) in _RUN_SETTINGS.items():
+        if key not in cfg:
+            continue
+        value = cfg[key]
+        ok = isinstance(value, types) and not (bool not in types and isinstance(value, bool))
+        if not ok or (key == "name" and not str(value).strip()):
+            raise ConfigError(f"{key}={value!r} is not {what}")
+    tracking = cfg.get("tracking")
+    if isinstance(tracking, dict) and not isinstance(tracking.get("enabled", True), bool):
+        raise ConfigError(f"tracking.enabled={tracking['enabled']!r} is not true or false")
+
+
 def _prepare(argv: Sequence[str], config_name: str, *, check_groups: bool = True) -> None:
     from hydra._internal.utils import get_args_parser
 
@@ -193,6 +225,7 @@ def _prepare(argv: Sequence[str], config_name: str, *, check_groups: bool = True
         if not args.multirun:
             plain = _precompose(args.overrides, args.config_name or config_name, config_dir)
             if check_groups:  # aldmp-run: the task's own checks, before Hydra creates anything
+                check_run_settings(plain)
                 check = getattr(
                     _task_module(plain.get("task", "recognition")), "check_config", None
                 )
@@ -284,6 +317,7 @@ def run_task(cfg: DictConfig | dict[str, Any], context: dict[str, Any] | None = 
     plain = {k: v for k, v in dict(plain).items() if k != "hydra"}
     context = _hydra_context() if context is None else context
     module = _task_module(plain.get("task", "recognition"))
+    check_run_settings(plain)
     check = getattr(module, "check_config", None)
     if check is not None:
         check(plain)
@@ -292,6 +326,9 @@ def run_task(cfg: DictConfig | dict[str, Any], context: dict[str, Any] | None = 
         metrics = module.run(plain, NullLogger())
         return _objective(plain, metrics)
 
+    check_data = getattr(module, "check_data", None)
+    if check_data is not None:  # data errors before a tracked run is created
+        check_data(plain)
     from aldmp_torch import tracking as trk
 
     parent = None

@@ -57,6 +57,7 @@ __all__ = [
     "check_config",
     "build",
     "load_dataset",
+    "check_data",
     "make_test_sets",
     "compute_features",
     "make_splits",
@@ -223,6 +224,86 @@ def check_config(cfg: Mapping[str, Any]) -> None:
                     "e.g. split.ratios=[0.1,0.2,0.3,0.4,0.5]"
                 )
     _warp_specs(cfg)  # validates the warp section
+    for name, spec in features.items():
+        _dry_fit_features(name, spec)
+    for name, spec in classifiers.items():
+        _dry_fit_classifier(name, spec)
+
+
+def _check_param_types(estimator: Any, spec: Mapping[str, Any], where: str) -> None:
+    """A number, flag or word given where the estimator's default is of another kind."""
+    import inspect
+
+    defaults = {k: p.default for k, p in inspect.signature(type(estimator)).parameters.items()}
+    for key, value in spec.items():
+        default = defaults.get(key, inspect.Parameter.empty)
+        if isinstance(default, bool):
+            wrong, kind = not isinstance(value, bool), "true or false"
+        elif isinstance(default, int | float):
+            wrong = isinstance(value, bool) or not isinstance(value, int | float)
+            kind = "a number"
+        else:
+            continue
+        if wrong:
+            raise ConfigError(f"{where}.{key}={value!r} is not {kind} (default {default!r})")
+
+
+def _dry_fit_features(name: str, spec: Mapping[str, Any]) -> None:
+    """Build the transformer and fit it on two small trajectories: its parameters are checked
+    before any data is loaded or any run is created."""
+    from aldmp_torch.recognition.classifiers import resolve_device
+
+    where = f"features.{name}"
+    transformer = build(spec, where=where)
+    _check_param_types(transformer, spec, where)
+    params = transformer.get_params() if hasattr(transformer, "get_params") else {}
+    if "device" in params:
+        try:
+            resolve_device(params["device"])
+        except ConfigError as exc:
+            raise ConfigError(f"{where}.{exc}") from None
+    if not hasattr(transformer, "fit"):
+        return
+    line = np.linspace(0.0, 1.0, 12)
+    dummy = np.stack([np.stack([line, line**2], -1), np.stack([line, np.sin(line)], -1)])
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            transformer.fit(dummy)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: invalid parameter value ({exc})") from None
+
+
+def _dry_fit_classifier(name: str, spec: Mapping[str, Any]) -> None:
+    """Build the classifier and fit it on a small separable problem (two classes of three):
+    every parameter and grid value is checked by the classifier itself, before any run."""
+    from sklearn.model_selection import ParameterGrid
+
+    where = f"classifier.{name}"
+    rng = np.random.default_rng(0)
+    X = np.concatenate([rng.normal(0, 0.1, (3, 3)), rng.normal(1, 0.1, (3, 3))])
+    y = np.array([0, 0, 0, 1, 1, 1])
+    try:
+        _classifier_factory(spec)(0)  # unknown parameters, bad grid keys
+        params = dict(spec.get("params") or {})
+        max_iter = params.get("max_iter")
+        if isinstance(max_iter, int) and not isinstance(max_iter, bool) and max_iter > 2:
+            params["max_iter"] = 2  # a valid iteration count: checking needs no convergence
+        # the grid search would score a bad grid value as NaN and go on: fit each one alone
+        points = list(ParameterGrid(dict(spec["grid"]))) if spec.get("grid") else []
+        for point in [{}, *points[:50]]:
+            if point:
+                where = f"classifier.{name}.grid point {point}"
+            alone = {**dict(spec), "grid": None, "params": {**params, **point}}
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                _classifier_factory(alone)(0).fit(X, y)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: invalid parameter value ({str(exc).strip()})") from None
 
 
 # --------------------------------------------------------------------------------------------
@@ -411,6 +492,20 @@ def make_splits(
         split.get("test_subjects"),
     )
     return {"xsub": (train, test)}
+
+
+def check_data(cfg: Mapping[str, Any]) -> None:
+    """Load the data set (kept in this process's cache for :func:`run`) and check that it can
+    be split, so that a missing folder or too few trajectories is refused before a tracked run
+    is created.
+
+    Raises
+    ------
+    DataError, ConfigError
+        The loader's errors; a class too small for the split.
+    """
+    ts = load_dataset(cfg["dataset"])
+    _check_class_counts(np.asarray(ts.labels), _split_settings(cfg))
 
 
 def _check_class_counts(labels: np.ndarray, split: Mapping[str, Any]) -> None:
