@@ -304,3 +304,20 @@ def test_config_instantiates(kuka):
 def test_real_set_round_trips_through_parquet(kuka, tmp_path):
     back = TrajectorySet.from_parquet(kuka.to_parquet(tmp_path / "kuka.parquet"))
     assert back.equals(kuka)
+
+
+def test_msr_all_joints_and_body_centred_coordinates():
+    data_folder("msr-action3d")
+    ts = load_msr_action3d(joints="all", subjects=[1], actions=[1, 2])
+    assert ts.positions[0].shape[1] == 60
+    centred = load_msr_action3d(
+        joints="all", subjects=[1], actions=[1, 2], centre="centroid", keep_root=True
+    )
+    x, c = ts.positions[0], centred.positions[0]
+    assert c.shape[1] == 63 and centred.coord_names[-1] == "root_z"
+    np.testing.assert_allclose(c[:, 60:], x.reshape(len(x), 20, 3).mean(axis=1))
+    np.testing.assert_allclose(c[:, :60].reshape(len(x), 20, 3).mean(axis=1), 0.0, atol=1e-12)
+    rooted = load_msr_action3d(joints=[12, 1], subjects=[1], actions=[1], centre=1)
+    np.testing.assert_allclose(rooted.positions[0][:, 3:], 0.0)
+    with pytest.raises(ConfigError, match="one of joints"):
+        load_msr_action3d(joints=[12], subjects=[1], centre=3)

@@ -314,3 +314,22 @@ def test_warp_set_accepts_a_callable():
     out = W.warp_set(ts, slow_down, factor=2.0)
     assert out.metadata["warps"][-1] == {"kind": "slow_down", "seed": None, "factor": 2.0}
     assert out.timestamps[0][-1] == pytest.approx(2 * ts.timestamps[0][-1])
+
+
+def test_resample_shift_keeps_the_timing_and_samples_the_interpolant_between_samples():
+    from aldmp_torch.datasets.warps import resample_shift
+
+    t = np.arange(40) / 15.0
+    clean = np.stack([np.sin(2 * t), np.cos(3 * t)], 1)
+    pos, tim = resample_shift(clean, t)
+    np.testing.assert_allclose(tim, t)
+    np.testing.assert_allclose(pos[0], clean[0])
+    np.testing.assert_allclose(pos[-1], clean[-1])
+    mid = np.stack([np.sin(2 * (t + 0.5 / 15)), np.cos(3 * (t + 0.5 / 15))], 1)
+    np.testing.assert_allclose(pos[1:-2], mid[1:-2], atol=1e-4)  # the smooth curve, half a step on
+    # on noise the interpolation between samples averages: the variance drops
+    noise = np.random.default_rng(0).normal(size=(400, 1))
+    smoothed, _ = resample_shift(noise, np.arange(400) / 15.0)
+    assert smoothed[1:-1].std() < 0.9 * noise.std()  # cubic midpoints: about 0.87
+    with pytest.raises(ConfigError, match="shift"):
+        resample_shift(clean, t, shift=1.5)

@@ -86,7 +86,7 @@ def _as_int_list(
 def load_msr_action3d(
     path: str | os.PathLike | None = None,
     *,
-    joints: int | Sequence[int] = (HAND_JOINT,),
+    joints: int | Sequence[int] | str = (HAND_JOINT,),
     actions: int | Sequence[int] | None = None,
     subjects: int | Sequence[int] | None = None,
     cvpr12_only: bool = False,
@@ -95,6 +95,9 @@ def load_msr_action3d(
     lost_frames: str = "interpolate",
     min_samples: int = 2,
     on_error: str = "raise",
+    centre: str | int | None = None,
+    scale: bool = False,
+    keep_root: bool = False,
 ) -> TrajectorySet:
     """Load MSR Action3D joint trajectories.
 
@@ -103,9 +106,10 @@ def load_msr_action3d(
     path : path-like, optional
         Folder with the skeleton files; ``None`` looks for ``msr-action3d`` under
         ``$ALDMP_DATA_DIR`` or ``<repo root>/../shared/data``.
-    joints : int or sequence of int
+    joints : int, sequence of int, or "all"
         0-based joints (0-19) whose x, y, z become the dimensions, concatenated in this order
-        (``d = 3 * len(joints)``). Default: joint 12, the acting hand.
+        (``d = 3 * len(joints)``); ``"all"`` is the 20 joints as one 60-dimensional path (the
+        choice for recognition). Default: joint 12, the acting hand (the paper's experiments).
     actions, subjects : int or sequence of int, optional
         Keep only these actions (1-20) / subjects (1-10).
     cvpr12_only : bool
@@ -121,6 +125,17 @@ def load_msr_action3d(
         linearly in time; ``"trim"``: ends cut, inner runs reported; ``"problem"``: every run is
         reported. A sequence without any tracked frame is always reported.
     on_error : {"raise", "skip"}
+    centre : None, "centroid" or int
+        Body-centred coordinates, without any skeleton layout
+        (:func:`aldmp_torch.features.views.body_centred`): subtract from every chosen joint the
+        per-frame centroid of the chosen joints, or joint ``centre`` (0-19, one of ``joints``).
+        None keeps the camera coordinates.
+    scale : bool
+        With ``centre``: divide by the body size (the root mean square distance of the joints
+        from the reference, averaged over the frames of the sequence).
+    keep_root : bool
+        With ``centre``: append the reference's own path (3 more dimensions, ``root_x`` ...), so
+        that the movement of the whole body is kept.
 
     Returns
     -------
@@ -131,7 +146,20 @@ def load_msr_action3d(
         Problems name the file and its line (``20 * frame + joint + 1``).
     """
     check_on_error(on_error)
+    if isinstance(joints, str):
+        if joints != "all":
+            raise ConfigError(f"joints must be joint indices 0-19 or 'all', got {joints!r}")
+        joints = range(N_JOINTS)
     joint_list = _as_int_list(joints, "joints", 0, N_JOINTS - 1)
+    if (scale or keep_root) and centre is None:
+        raise ConfigError("scale and keep_root need centre ('centroid' or a joint index)")
+    reference = centre
+    if centre is not None and not isinstance(centre, str):
+        if int(centre) not in joint_list:
+            raise ConfigError(f"centre joint {centre} must be one of joints={joint_list}")
+        reference = joint_list.index(int(centre))
+    elif centre is not None and centre != "centroid":
+        raise ConfigError(f"centre must be None, 'centroid' or a joint index, got {centre!r}")
     action_list = _as_int_list(actions, "actions", 1, 20)
     subject_list = _as_int_list(subjects, "subjects", 1, 10)
     if lost_frames not in GAP_MODES:
@@ -212,12 +240,23 @@ def load_msr_action3d(
                 problems=problems,
             )
         )
+    coord_names = [f"j{j}_{ax}" for j in joint_list for ax in "xyz"]
+    if centre is not None:
+        from aldmp_torch.features.views import body_centred
+
+        for c in candidates:
+            if c.positions.shape[0]:
+                c.positions = body_centred(
+                    c.positions, 3, centre=reference, scale=scale, keep_root=keep_root
+                )
+        if keep_root:
+            coord_names += [f"root_{ax}" for ax in "xyz"]
     ts = build_set(
         "msr_action3d",
         candidates,
         file_problems,
         on_error,
-        coord_names=[f"j{j}_{ax}" for j in joint_list for ax in "xyz"],
+        coord_names=coord_names,
         metadata={
             "source": str(root),
             "fps": float(fps),
@@ -226,6 +265,9 @@ def load_msr_action3d(
             "action_names": list(ACTION_NAMES),
             "cvpr12_only": bool(cvpr12_only),
             "lost_frames": lost_frames,
+            "centre": centre,
+            "scale": bool(scale),
+            "keep_root": bool(keep_root),
         },
         min_samples=min_samples,
         has_labels=True,

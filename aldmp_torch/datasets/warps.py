@@ -21,6 +21,8 @@ Warps provided:
 - :func:`speed_up` -- uniform speed change by a factor (``sigma(t') = factor * t'``).
 - :func:`insert_pause` -- the hand stands still for a given time at a given fraction of the
   arc length, with smooth (raised-cosine) braking and restarting ramps.
+- :func:`resample_shift` -- no re-timing: the same interpolant sampled half a step off the
+  original samples, the fair reference for a warped test set of noisy recordings.
 
 :func:`warp_set` applies any of them to every trajectory of a :class:`TrajectorySet` and
 returns a new set (labels, groups, queries, ids kept; ``metadata["warps"]`` records the warp).
@@ -57,6 +59,7 @@ __all__ = [
     "paper_warp_duration",
     "random_warp",
     "random_warp_map",
+    "resample_shift",
     "retime",
     "speed_up",
     "warp_set",
@@ -509,7 +512,41 @@ def random_warp(
 # --------------------------------------------------------------------------------------------
 
 #: Warps known to :func:`warp_set` by name.
+def resample_shift(
+    positions: Any,
+    timestamps: Any,
+    shift: float = 0.5,
+    *,
+    dt: float | None = None,
+    interpolation: str = "cubic",
+) -> tuple[Any, Any]:
+    """The same timing, new samples: the interpolant of the warps, ``shift`` steps off the samples.
+
+    ``sigma(t') = t' + shift * dt`` (clipped to the duration): no re-timing at all, but the samples
+    are values of the same interpolant every warp evaluates, so they are smoothed the same way.
+    On noisy recordings (Kinect skeletons) that interpolation low-passes the noise, which flatters
+    any method on a warped test set; evaluating the unwarped test set after this resampling gives
+    both test sets the same treatment (issue 12). See :func:`retime` for the other parameters.
+    """
+    shift = float(shift)
+    if not np.isfinite(shift) or not 0.0 <= shift < 1.0:
+        raise ConfigError(f"shift must be a fraction of a step in [0, 1), got {shift}")
+    tim = np.asarray(_to_numpy(timestamps), dtype=np.float64)
+    rel = tim - tim[0] if tim.size else tim
+    old = float(rel[-1]) if tim.size else 0.0
+    step = float(np.median(np.diff(rel))) if dt is None and tim.size > 1 else (dt or 0.0)
+    return retime(
+        positions,
+        timestamps,
+        lambda t: np.minimum(np.asarray(t, dtype=np.float64) + shift * step, old),
+        old if old > 0 else None,
+        dt=dt,
+        interpolation=interpolation,
+    )
+
+
 WARPS: dict[str, Callable[..., tuple[Any, Any]]] = {
+    "resample": resample_shift,
     "paper": paper_warp,
     "random": random_warp,
     "speed_up": speed_up,
