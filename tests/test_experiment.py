@@ -382,3 +382,56 @@ def test_run_with_target_classifiers_and_model_logging(tmp_path):
     assert any(k.startswith("aldmp.model.") and "sgd" in k for k in run.data.tags)
     with pytest.raises(ConfigError, match="cannot import"):
         ex.check_config(tiny_cfg(classifier={"x": {"_target_": "sklearn.nope.X"}}))
+
+
+def test_reference_test_set_latency_and_recognizer_peer():
+    # issue 12: the unwarped test set resampled like the warped ones ("resampled"), cost columns
+    cfg = tiny_cfg(
+        features={"aldmp": {"_target_": "aldmp_torch.features.ALDMPFeatures", "n_basis": 8}},
+        peers={
+            "al_cnn": {
+                "_target_": "aldmp_torch.recognition.arc_length_classifier",
+                "kind": "cnn",
+                "n_samples": 16,
+                "channels": 8,
+                "epochs": 5,
+            }
+        },
+        split={"protocol": "ratio", "ratios": [0.5], "seeds": [0]},
+        latency=True,
+        warp={
+            "reference": {
+                "_target_": "aldmp_torch.datasets.warps.warp_set",
+                "warp": "resample",
+            },
+            "tests": {
+                "warped_fast": {
+                    "_target_": "aldmp_torch.datasets.warps.warp_set",
+                    "warp": "speed_up",
+                    "factor": 2.0,
+                }
+            },
+        },
+    )
+    logger = NullLogger()
+    ex.run(cfg, logger)
+    for testset in ("", "_resampled", "_warped_fast"):
+        assert f"accuracy{testset}/raw/al_cnn/r0.5/s0" in logger.metrics
+        assert f"time_per_trajectory{testset}/aldmp/linear_svm/r0.5/s0" in logger.metrics
+    assert logger.metrics["latency_single/aldmp/linear_svm/r0.5/s0"] > 0
+    assert logger.metrics["latency_single/raw/al_cnn/r0.5/s0"] > 0
+    parsed = ex.parse_result_key("balanced_accuracy_resampled/raw/al_cnn/r0.5/mean")
+    assert parsed["testset"] == "resampled" and parsed["metric"] == "balanced_accuracy"
+    summary = logger.tables["summary.csv"]
+    assert {"fit_time", "time_per_trajectory", "latency_single"} <= set(summary.columns)
+
+
+def test_grid_search_folds_are_grouped_in_subject_protocols():
+    fit_kwargs = ex._fit_kwargs
+    from aldmp_torch.recognition.classifiers import make_classifier
+
+    grid = make_classifier("linear_svm", grid={"C": [1.0]})
+    groups = np.arange(4)
+    assert fit_kwargs(grid, {"protocol": "cross_subject"}, groups) == {"groups": groups}
+    assert fit_kwargs(grid, {"protocol": "ratio"}, groups) == {}
+    assert fit_kwargs(make_classifier("linear_svm"), {"protocol": "subjects"}, groups) == {}

@@ -511,6 +511,7 @@ def random_warp(
 # whole sets
 # --------------------------------------------------------------------------------------------
 
+
 #: Warps known to :func:`warp_set` by name.
 def resample_shift(
     positions: Any,

@@ -33,6 +33,7 @@ deviations over seeds end in ``/mean`` and ``/std`` instead of ``/s<seed>``;
 from __future__ import annotations
 
 import copy
+import inspect
 import json
 import math
 import re
@@ -68,19 +69,25 @@ __all__ = [
     "clear_cache",
     "RAW_FEATURE",
     "ORIGINAL",
+    "RESAMPLED",
 ]
 
 #: Feature name under which peers (methods on raw trajectories) are reported.
 RAW_FEATURE = "raw"
 #: Name of the unwarped test set.
 ORIGINAL = "original"
+#: Name of the unwarped test set resampled like the warped ones (``warp.reference``).
+RESAMPLED = "resampled"
 #: Metrics kept in the result tables (``classification_metrics`` also gives per-class recall).
 TABLE_METRICS = ("accuracy", "balanced_accuracy", "macro_f1")
+#: Cost columns of the result tables (seconds): the fit, one trajectory's share of a batch
+#: prediction (features included) and one ``predict`` call on a single trajectory.
+COST_COLUMNS = ("fit_time", "time_per_trajectory", "latency_single")
 
 _PROTOCOLS = ("ratio", "subjects", "cross_subject")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 _KEY = re.compile(
-    r"^(?P<metric>[^/]+?)(?:_(?P<testset>warped[^/]*))?/(?P<feature>[^/]+)/(?P<classifier>[^/]+)"
+    r"^(?P<metric>[^/]+?)(?:_(?P<testset>warped[^/]*|resampled))?/(?P<feature>[^/]+)/(?P<classifier>[^/]+)"
     r"/(?P<split>[^/]+)/(?P<which>s-?\d+|mean|std)$"
 )
 _CACHE_SIZE = 32
@@ -377,6 +384,14 @@ def _warp_specs(cfg: Mapping[str, Any]) -> list[_WarpSpec]:
         if not is_spec(spec):
             raise ConfigError(f"warp.tests.{name} must have a '_target_' (a warp function)")
         out.append(_WarpSpec(str(name), dict(spec)))
+    reference = warp.get("reference")
+    if reference:
+        if not is_spec(reference):
+            raise ConfigError(
+                "warp.reference must have a '_target_' (a warp function, e.g. "
+                "aldmp_torch.datasets.warps.warp_set with warp: resample)"
+            )
+        out.append(_WarpSpec(RESAMPLED, dict(reference)))
     sweep = warp.get("sweep")
     if sweep:
         if not is_spec(sweep):
@@ -595,7 +610,8 @@ def summarize(results: pd.DataFrame, metrics: Sequence[str] = TABLE_METRICS) -> 
     -------
     DataFrame
         One row per (feature, classifier, split, testset): ``n_seeds``, ``<metric>_mean``,
-        ``<metric>_std`` (0 for a single seed) for each metric present.
+        ``<metric>_std`` (0 for a single seed) for each metric present, and the mean of the
+        cost columns present (``fit_time``, ``time_per_trajectory``, ``latency_single``).
     """
     keys = ["feature", "classifier", "split", "testset"]
     present = [m for m in metrics if m in results.columns]
@@ -606,6 +622,9 @@ def summarize(results: pd.DataFrame, metrics: Sequence[str] = TABLE_METRICS) -> 
     for metric in present:
         out[f"{metric}_mean"] = grouped[metric].mean()
         out[f"{metric}_std"] = grouped[metric].std(ddof=0).fillna(0.0)
+    for cost in COST_COLUMNS:
+        if cost in results.columns:
+            out[cost] = grouped[cost].mean()
     return out.reset_index()
 
 
@@ -707,60 +726,16 @@ def _log_confusions(
         logger.log_figure(figure, f"confusion/{feature}_{classifier}_{split}_{testset}.png")
 
 
-def run(cfg: Mapping[str, Any], logger: RunLogger | None = None) -> dict[str, float]:
-    """Run the recognition experiment of a configuration and log every result.
-
-    Parameters
-    ----------
-    cfg : mapping
-        Plain, resolved configuration: ``dataset`` (``name``, ``loader``), ``features``
-        (name -> transformer spec), ``classifier`` (name -> ``kind``, ``params``, ``grid``,
-        ``cv``, ``scale``), ``peers`` (name -> estimator spec on raw trajectories, optional),
-        ``split`` (``protocol``, ``ratios``, ``seeds``, ...), ``warp`` (``tests``: name ->
-        warp spec; ``sweep``: warp spec with ``strengths``), ``progress`` (bool),
-        ``print_table`` (bool).
-    logger : RunLogger, optional
-        Where results go (default: a :class:`~aldmp_torch.runlog.NullLogger`).
-
-    Returns
-    -------
-    dict of str -> float
-        Mean and standard deviation over seeds of accuracy, balanced accuracy and macro-F1 for
-        every feature x classifier x split x test set (:func:`result_key` names ending in
-        ``/mean`` and ``/std``).
-
-    Raises
-    ------
-    ConfigError
-        Invalid configuration (checked before any data is loaded).
-    DataError
-        Missing or unusable data.
-    """
-    from aldmp_torch.recognition.metrics import classification_metrics, confusion_matrix
-
-    cfg = copy.deepcopy(dict(cfg))
-    check_config(cfg)
-    logger = logger if logger is not None else NullLogger()
-    show = bool(cfg.get("progress", True))
-    split_cfg = _split_settings(cfg)
-    features = _mapping(cfg, "features")
-    classifier_specs = _mapping(cfg, "classifier")
-    peers = _mapping(cfg, "peers")
-
-    # 1. data and warped copies ------------------------------------------------------------
-    t0 = time.perf_counter()
-    if show:
-        print(f"loading {cfg['dataset'].get('name', 'the data set')} ...", file=sys.stderr)
-    ts = load_dataset(cfg["dataset"])
-    labels_all = np.asarray(ts.labels)
-    _check_class_counts(labels_all, split_cfg)
-    logger.log_params(_dataset_params(cfg, ts))
-    logger.set_tags({"aldmp.dataset_fingerprint": ts.fingerprint()})
-    test_sets = make_test_sets(ts, cfg)
-    logger.log_metrics({"time/load_and_warp": time.perf_counter() - t0})
-
-    # 2. features, once per feature type and test set ----------------------------------------
+def _compute_all_features(
+    features: Mapping[str, Any],
+    test_sets: Mapping[str, tuple[Any, np.ndarray]],
+    ts: Any,
+    logger: RunLogger,
+    show: bool,
+) -> tuple[dict[tuple[str, str], np.ndarray], dict[str, float]]:
+    """Features of every (feature type, test set), rows in the order of ``ts`` (NaN: missing)."""
     X: dict[tuple[str, str], np.ndarray] = {}
+    per_trajectory: dict[str, float] = {}
     jobs = [(f, t) for f in features for t in test_sets]
     for feature, testset in tqdm(jobs, desc="features", disable=not show, leave=False):
         tset, set_rows = test_sets[testset]
@@ -771,6 +746,8 @@ def run(cfg: Mapping[str, Any], logger: RunLogger | None = None) -> dict[str, fl
         full[set_rows] = values
         X[feature, testset] = full
         suffix = "" if testset == ORIGINAL else f"_{testset}"
+        if testset == ORIGINAL:
+            per_trajectory[feature] = seconds / max(len(tset), 1)
         logger.log_metrics(
             {
                 f"time/features{suffix}/{feature}": seconds,
@@ -779,6 +756,17 @@ def run(cfg: Mapping[str, Any], logger: RunLogger | None = None) -> dict[str, fl
         )
         if cached:
             logger.set_tags({f"aldmp.features_cached.{feature}": "true"})
+    return X, per_trajectory
+
+
+def _usable_rows(
+    ts: Any,
+    test_sets: Mapping[str, tuple[Any, np.ndarray]],
+    X: Mapping[tuple[str, str], np.ndarray],
+    logger: RunLogger,
+) -> np.ndarray:
+    """Rows present in every test set and encoded by every feature type (others: skipped.csv)."""
+    labels_all = np.asarray(ts.labels)
     valid = np.ones(len(ts), dtype=bool)
     for _, set_rows in test_sets.values():
         present = np.zeros(len(ts), dtype=bool)
@@ -813,7 +801,259 @@ def run(cfg: Mapping[str, Any], logger: RunLogger | None = None) -> dict[str, fl
             "type and are left out of every split (see skipped.csv)"
         )
     logger.log_params({"dataset.n_used": int(valid.sum()), "dataset.n_skipped": int(skipped.size)})
-    used = np.flatnonzero(valid)
+    return np.flatnonzero(valid)
+
+
+def _fit_kwargs(estimator: Any, split_cfg: Mapping[str, Any], groups: np.ndarray | None) -> dict:
+    """``groups`` for the inner folds where the test subjects are unseen (subject protocols)."""
+    if groups is None or split_cfg.get("protocol", "ratio") == "ratio":
+        return {}
+    try:
+        accepts = "groups" in inspect.signature(estimator.fit).parameters
+    except (TypeError, ValueError):
+        accepts = False
+    return {"groups": groups} if accepts else {}
+
+
+def _single_call_latency(
+    model: _Model,
+    estimator: Any,
+    feature_spec: Mapping[str, Any] | None,
+    tset: Any,
+    repeats: int = 5,
+) -> float:
+    """Median seconds of one ``predict`` call on one raw trajectory (features included)."""
+    one = tset.subset(np.array([0]))
+    transformer = None
+    if not model.is_peer:
+        transformer = build(feature_spec, where=f"features.{model.feature}").fit(one)
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        if transformer is None:
+            estimator.predict(one)
+        else:
+            estimator.predict(np.asarray(transformer.transform(one), dtype=np.float64))
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+@dataclass
+class _Evaluation:
+    """Everything one seed x split x model produces."""
+
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    confusion_rows: list[dict[str, Any]] = field(default_factory=list)
+    confusions: dict[tuple[str, str, str, str], np.ndarray] = field(default_factory=dict)
+    fit_warnings: dict[str, int] = field(default_factory=dict)
+
+
+def _fit_and_evaluate(
+    model: _Model,
+    seed: int,
+    split_name: str,
+    train: np.ndarray,
+    test: np.ndarray,
+    *,
+    ts: Any,
+    test_sets: Mapping[str, tuple[Any, np.ndarray]],
+    X: Mapping[tuple[str, str], np.ndarray],
+    feature_seconds: Mapping[str, float],
+    feature_spec: Mapping[str, Any] | None,
+    split_cfg: Mapping[str, Any],
+    classes: np.ndarray,
+    out: _Evaluation,
+    latency: bool,
+) -> dict[str, float]:
+    """Fit one model on the unwarped training rows; evaluate it on every test set."""
+    from aldmp_torch.recognition.metrics import classification_metrics, confusion_matrix
+
+    labels_all = np.asarray(ts.labels)
+    groups_all = None if ts.groups is None else np.asarray(ts.groups)
+    estimator = model.make(seed)
+    train_groups = None if groups_all is None else groups_all[train]
+    start = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        if model.is_peer:
+            estimator.fit(ts.subset(train), labels_all[train])
+        else:
+            kwargs = _fit_kwargs(estimator, split_cfg, train_groups)
+            estimator.fit(X[model.feature, ORIGINAL][train], labels_all[train], **kwargs)
+    fit_time = time.perf_counter() - start
+    for w in caught:  # reported once per run at the end, not once per fit
+        text = f"{w.category.__name__}: {w.message}"
+        if not any(m in text for m in _SMALL_CLASS_WARNINGS):
+            out.fit_warnings[text] = out.fit_warnings.get(text, 0) + 1
+    key_args = (model.feature, model.classifier, split_name, seed)
+    logged = {result_key("time_fit", *key_args): fit_time}
+    single = float("nan")
+    if latency:
+        single = _single_call_latency(model, estimator, feature_spec, test_sets[ORIGINAL][0])
+        logged[result_key("latency_single", *key_args)] = single
+    for testset, (tset, set_rows) in test_sets.items():
+        start = time.perf_counter()
+        if model.is_peer:
+            where_in_set = np.empty(len(ts), dtype=np.int64)
+            where_in_set[set_rows] = np.arange(set_rows.size)
+            pred = estimator.predict(tset.subset(where_in_set[test]))
+        else:
+            pred = estimator.predict(X[model.feature, testset][test])
+        predict_time = time.perf_counter() - start
+        # cost of one trajectory in a batch: the features (computed once for the whole set)
+        # plus the classifier's share of the batch prediction
+        per_trajectory = predict_time / max(test.size, 1)
+        if not model.is_peer:
+            per_trajectory += feature_seconds.get(model.feature, 0.0)
+        y_true = labels_all[test]
+        scores = classification_metrics(y_true, pred, labels=classes)
+        for name, value in scores.items():
+            name = name.replace("/", ".")  # recall/<class> -> recall.<class>
+            logged[result_key(name, *key_args, testset)] = value
+        logged[result_key("time_predict", *key_args, testset)] = predict_time
+        logged[result_key("time_per_trajectory", *key_args, testset)] = per_trajectory
+        out.rows.append(
+            {
+                "seed": seed,
+                "split": split_name,
+                "feature": model.feature,
+                "classifier": model.classifier,
+                "testset": testset,
+                "n_train": int(train.size),
+                "n_test": int(test.size),
+                **{m: scores[m] for m in TABLE_METRICS},
+                "fit_time": fit_time,
+                "predict_time": predict_time,
+                "time_per_trajectory": per_trajectory,
+                "latency_single": single if testset == ORIGINAL else float("nan"),
+            }
+        )
+        matrix, _ = confusion_matrix(y_true, pred, labels=classes)
+        ckey = (model.feature, model.classifier, split_name, testset)
+        out.confusions[ckey] = out.confusions.get(ckey, 0) + matrix
+        nz_true, nz_pred = np.nonzero(matrix)
+        out.confusion_rows.extend(
+            {
+                "feature": model.feature,
+                "classifier": model.classifier,
+                "split": split_name,
+                "seed": seed,
+                "testset": testset,
+                "true": classes[i],
+                "predicted": classes[j],
+                "count": int(matrix[i, j]),
+            }
+            for i, j in zip(nz_true, nz_pred, strict=True)
+        )
+    return logged
+
+
+def _log_models(
+    cfg: Mapping[str, Any],
+    models: Sequence[_Model],
+    features: Mapping[str, Any],
+    X: Mapping[tuple[str, str], np.ndarray],
+    ts: Any,
+    used: np.ndarray,
+    labels: np.ndarray,
+    seed: int,
+    logger: RunLogger,
+) -> None:
+    """Trained models, refitted on every usable trajectory (opt out: model_logging: false)."""
+    if not cfg.get("model_logging", True):
+        return
+    from aldmp_torch.recognition.trajectory_classifier import TrajectoryClassifier
+
+    units = (getattr(ts, "metadata", None) or {}).get("units")
+    for model in models:
+        if model.is_peer:  # methods on raw trajectories are not exported
+            continue
+        estimator = model.make(seed).fit(X[model.feature, ORIGINAL][used], labels)
+        fitted = TrajectoryClassifier.from_fitted(
+            build(features[model.feature], where=f"features.{model.feature}"),
+            estimator,
+            n_dims=int(ts.dim),
+            coord_names=list(ts.coord_names),
+            units=units,
+        )
+        logger.log_model(
+            fitted,
+            f"{model.feature}-{model.classifier}",
+            tags={"aldmp.dataset_fingerprint": ts.fingerprint()},
+        )
+
+
+def _aggregate(results: pd.DataFrame, logger: RunLogger) -> tuple[pd.DataFrame, dict[str, float]]:
+    """Means and spreads over seeds, logged as summary.csv and ``/mean``, ``/std`` metrics."""
+    summary = summarize(results)
+    logger.log_table(summary, "summary.csv")
+    final: dict[str, float] = {}
+    for _, r in summary.iterrows():
+        for metric in TABLE_METRICS:
+            for stat in ("mean", "std"):
+                value = float(r[f"{metric}_{stat}"])
+                key = result_key(
+                    metric, r["feature"], r["classifier"], r["split"], stat, r["testset"]
+                )
+                final[key] = value
+    logger.log_metrics(final)
+    return summary, final
+
+
+def run(cfg: Mapping[str, Any], logger: RunLogger | None = None) -> dict[str, float]:
+    """Run the recognition experiment of a configuration and log every result.
+
+    Parameters
+    ----------
+    cfg : mapping
+        Plain, resolved configuration: ``dataset`` (``name``, ``loader``), ``features``
+        (name -> transformer spec), ``classifier`` (name -> ``kind``, ``params``, ``grid``,
+        ``cv``, ``scale``), ``peers`` (name -> estimator spec on raw trajectories, optional),
+        ``split`` (``protocol``, ``ratios``, ``seeds``, ...), ``warp`` (``tests``: name ->
+        warp spec; ``sweep``: warp spec with ``strengths``; ``reference``: warp spec of the
+        ``resampled`` test set), ``progress`` (bool), ``print_table`` (bool), ``latency``
+        (bool: measure the single-call latency of every model).
+    logger : RunLogger, optional
+        Where results go (default: a :class:`~aldmp_torch.runlog.NullLogger`).
+
+    Returns
+    -------
+    dict of str -> float
+        Mean and standard deviation over seeds of accuracy, balanced accuracy and macro-F1 for
+        every feature x classifier x split x test set (:func:`result_key` names ending in
+        ``/mean`` and ``/std``).
+
+    Raises
+    ------
+    ConfigError
+        Invalid configuration (checked before any data is loaded).
+    DataError
+        Missing or unusable data.
+    """
+    cfg = copy.deepcopy(dict(cfg))
+    check_config(cfg)
+    logger = logger if logger is not None else NullLogger()
+    show = bool(cfg.get("progress", True))
+    split_cfg = _split_settings(cfg)
+    features = _mapping(cfg, "features")
+    classifier_specs = _mapping(cfg, "classifier")
+    peers = _mapping(cfg, "peers")
+
+    # 1. data and warped copies ------------------------------------------------------------
+    t0 = time.perf_counter()
+    if show:
+        print(f"loading {cfg['dataset'].get('name', 'the data set')} ...", file=sys.stderr)
+    ts = load_dataset(cfg["dataset"])
+    labels_all = np.asarray(ts.labels)
+    _check_class_counts(labels_all, split_cfg)
+    logger.log_params(_dataset_params(cfg, ts))
+    logger.set_tags({"aldmp.dataset_fingerprint": ts.fingerprint()})
+    test_sets = make_test_sets(ts, cfg)
+    logger.log_metrics({"time/load_and_warp": time.perf_counter() - t0})
+
+    # 2. features, once per feature type and test set ----------------------------------------
+    X, feature_seconds = _compute_all_features(features, test_sets, ts, logger, show)
+    used = _usable_rows(ts, test_sets, X, logger)
     labels = labels_all[used]
     groups = None if ts.groups is None else np.asarray(ts.groups)[used]
     _check_class_counts(labels, split_cfg)
@@ -829,11 +1069,8 @@ def run(cfg: Mapping[str, Any], logger: RunLogger | None = None) -> dict[str, fl
 
     # 4. seeds x splits x models ---------------------------------------------------------------
     seeds = [int(s) for s in split_cfg["seeds"]]
-    rows: list[dict[str, Any]] = []
-    confusion_rows: list[dict[str, Any]] = []
-    confusions: dict[tuple[str, str, str, str], np.ndarray] = {}
+    out = _Evaluation()
     split_names: list[str] = []
-    fit_warnings: dict[str, int] = {}
     bar = None
     for seed in seeds:
         splits = make_splits(split_cfg, labels, groups, seed)
@@ -846,123 +1083,47 @@ def run(cfg: Mapping[str, Any], logger: RunLogger | None = None) -> dict[str, fl
         for split_name, (train_local, test_local) in splits.items():
             if split_name not in split_names:
                 split_names.append(split_name)
-            train, test = used[train_local], used[test_local]
             for model in models:
                 bar.set_postfix_str(f"s{seed} {split_name} {model.feature}/{model.classifier}")
-                estimator = model.make(seed)
-                start = time.perf_counter()
-                with warnings.catch_warnings(record=True) as caught:
-                    warnings.simplefilter("always")
-                    if model.is_peer:
-                        estimator.fit(ts.subset(train), labels_all[train])
-                    else:
-                        estimator.fit(X[model.feature, ORIGINAL][train], labels_all[train])
-                fit_time = time.perf_counter() - start
-                for w in caught:  # reported once per run at the end, not once per fit
-                    text = f"{w.category.__name__}: {w.message}"
-                    if not any(m in text for m in _SMALL_CLASS_WARNINGS):
-                        fit_warnings[text] = fit_warnings.get(text, 0) + 1
-                key_args = (model.feature, model.classifier, split_name, seed)
-                logged = {result_key("time_fit", *key_args): fit_time}
-                for testset, (tset, set_rows) in test_sets.items():
-                    start = time.perf_counter()
-                    if model.is_peer:
-                        where_in_set = np.empty(len(ts), dtype=np.int64)
-                        where_in_set[set_rows] = np.arange(set_rows.size)
-                        pred = estimator.predict(tset.subset(where_in_set[test]))
-                    else:
-                        pred = estimator.predict(X[model.feature, testset][test])
-                    predict_time = time.perf_counter() - start
-                    y_true = labels_all[test]
-                    scores = classification_metrics(y_true, pred, labels=classes)
-                    for name, value in scores.items():
-                        name = name.replace("/", ".")  # recall/<class> -> recall.<class>
-                        logged[result_key(name, *key_args, testset)] = value
-                    logged[result_key("time_predict", *key_args, testset)] = predict_time
-                    rows.append(
-                        {
-                            "seed": seed,
-                            "split": split_name,
-                            "feature": model.feature,
-                            "classifier": model.classifier,
-                            "testset": testset,
-                            "n_train": int(train.size),
-                            "n_test": int(test.size),
-                            **{m: scores[m] for m in TABLE_METRICS},
-                            "fit_time": fit_time,
-                            "predict_time": predict_time,
-                        }
-                    )
-                    matrix, _ = confusion_matrix(y_true, pred, labels=classes)
-                    ckey = (model.feature, model.classifier, split_name, testset)
-                    confusions[ckey] = confusions.get(ckey, 0) + matrix
-                    nz_true, nz_pred = np.nonzero(matrix)
-                    confusion_rows.extend(
-                        {
-                            "feature": model.feature,
-                            "classifier": model.classifier,
-                            "split": split_name,
-                            "seed": seed,
-                            "testset": testset,
-                            "true": classes[i],
-                            "predicted": classes[j],
-                            "count": int(matrix[i, j]),
-                        }
-                        for i, j in zip(nz_true, nz_pred, strict=True)
-                    )
+                logged = _fit_and_evaluate(
+                    model,
+                    seed,
+                    split_name,
+                    used[train_local],
+                    used[test_local],
+                    ts=ts,
+                    test_sets=test_sets,
+                    X=X,
+                    feature_seconds=feature_seconds,
+                    feature_spec=None if model.is_peer else features[model.feature],
+                    split_cfg=split_cfg,
+                    classes=classes,
+                    out=out,
+                    latency=bool(cfg.get("latency", False)),
+                )
                 logger.log_metrics(logged)
                 bar.update()
             # the growing tables after every split: a run that dies keeps what it finished
-            logger.log_table(pd.DataFrame(rows), "results.csv")
-            logger.log_table(pd.DataFrame(confusion_rows), "confusion_matrices.csv")
+            logger.log_table(pd.DataFrame(out.rows), "results.csv")
+            logger.log_table(pd.DataFrame(out.confusion_rows), "confusion_matrices.csv")
     if bar is not None:
         bar.close()
-    if fit_warnings:
+    if out.fit_warnings:
         logger.log_table(
-            pd.DataFrame({"warning": list(fit_warnings), "fits": list(fit_warnings.values())}),
+            pd.DataFrame(
+                {"warning": list(out.fit_warnings), "fits": list(out.fit_warnings.values())}
+            ),
             "fit_warnings.csv",
         )
-        for text, count in fit_warnings.items():
+        for text, count in out.fit_warnings.items():
             print(f"warning ({count} fits): {text}", file=sys.stderr)
 
-    # trained models, refitted on every usable trajectory (opt out: model_logging: false)
-    if cfg.get("model_logging", True):
-        from aldmp_torch.recognition.trajectory_classifier import TrajectoryClassifier
-
-        units = (getattr(ts, "metadata", None) or {}).get("units")
-        for model in models:
-            if model.is_peer:  # methods on raw trajectories are not exported
-                continue
-            estimator = model.make(seeds[0]).fit(X[model.feature, ORIGINAL][used], labels)
-            fitted = TrajectoryClassifier.from_fitted(
-                build(features[model.feature], where=f"features.{model.feature}"),
-                estimator,
-                n_dims=int(ts.dim),
-                coord_names=list(ts.coord_names),
-                units=units,
-            )
-            logger.log_model(
-                fitted,
-                f"{model.feature}-{model.classifier}",
-                tags={"aldmp.dataset_fingerprint": ts.fingerprint()},
-            )
+    _log_models(cfg, models, features, X, ts, used, labels, seeds[0], logger)
 
     # 5. aggregates --------------------------------------------------------------------------
-    results = pd.DataFrame(rows)
-    summary = summarize(results)
-    logger.log_table(summary, "summary.csv")
-    final: dict[str, float] = {}
-    for _, r in summary.iterrows():
-        for metric in TABLE_METRICS:
-            for stat in ("mean", "std"):
-                value = float(r[f"{metric}_{stat}"])
-                key = result_key(
-                    metric, r["feature"], r["classifier"], r["split"], stat, r["testset"]
-                )
-                final[key] = value
-    logger.log_metrics(final)
-    if confusions:
-        _log_confusions(logger, confusions, classes, split_names[-1])
+    summary, final = _aggregate(pd.DataFrame(out.rows), logger)
+    if out.confusions:
+        _log_confusions(logger, out.confusions, classes, split_names[-1])
     if cfg.get("print_table", True):
         name = cfg.get("name") or cfg["dataset"].get("name", "")
         print(f"\n[{name}] {len(used)} trajectories, {len(classes)} classes, seeds {seeds}")
