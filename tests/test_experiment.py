@@ -296,16 +296,15 @@ def test_end_to_end_run_is_tracked(tmp_path, capsys):
     assert {"true", "predicted", "count", "testset"} <= set(cm.columns)
 
 
-def test_failed_run_is_marked_failed(tmp_path):
+def test_data_error_is_refused_before_a_run_is_created(tmp_path):
+    """Too few trajectories is found before the tracked run exists (no FAILED run left behind;
+    a run failing part way is marked FAILED: tests/test_tracking.py)."""
     store = f"sqlite:///{tmp_path}/mlflow.db"
     cfg = tiny_cfg(tracking={"enabled": True, "uri": store})
     cfg["dataset"]["loader"]["n_per_class"] = 1  # fewer samples than needed per class
     with pytest.raises(Exception, match="fewer than 2"):
         cli.run_task(cfg, context={})
-    client = trk.make_client(store)
-    (run,) = client.search_runs([client.get_experiment_by_name("tiny_test").experiment_id])
-    assert run.info.status == "FAILED"
-    assert "fewer than 2" in run.data.tags["aldmp.error"]
+    assert not (tmp_path / "mlflow.db").exists()
 
 
 @pytest.mark.slow
