@@ -124,6 +124,16 @@ class Problem(IntEnum):
         "its results<? ({names}, up to {peak:.3g})?> exceed the range of <?{dtype}|the output "
         "dtype?>; use float64 or rescale the data (centre it, change units)",
     )
+    BAD_CELL = (
+        12,
+        "non-numeric value<? '{value}'?> in <?column '{column}'|a numeric column?>; correct the "
+        "cell or drop its row",
+    )
+    REPEATED_ID = (
+        13,
+        "the id is used by <?{n_blocks}|several?> separate blocks of rows<? ({blocks})?>: two "
+        "recordings share one id; give each its own id (or keep the rows of one together)",
+    )
     DEFERRED = 100, "left to the torch reference by the fused kernel (internal)"
 
     def message(self, **fields: Any) -> str:

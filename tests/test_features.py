@@ -290,36 +290,28 @@ def test_device_follows_parameter():
 
 
 # scikit-learn's common checks feed 2-D tabular data; the transformers read an (n, T) array as n
-# one-dimensional trajectories of T samples. The checks below assume tabular semantics or feed
-# random rows that are not regular curves (AL-DMP rejects them by design); the properties they
-# guard (subset/order invariance, dtype handling) are tested on real trajectories above.
-_NOT_TABULAR = {
-    "check_n_features_in": "features are defined per trajectory; there is no n_features_in_",
-    "check_n_features_in_after_fitting": "features are defined per trajectory",
-    "check_fit2d_predict1d": "a 1-D input is one trajectory, not a row",
-    "check_transformer_data_not_an_array": "inputs are arrays, lists or TrajectorySets",
-    "check_fit_idempotent": "feeds 2-sample trajectories, rejected as too short",
+# one-dimensional trajectories of T samples, and most checks pass that way. The ones listed below
+# fail for reasons inherent to trajectory input (each reason says which); the properties they
+# guard (subset/order invariance, dtype handling) are also tested on real trajectories above.
+# The AL-DMP instance under test has stationary_threshold=0: the checks' rows have 3-5 samples,
+# and with the default threshold a row with one short chord counts as pausing (fewer than 3
+# moving samples), which is the pause detection working, not an API fault.
+_INHERENT = {
+    "check_n_features_in": "a trajectory may have any number of samples T: there is no fixed "
+    "n_features_in_ (an (n, T) input has T samples per trajectory, not T features)",
+    "check_n_features_in_after_fitting": "transform accepts trajectories of any length, so a "
+    "different number of columns (samples) is not an error",
+    "check_fit_idempotent": "feeds 2-sample trajectories, too short for any of the fits "
+    "(min_samples=3: a curve needs three samples for its derivatives)",
 }
-_RANDOM_ROWS = "random tabular rows contain non-regular curves, rejected by on_error='raise'"
+_CONSTANT_ROWS = (
+    "integer-cast random rows include a row that never moves (ALDMP: also rows with repeated "
+    "samples, i.e. pauses): such a trajectory has no features and is reported, by design"
+)
 _EXPECTED = {
-    "ALDMPFeatures": {
-        **_NOT_TABULAR,
-        **{
-            name: _RANDOM_ROWS
-            for name in (
-                "check_dict_unchanged",
-                "check_estimators_dtypes",
-                "check_f_contiguous_array_estimator",
-                "check_methods_sample_order_invariance",
-                "check_methods_subset_invariance",
-                "check_transformer_general",
-                "check_transformer_preserve_dtypes",
-                "check_fit_score_takes_y",
-            )
-        },
-    },
-    "DMPFeatures": {**_NOT_TABULAR, "check_estimators_dtypes": _RANDOM_ROWS},
-    "BSplineFeatures": dict(_NOT_TABULAR),
+    "ALDMPFeatures": {**_INHERENT, "check_estimators_dtypes": _CONSTANT_ROWS},
+    "DMPFeatures": {**_INHERENT, "check_estimators_dtypes": _CONSTANT_ROWS},
+    "BSplineFeatures": dict(_INHERENT),
 }
 
 
@@ -329,7 +321,7 @@ def _expected_failed(estimator):
 
 @parametrize_with_checks(
     [
-        ALDMPFeatures(dtype="float64"),
+        ALDMPFeatures(dtype="float64", stationary_threshold=0.0),
         DMPFeatures(dtype="float64"),
         BSplineFeatures(dtype="float64"),
     ],

@@ -20,7 +20,8 @@ from aldmp_torch.datasets import (
     load_long,
 )
 from aldmp_torch.datasets._paths import repo_root
-from aldmp_torch.errors import ConfigError, DataError, DatasetNotFoundError
+from aldmp_torch.errors import ConfigError, DataError, DatasetNotFoundError, TrajectoryProblem
+from aldmp_torch.problems import Problem
 
 ROOT = repo_root()
 
@@ -133,10 +134,10 @@ def test_bad_trajectories_are_reported_precisely(bad_csv):
     assert (problems["nan"].row, problems["nan"].sample) == (8, 1)
     assert "samples 1-2" in problems["nan"].reason
     assert (problems["back"].row, problems["back"].sample) == (15, 3)
-    assert "decreasing" in problems["back"].reason
+    assert problems["back"].code is Problem.NOT_INCREASING
     assert (problems["dup"].row, problems["dup"].sample) == (19, 2)
-    assert "duplicate" in problems["dup"].reason
-    assert problems["single"].row == 22 and "only 1 sample" in problems["single"].reason
+    assert problems["dup"].code is Problem.NOT_INCREASING
+    assert problems["single"].row == 22 and "too few samples (1)" in problems["single"].reason
     assert problems["relabel"].row == 27 and "label changes" in problems["relabel"].reason
     assert "row 15" in str(info.value) and "trajectory 'back'" in str(info.value)
     assert "on_error='skip'" in str(info.value)
@@ -150,9 +151,10 @@ def test_skip_keeps_the_good_ones_and_lists_the_rest(bad_csv):
     assert len(summary) == 1 and "skipped 5" in str(summary[0].message)
     assert ts.ids.tolist() == ["good1", "good2"]
     assert ts.labels.tolist() == ["a", "b"] and ts.groups.tolist() == ["s1", "s2"]
-    skipped = ts.metadata["skipped"]
-    assert {s["trajectory_id"] for s in skipped} == {"nan", "back", "dup", "single", "relabel"}
-    assert all("description" in s and s["source"] == str(bad_csv) for s in skipped)
+    skipped = ts.metadata["skipped"]  # the problem objects themselves, not dicts
+    assert all(isinstance(s, TrajectoryProblem) for s in skipped)
+    assert {s.trajectory_id for s in skipped} == {"nan", "back", "dup", "single", "relabel"}
+    assert all(s.source == str(bad_csv) for s in skipped)
 
 
 def test_missing_column_is_named(tmp_path):
@@ -165,13 +167,14 @@ def test_missing_column_is_named(tmp_path):
     with pytest.raises(DataError, match=r"\['z'\]"):
         load_long(path, time_column=None, coords=["x", "z"])
     ts = load_long(path, time_column=None)
-    np.testing.assert_array_equal(ts.timestamps[0], [0.0, 1.0])
+    assert ts.timestamps is None and ts.dt is None  # no time column: no invented timestamps
+    assert load_long(path, time_column=None, dt=0.01).dt == 0.01
 
 
 def test_non_numeric_values_and_rows_without_id(tmp_path):
     path = tmp_path / "text.csv"
     path.write_text("trajectory_id,t,x\na,0,1.0\na,1,oops\na,2,3.0\n")
-    with pytest.raises(DataError, match=r"'x' \(rows \[3\], e.g. 'oops'\)"):
+    with pytest.raises(DataError, match=r"row 3, trajectory 'a'.*value 'oops' in column 'x'"):
         load_long(path, coords=["x"])
     path.write_text("trajectory_id,t,x\na,0,1.0\na,1,2.0\n,2,3.0\nb,0,1\nb,1,2\n")
     with pytest.raises(DataError, match="without 'trajectory_id'") as info:
@@ -307,3 +310,74 @@ def test_c3d_missing_markers_are_reported_or_repaired(c3d_folder):
         load_c3d(folder / "throw" / "t2.c3d", markers=["hand"], missing="trim")
     # only the other markers: nothing is missing
     assert len(load_c3d(folder / "throw" / "t2.c3d", markers=["head"])) == 1
+
+
+# ---------------------------------------------------------------- silent-garbage battery (issue 11)
+
+
+def _example_with_bad_cell(tmp_path, value="oops"):
+    """The example file with one coordinate cell replaced: returns path, row, id."""
+    df = pd.read_csv(repo_root() / "data" / "example_trajectories.csv")
+    k = 40
+    df["x"] = df["x"].astype(object)
+    df.loc[k, "x"] = value
+    path = tmp_path / "one_bad_cell.csv"
+    df.to_csv(path, index=False)
+    return path, k + 2, str(df.loc[k, "trajectory_id"])
+
+
+def test_csv_with_one_non_numeric_coordinate_cell_keeps_the_column_and_names_the_cell(tmp_path):
+    path, row, tid = _example_with_bad_cell(tmp_path)
+    with pytest.raises(DataError) as info:
+        load_long(path)
+    (problem,) = info.value.problems
+    assert problem.code is Problem.BAD_CELL
+    assert (problem.source, problem.row, problem.trajectory_id) == (str(path), row, tid)
+    assert "'oops'" in problem.reason and "column 'x'" in problem.reason
+    assert f"row {row}, trajectory '{tid}'" in str(info.value)
+
+
+def test_csv_with_one_non_numeric_coordinate_cell_skips_that_trajectory_only(tmp_path):
+    path, _, tid = _example_with_bad_cell(tmp_path)
+    full = load_long()
+    with pytest.warns(SkippedTrajectoriesWarning, match=tid):
+        ts = load_long(path, on_error="skip")
+    assert ts.coord_names == ["x", "y", "z"] == full.coord_names
+    assert ts.ids.tolist() == [i for i in full.ids.tolist() if i != tid]
+    for i in ts.ids:
+        np.testing.assert_array_equal(
+            ts.positions[ts.index_of(i)], full.positions[full.index_of(i)]
+        )
+
+
+def test_text_column_is_not_a_coordinate(tmp_path):
+    rows = [
+        {"trajectory_id": "a", "t": k, "x": float(k), "hand": "left", "note": ""} for k in range(4)
+    ]
+    ts = load_long(write_csv(tmp_path / "text_col.csv", rows))
+    assert ts.coord_names == ["x"]
+
+
+def test_trajectory_id_repeated_with_continuing_time_is_reported(tmp_path):
+    line = np.stack([np.linspace(0, 1, 4)] * 2, axis=1)
+    rows = (
+        traj_rows("a", [0, 1, 2, 3], line)
+        + traj_rows("b", [0, 1, 2, 3], line)
+        + traj_rows("a", [4, 5, 6, 7], line + 1)  # rows 10-13: a second recording named "a"
+    )
+    path = write_csv(tmp_path / "repeated.csv", rows)
+    with pytest.raises(DataError) as info:
+        load_long(path)
+    (problem,) = info.value.problems
+    assert problem.code is Problem.REPEATED_ID and problem.trajectory_id == "a"
+    assert problem.row == 10 and "rows 2-5, rows 10-13" in problem.reason
+    with pytest.warns(SkippedTrajectoriesWarning):
+        assert load_long(path, on_error="skip").ids.tolist() == ["b"]
+
+
+def test_rows_interleaved_sample_by_sample_are_one_trajectory(tmp_path):
+    line = np.stack([np.linspace(0, 1, 4)] * 2, axis=1)
+    a, b = traj_rows("a", [0, 1, 2, 3], line), traj_rows("b", [0, 1, 2, 3], line)
+    rows = [r for pair in zip(a, b, strict=True) for r in pair]  # sorted by time
+    ts = load_long(write_csv(tmp_path / "by_time.csv", rows))
+    assert ts.ids.tolist() == ["a", "b"] and ts.lengths.tolist() == [4, 4]

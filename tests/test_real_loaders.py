@@ -57,7 +57,7 @@ def msr_clean():
 def test_msr_full_set_skips_the_untracked_sequence(msr_all):
     assert len(msr_all) == 566
     (skipped,) = msr_all.metadata["skipped"]
-    assert skipped["trajectory_id"] == "a13_s09_e02" and "no tracked frame" in skipped["reason"]
+    assert skipped.trajectory_id == "a13_s09_e02" and "no tracked frame" in skipped.reason
     assert msr_all.coord_names == ["j12_x", "j12_y", "j12_z"]
 
 
@@ -195,8 +195,8 @@ def test_roag_bad_rows_are_reported(tmp_path):
         ts = load_roag(tmp_path, on_error="skip")
     assert len(ts) == 97 and "p02_r03" not in ts.ids
     (skipped,) = ts.metadata["skipped"]
-    assert skipped["trajectory_id"] == "p02_r03" and skipped["row"] == first + 5 + 2
-    assert skipped["sample"] == 5 and skipped["source"].endswith("p02_h_complete_data.csv")
+    assert skipped.trajectory_id == "p02_r03" and skipped.row == first + 5 + 2
+    assert skipped.sample == 5 and skipped.source.endswith("p02_h_complete_data.csv")
 
 
 # ---------------------------------------------------------------- KUKA

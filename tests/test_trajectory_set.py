@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from aldmp_torch.datasets import TrajectorySet, concat, find_sample_problems
 from aldmp_torch.errors import DataError
+from aldmp_torch.problems import Problem
 
 
 def make_set(dtype=np.float64, labels="int", seed=0, n=7, d=3) -> TrajectorySet:
@@ -42,7 +43,9 @@ def make_set(dtype=np.float64, labels="int", seed=0, n=7, d=3) -> TrajectorySet:
 def test_defaults():
     ts = TrajectorySet([np.zeros((4, 2)), np.ones((2, 2))])
     assert len(ts) == 2 and ts.dim == 2
-    np.testing.assert_array_equal(ts.timestamps[0], [0.0, 1.0, 2.0, 3.0])
+    # no timestamps are invented: uniform sampling with the consumer's step
+    assert ts.timestamps is None and not ts.has_timestamps and ts.dt is None
+    np.testing.assert_array_equal(ts.sample_times(dt=0.5)[0], [0.0, 0.5, 1.0, 1.5])
     assert ts.ids.tolist() == ["0", "1"]
     assert ts.coord_names == ["x0", "x1"]
     assert ts.labels is None and ts.groups is None and ts.queries is None
@@ -207,10 +210,14 @@ def test_validate_names_trajectory_and_sample():
     assert "ok" not in by_id
     (p_nan,) = by_id["nan"]
     assert p_nan.index == 1 and p_nan.sample == 2 and "samples 2-3" in p_nan.reason
-    reasons = [(p.sample, p.reason.split(" ")[0]) for p in by_id["time"]]
-    assert reasons == [(2, "duplicate"), (4, "decreasing")]
+    assert [(p.sample, p.code) for p in by_id["time"]] == [
+        (2, Problem.NOT_INCREASING),
+        (4, Problem.NOT_INCREASING),
+    ]
+    assert "t[4] = 1.5 <= t[3] = 2" in by_id["time"][1].reason
     (p_single,) = by_id["single"]
-    assert p_single.sample is None and "only 1 sample" in p_single.reason
+    assert p_single.sample is None and p_single.code is Problem.TOO_FEW_SAMPLES
+    assert "too few samples (1)" in p_single.reason
     assert "trajectory 'nan'" in p_nan.describe()
 
 

@@ -85,7 +85,7 @@ def test_retime_rejects_bad_input():
         W.retime(pos[:1], t[:1], lambda x: x)
     t_bad = t.copy()
     t_bad[5] = t_bad[4]
-    with pytest.raises(InvalidTrajectoryError, match="duplicate timestamp"):
+    with pytest.raises(InvalidTrajectoryError, match="not strictly increasing"):
         W.retime(pos, t_bad, lambda x: x)
     with pytest.raises(ConfigError, match="non-decreasing"):
         W.retime(pos, t, lambda x: 1.0 - x, new_duration=1.0)
@@ -299,7 +299,7 @@ def test_warp_set_reports_bad_trajectories():
         warnings.simplefilter("always")
         out = W.warp_set(bad, "paper", on_error="skip")
     assert out.ids.tolist() == ["traj-0", "traj-2"]
-    assert out.metadata["skipped"][0]["trajectory_id"] == "traj-1"
+    assert out.metadata["skipped"][0].trajectory_id == "traj-1"
     assert any("skipped" in str(w.message) for w in caught)
     with pytest.raises(ConfigError, match="unknown warp"):
         W.warp_set(ts, "nope")

@@ -29,6 +29,8 @@ __all__ = [
     "SkippedTrajectoriesWarning",
     "ENV_VAR",
     "resolve_data_path",
+    "TrajectoryDataset",
+    "collate_trajectories",
     "load_dataset",
     "register_dataset",
     "available_datasets",
@@ -47,24 +49,26 @@ __all__ = [
 
 # public name -> "module:attribute" (module relative to this package), imported on first use
 _LAZY: dict[str, str] = {
-    "load_long": "generic:load_long",
-    "load_csv": "generic:load_csv",
-    "load_parquet": "generic:load_parquet",
+    "load_long": "long_format:load_long",
+    "load_csv": "long_format:load_csv",
+    "load_parquet": "long_format:load_parquet",
     "load_c3d": "generic:load_c3d",
     "load_msr_action3d": "msr_action3d:load_msr_action3d",
     "load_roag": "roag:load_roag",
     "load_kuka": "kuka:load_kuka",
     "load_panda": "panda:load_panda",
     "load_lasa": "lasa:load_lasa",
+    "TrajectoryDataset": "torch_data:TrajectoryDataset",
+    "collate_trajectories": "torch_data:collate_trajectories",
     "simulated": "simulated:",
     "warps": "warps:",
 }
 
 # data set name -> loader ("module:function" or a callable), for load_dataset
 _REGISTRY: dict[str, str | Callable[..., TrajectorySet]] = {
-    "csv": "generic:load_long",
-    "parquet": "generic:load_long",
-    "long": "generic:load_long",
+    "csv": "long_format:load_long",
+    "parquet": "long_format:load_long",
+    "long": "long_format:load_long",
     "c3d": "generic:load_c3d",
     "msr_action3d": "msr_action3d:load_msr_action3d",
     "roag": "roag:load_roag",

@@ -3,8 +3,8 @@
 Loaders collect :class:`~aldmp_torch.errors.TrajectoryProblem` records for bad files and bad
 trajectories, then call :func:`apply_policy`: with ``on_error="raise"`` a
 :class:`~aldmp_torch.errors.DataError` lists every problem; with ``"skip"`` one warning
-summarises what was left out, and the records go into ``metadata["skipped"]`` (plain dicts, so
-they survive the Parquet round trip).
+summarises what was left out, and the records themselves go into ``metadata["skipped"]`` (they
+stay objects in memory; only the Parquet writer turns them into JSON and its reader back).
 """
 
 from __future__ import annotations
@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from aldmp_torch.datasets._samples import find_sample_problems
+from aldmp_torch.datasets.trajectory_set import TrajectorySet
 from aldmp_torch.errors import DataError, TrajectoryProblem, check_on_error
 
 __all__ = [
@@ -24,20 +26,12 @@ __all__ = [
     "Candidate",
     "apply_policy",
     "build_set",
-    "problem_record",
     "raise_problems",
 ]
 
 
 class SkippedTrajectoriesWarning(UserWarning):
     """A loader left out bad trajectories or files (``on_error="skip"``)."""
-
-
-def problem_record(problem: TrajectoryProblem) -> dict:
-    """A JSON-friendly dict of a problem, with its one-line description."""
-    record = dataclasses.asdict(problem)
-    record["description"] = problem.describe()
-    return record
 
 
 def _listing(problems: Sequence[TrajectoryProblem], max_listed: int) -> str:
@@ -69,8 +63,8 @@ def apply_policy(
     *,
     n_good: int,
     max_listed: int = 10,
-) -> list[dict]:
-    """Raise or warn about ``problems``; return the records for ``metadata["skipped"]``.
+) -> list[TrajectoryProblem]:
+    """Raise or warn about ``problems``; return them for ``metadata["skipped"]``.
 
     Parameters
     ----------
@@ -85,8 +79,8 @@ def apply_policy(
 
     Returns
     -------
-    records : list of dict
-        One :func:`problem_record` per problem (empty when there were none).
+    problems : list of TrajectoryProblem
+        The problems (empty when there were none), for ``metadata["skipped"]``.
     """
     check_on_error(on_error)
     problems = list(problems)
@@ -113,7 +107,7 @@ def apply_policy(
         SkippedTrajectoriesWarning,
         stacklevel=3,
     )
-    return [problem_record(p) for p in problems]
+    return problems
 
 
 @dataclass
@@ -121,21 +115,23 @@ class Candidate:
     """One trajectory as a loader read it, before the checks.
 
     ``rows[k]`` is the row (or line) of ``source`` holding sample ``k`` (None when the format has
-    no rows); ``problems`` are problems the loader already found (sample, reason), e.g. lost
-    tracking; sample indices refer to the returned positions unless ``rows`` says otherwise.
+    no rows); ``timestamps`` is None for uniformly sampled data; ``problems`` are problems the
+    loader already found, as :class:`TrajectoryProblem` records (index and place filled in
+    here) or ``(sample, reason)`` pairs (e.g. from :func:`repair_gaps`); sample indices refer
+    to the returned positions unless ``rows`` says otherwise.
     ``check_finite=False`` skips the NaN/Inf check of the positions (when the loader has
     already reported those samples with a more precise reason).
     """
 
     trajectory_id: str
     positions: np.ndarray
-    timestamps: np.ndarray
+    timestamps: np.ndarray | None
     label: Any = None
     group: Any = None
     query: np.ndarray | None = None
     source: str | None = None
     rows: np.ndarray | None = None
-    problems: list[tuple[int | None, str]] = field(default_factory=list)
+    problems: list[TrajectoryProblem | tuple[int | None, str]] = field(default_factory=list)
     check_finite: bool = True
 
 
@@ -152,36 +148,40 @@ def build_set(
     has_labels: bool | None = None,
     has_groups: bool | None = None,
     has_queries: bool | None = None,
-):
+    dt: float | None = None,
+) -> TrajectorySet:
     """Check every candidate, apply the ``on_error`` policy and build the :class:`TrajectorySet`.
 
     Each candidate's samples are checked with :func:`find_sample_problems`; problems name the
     file, the row of the first bad sample, the trajectory id, its index among the candidates
     and the sample. Bad candidates are left out with ``on_error="skip"`` (listed in
     ``metadata["skipped"]``); ``"raise"`` raises a :class:`DataError` listing all problems.
+    The candidates have timestamps, or none has (uniform sampling, step ``dt`` if known).
     """
-    from aldmp_torch.datasets.trajectory_set import TrajectorySet, find_sample_problems
-
     check_on_error(on_error)
     if not candidates and not file_problems:
         raise DataError(f"{dataset}: found no trajectories to load (empty input)")
     problems = list(file_problems)
     good: list[Candidate] = []
     for index, c in enumerate(candidates):
-        found = list(c.problems) + find_sample_problems(
+        found = [
+            p if isinstance(p, TrajectoryProblem) else TrajectoryProblem(None, p[1], p[0])
+            for p in c.problems
+        ]
+        found += find_sample_problems(
             c.positions, c.timestamps, min_samples=min_samples, check_finite=c.check_finite
         )
-        for sample, reason in found:
-            row = None
-            if c.rows is not None and len(c.rows):
-                row = int(c.rows[0] if sample is None else c.rows[min(sample, len(c.rows) - 1)])
+        for p in found:
+            row = p.row
+            if row is None and c.rows is not None and len(c.rows):
+                k = 0 if p.sample is None else min(p.sample, len(c.rows) - 1)
+                row = int(c.rows[k])
             problems.append(
-                TrajectoryProblem(
+                dataclasses.replace(
+                    p,
                     index=index,
-                    reason=reason,
-                    sample=sample,
                     trajectory_id=c.trajectory_id,
-                    source=c.source,
+                    source=c.source if p.source is None else p.source,
                     row=row,
                 )
             )
@@ -196,9 +196,12 @@ def build_set(
         has_queries = any(c.query is not None for c in candidates)
     meta = dict(metadata or {})
     meta["skipped"] = skipped
+    timed = {c.timestamps is not None for c in candidates}
+    if len(timed) > 1:
+        raise DataError(f"{dataset}: some trajectories have timestamps and others not")
     return TrajectorySet(
         positions=[c.positions for c in good],
-        timestamps=[c.timestamps for c in good],
+        timestamps=[c.timestamps for c in good] if timed != {False} else None,
         labels=[c.label for c in good] if has_labels else None,
         groups=[c.group for c in good] if has_groups else None,
         queries=np.stack([np.asarray(c.query, dtype=np.float64) for c in good])
@@ -208,4 +211,5 @@ def build_set(
         coord_names=coord_names,
         metadata=meta,
         name=dataset if name is None else name,
+        dt=dt if timed == {False} else None,
     )

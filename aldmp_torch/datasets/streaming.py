@@ -31,6 +31,7 @@ the batch with ``valid=False`` and its problem, so that the caller decides (rais
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
@@ -498,12 +499,10 @@ class ParquetTrajectorySource:
         seen.update(fresh)
         for i in np.flatnonzero(flagged):
             a, e = int(starts[i]), int(stops[i])
-            for sample, reason in find_sample_problems(
-                flat[a:e], t_flat[a:e], min_samples=self.min_samples
-            ):
+            for p in find_sample_problems(flat[a:e], t_flat[a:e], min_samples=self.min_samples):
                 problems.append(
-                    TrajectoryProblem(
-                        int(i), reason, sample, trajectory_id=str(ids[i]), source=unit.path
+                    dataclasses.replace(
+                        p, index=int(i), trajectory_id=str(ids[i]), source=unit.path
                     )
                 )
         valid = np.ones(b, dtype=bool)

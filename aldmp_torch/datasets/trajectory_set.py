@@ -5,7 +5,9 @@ accepts. It holds ``n`` trajectories of possibly different lengths ``T_i`` in on
 dimension ``d``:
 
 - ``positions[i]``: array, shape ``(T_i, d)``,
-- ``timestamps[i]``: array, shape ``(T_i,)`` (uniform ``0, 1, 2, ...`` when not given),
+- ``timestamps[i]``: array, shape ``(T_i,)``, or ``timestamps is None`` for uniformly sampled
+  data (then ``dt``, the sampling step, may be known, or left to the consumer: the feature
+  transformers use their own ``dt``),
 - ``labels`` / ``groups``: array, shape ``(n,)`` of ints, floats, bools or strings (optional),
 - ``queries``: array, shape ``(n, m)`` (optional; the query point of skill learning, Sec. 5),
 - ``ids``: array of unique strings, shape ``(n,)``,
@@ -13,6 +15,10 @@ dimension ``d``:
 
 On disk it is stored in one long format (one row per sample, see ``docs/data_format.md``) that
 round-trips exactly: :meth:`TrajectorySet.to_parquet` / :meth:`TrajectorySet.from_parquet`.
+
+It indexes the way scikit-learn expects (``ts[index_array]`` is a subset, ``len(ts)`` and
+``ts.shape[0]`` are the number of trajectories), so ``cross_val_score`` and ``GridSearchCV`` take
+it as ``X``; :func:`collate` turns a list of its items into a padded torch batch (DataLoader).
 
 The container checks only structure at construction (dimensions, lengths, unique ids). Sample
 values (NaN runs, non-increasing time, single-sample trajectories) are checked by
@@ -22,6 +28,7 @@ caller's ``on_error`` policy.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from collections.abc import Iterator, Sequence
@@ -31,6 +38,15 @@ from typing import Any
 import numpy as np
 import torch
 
+from aldmp_torch.datasets._parquet import (
+    FORMAT_VERSION,
+    RESERVED_COLUMNS,
+    long_columns,
+    read_parquet,
+    write_parquet,
+)
+from aldmp_torch.datasets._samples import GAP_MODES, find_sample_problems, repair_gaps
+from aldmp_torch.datasets._values import as_float_array, normalize_values, value_kind
 from aldmp_torch.errors import DataError, TrajectoryProblem
 
 __all__ = [
@@ -38,249 +54,10 @@ __all__ = [
     "concat",
     "find_sample_problems",
     "repair_gaps",
+    "GAP_MODES",
     "FORMAT_VERSION",
     "RESERVED_COLUMNS",
 ]
-
-#: Version of the on-disk long format written by :meth:`TrajectorySet.to_parquet`.
-FORMAT_VERSION = 1
-#: Key of the JSON document in the Parquet schema metadata.
-_SCHEMA_KEY = b"aldmp_torch"
-#: Column names that cannot be coordinate names in the long format.
-RESERVED_COLUMNS = ("trajectory_id", "t", "label", "subject")
-_QUERY_PREFIX = "q"
-
-
-# --------------------------------------------------------------------------------------------
-# pure helpers
-# --------------------------------------------------------------------------------------------
-
-
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """Start and stop (exclusive) of each run of True in a 1-D boolean mask."""
-    if mask.size == 0 or not mask.any():
-        return []
-    padded = np.concatenate(([False], mask, [False])).astype(np.int8)
-    edges = np.flatnonzero(np.diff(padded))
-    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
-
-
-def _span(a: int, b: int) -> str:
-    return f"sample {a}" if b - a == 1 else f"samples {a}-{b - 1} ({b - a} samples)"
-
-
-def find_sample_problems(
-    positions: np.ndarray,
-    timestamps: np.ndarray,
-    *,
-    min_samples: int = 2,
-    check_finite: bool = True,
-) -> list[tuple[int | None, str]]:
-    """Find what is wrong with the samples of one trajectory.
-
-    Parameters
-    ----------
-    positions : array, shape (T, d)
-    timestamps : array, shape (T,)
-    min_samples : int
-        Fewer samples than this is a problem (a single sample has no path and no duration).
-    check_finite : bool
-        Report runs of non-finite positions (NaN/Inf).
-
-    Returns
-    -------
-    problems : list of (sample, reason)
-        ``sample`` is the 0-based sample where the problem starts (None for the whole
-        trajectory); one entry per run of consecutive bad samples, in sample order.
-    """
-    positions = np.asarray(positions)
-    timestamps = np.asarray(timestamps)
-    found: list[tuple[int | None, str]] = []
-    n = positions.shape[0]
-    if n < min_samples:
-        found.append((None, f"only {n} sample(s), at least {min_samples} are needed"))
-    if check_finite and positions.ndim == 2 and positions.shape[1] > 0:
-        bad = ~np.isfinite(positions).all(axis=1)
-    else:
-        bad = np.zeros(n, dtype=bool)
-    for a, b in _runs(bad):
-        found.append((a, f"non-finite positions (NaN/Inf) in {_span(a, b)}; interpolate or drop"))
-    bad_t = ~np.isfinite(timestamps)
-    for a, b in _runs(bad_t):
-        found.append((a, f"non-finite timestamps in {_span(a, b)}"))
-    if n >= 2:
-        with np.errstate(invalid="ignore"):
-            dt = np.diff(timestamps)
-        ok = np.isfinite(dt)
-        for a, b in _runs(ok & (dt == 0)):
-            found.append(
-                (
-                    a + 1,
-                    f"duplicate timestamp t={timestamps[a]:g} in {_span(a + 1, b + 1)}: "
-                    "time must increase strictly",
-                )
-            )
-        for a, b in _runs(ok & (dt < 0)):
-            found.append(
-                (
-                    a + 1,
-                    f"decreasing timestamps in {_span(a + 1, b + 1)} (t={timestamps[a]:g} -> "
-                    f"{timestamps[a + 1]:g}): time must increase strictly; sort the samples",
-                )
-            )
-    found.sort(key=lambda p: -1 if p[0] is None else p[0])
-    return found
-
-
-GAP_MODES = ("problem", "trim", "interpolate")
-
-
-def repair_gaps(
-    positions: np.ndarray,
-    timestamps: np.ndarray,
-    missing: np.ndarray,
-    mode: str = "interpolate",
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, list[tuple[int, str]]]:
-    """Handle missing samples (lost tracking, occluded markers) of one trajectory.
-
-    Parameters
-    ----------
-    positions : array, shape (T, d)
-    timestamps : array, shape (T,)
-    missing : bool array, shape (T,)
-        Samples whose positions are not valid.
-    mode : {"problem", "trim", "interpolate"}
-        ``"problem"``: every run of missing samples is a problem; ``"trim"``: leading and
-        trailing runs are cut off, inner runs are problems; ``"interpolate"``: leading and
-        trailing runs are cut off, inner runs are filled by linear interpolation in time.
-
-    Returns
-    -------
-    positions : array, shape (T', d)
-    timestamps : array, shape (T',)
-    kept : int array, shape (T',)
-        Original sample index of each returned sample.
-    n_interpolated : int
-        Number of filled samples.
-    problems : list of (sample, reason)
-        When there are problems, the trajectory is returned unchanged (nothing cut or filled),
-        so that the sample indices refer to it.
-    """
-    if mode not in GAP_MODES:
-        raise DataError(f"gap mode must be one of {GAP_MODES}, got {mode!r}")
-    missing = np.asarray(missing, dtype=bool)
-    n = missing.shape[0]
-    runs = _runs(missing)
-    problems: list[tuple[int, str]] = []
-    if missing.all():
-        return positions, timestamps, np.arange(n), 0, [(None, "no valid sample in the trajectory")]
-    if mode == "problem":
-        for a, b in runs:
-            problems.append((a, f"missing data (lost tracking) in {_span(a, b)}"))
-        return positions, timestamps, np.arange(n), 0, problems
-    valid = np.flatnonzero(~missing)
-    lo, hi = int(valid[0]), int(valid[-1]) + 1
-    pos = positions[lo:hi].copy()
-    tim = timestamps[lo:hi]
-    inner = missing[lo:hi]
-    n_filled = 0
-    if inner.any():
-        if mode == "trim":
-            for a, b in _runs(inner):
-                problems.append(
-                    (
-                        a + lo,
-                        f"missing data (lost tracking) in {_span(a + lo, b + lo)} inside the "
-                        "trajectory; pass the loader's interpolate option to fill such gaps",
-                    )
-                )
-            return positions, timestamps, np.arange(n), 0, problems
-        else:
-            good = ~inner
-            for j in range(pos.shape[1]):
-                pos[inner, j] = np.interp(tim[inner], tim[good], pos[good, j])
-            n_filled = int(inner.sum())
-    return pos, tim, np.arange(lo, hi), n_filled, problems
-
-
-def _normalize_values(values: Any, n: int, what: str) -> np.ndarray | None:
-    """Labels or groups as an array of one kind: int64, float64, bool or str."""
-    if values is None:
-        return None
-    if isinstance(values, torch.Tensor):
-        values = values.detach().cpu().numpy()
-    if isinstance(values, str) or not hasattr(values, "__len__"):
-        raise DataError(f"{what} must be a sequence of length {n}, got {type(values).__name__}")
-    if isinstance(values, np.ndarray):
-        arr = values
-    else:  # inspect python sequences item by item: np.asarray([1, "b"]) would give strings
-        arr = np.empty(len(values), dtype=object)
-        arr[:] = list(values)
-    if arr.dtype == object:
-        items = list(arr.ravel())
-        if all(isinstance(v, str) for v in items):
-            arr = np.asarray(items, dtype=str) if items else np.asarray([], dtype=str)
-        elif all(isinstance(v, bool | np.bool_) for v in items):
-            arr = np.asarray(items, dtype=bool)
-        elif all(isinstance(v, int | np.integer) and not isinstance(v, bool) for v in items):
-            arr = np.asarray(items, dtype=np.int64)
-        elif all(isinstance(v, int | float | np.integer | np.floating) for v in items):
-            arr = np.asarray(items, dtype=np.float64)
-        else:
-            kinds = sorted({type(v).__name__ for v in items})
-            raise DataError(
-                f"{what} mix types {kinds}; use one type (all ints, all floats or all strings)"
-            )
-    if arr.ndim != 1 or arr.shape[0] != n:
-        raise DataError(f"{what} must have shape ({n},), got {arr.shape}")
-    kind = arr.dtype.kind
-    if kind in "iu":
-        return arr.astype(np.int64, copy=False)
-    if kind == "f":
-        return arr.astype(np.float64, copy=False)
-    if kind == "b":
-        return arr
-    if kind in "US":
-        return arr.astype(str, copy=False)
-    raise DataError(f"{what} of dtype {arr.dtype} are not supported (use ints, floats or strings)")
-
-
-def _as_float_array(x: Any) -> np.ndarray:
-    if isinstance(x, torch.Tensor):
-        x = x.detach().cpu().numpy()
-    arr = np.asarray(x)
-    if arr.dtype.kind not in "f":
-        arr = arr.astype(np.float64)
-    return arr
-
-
-def _value_kind(arr: np.ndarray | None) -> str | None:
-    if arr is None:
-        return None
-    return {"i": "int", "f": "float", "b": "bool", "U": "str"}[arr.dtype.kind]
-
-
-def _kind_dtype(kind: str) -> Any:
-    return {"int": np.int64, "float": np.float64, "bool": bool, "str": str}[kind]
-
-
-def _group_rows(ids: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
-    """Rows of each id, ids in order of first appearance, rows in file order.
-
-    Returns
-    -------
-    unique_ids : array, shape (n,)
-    rows : list of n int arrays
-    """
-    uniq, first, inverse = np.unique(ids, return_index=True, return_inverse=True)
-    order = np.argsort(first, kind="stable")
-    rank = np.empty_like(order)
-    rank[order] = np.arange(order.size)
-    sample_group = rank[inverse.ravel()]
-    sorted_rows = np.argsort(sample_group, kind="stable")
-    counts = np.bincount(sample_group, minlength=order.size)
-    splits = np.split(sorted_rows, np.cumsum(counts)[:-1]) if order.size else []
-    return uniq[order], splits
 
 
 # --------------------------------------------------------------------------------------------
@@ -299,7 +76,8 @@ class TrajectorySet:
         All are stored in one common floating dtype (float32 stays float32; integers become
         float64). Every trajectory needs at least one sample.
     timestamps : sequence of array-like, each shape (T_i,), optional
-        Sample times. ``None`` gives ``0, 1, 2, ...`` (float64).
+        Sample times. ``None``: the trajectories are uniformly sampled and have no timestamps
+        (``ts.timestamps is None``); nothing is invented: consumers use ``dt``.
     labels : array-like, shape (n,), optional
         Class of each trajectory: ints (stored int64), floats, bools or strings.
     groups : array-like, shape (n,), optional
@@ -314,6 +92,10 @@ class TrajectorySet:
         Free, JSON-serializable information (sampling rate, units, source, skipped items).
     name : str
         Name of the data set.
+    dt : float, optional
+        Sampling step of a set without timestamps (e.g. ``1 / frame rate``); ``None``: unknown,
+        the consumer's step applies (the feature transformers' ``dt``). Not allowed together
+        with ``timestamps``.
 
     Raises
     ------
@@ -333,10 +115,11 @@ class TrajectorySet:
         coord_names: Sequence[str] | None = None,
         metadata: dict | None = None,
         name: str = "",
+        dt: float | None = None,
     ) -> None:
         if isinstance(positions, np.ndarray | torch.Tensor) and positions.ndim == 3:
             positions = list(positions)
-        pos = [_as_float_array(p) for p in positions]
+        pos = [as_float_array(p, f"positions of trajectory {i}") for i, p in enumerate(positions)]
         pos = [p.reshape(-1, 1) if p.ndim == 1 else p for p in pos]
         n = len(pos)
         for i, p in enumerate(pos):
@@ -363,14 +146,22 @@ class TrajectorySet:
         dtype = np.result_type(*{p.dtype for p in pos}) if pos else np.dtype(np.float64)
         self.positions: list[np.ndarray] = [np.ascontiguousarray(p, dtype=dtype) for p in pos]
 
+        self.timestamps: list[np.ndarray] | None = None
+        self.dt: float | None = None
         if timestamps is None:
-            self.timestamps: list[np.ndarray] = [
-                np.arange(p.shape[0], dtype=np.float64) for p in self.positions
-            ]
+            if dt is not None:
+                if not (isinstance(dt, int | float | np.number) and np.isfinite(dt) and dt > 0):
+                    raise DataError(f"dt must be a positive finite number, got {dt!r}")
+                self.dt = float(dt)
+        elif dt is not None:
+            raise DataError(
+                "pass timestamps or dt, not both (dt is the sampling step of a set without "
+                "timestamps)"
+            )
         else:
             if isinstance(timestamps, np.ndarray | torch.Tensor) and timestamps.ndim == 2:
                 timestamps = list(timestamps)
-            ts = [_as_float_array(t).reshape(-1) for t in timestamps]
+            ts = [as_float_array(t, "timestamps").reshape(-1) for t in timestamps]
             if len(ts) != n:
                 raise DataError(f"got {n} trajectories but {len(ts)} timestamp arrays")
             for i, (p, t) in enumerate(zip(self.positions, ts, strict=True)):
@@ -381,11 +172,11 @@ class TrajectorySet:
             tdtype = np.result_type(*{t.dtype for t in ts}) if ts else np.dtype(np.float64)
             self.timestamps = [np.ascontiguousarray(t, dtype=tdtype) for t in ts]
 
-        self.labels: np.ndarray | None = _normalize_values(labels, n, "labels")
-        self.groups: np.ndarray | None = _normalize_values(groups, n, "groups")
+        self.labels: np.ndarray | None = normalize_values(labels, n, "labels")
+        self.groups: np.ndarray | None = normalize_values(groups, n, "groups")
 
         if queries is not None:
-            q = _as_float_array(queries)
+            q = as_float_array(queries, "queries")
             if q.ndim == 1:
                 q = q.reshape(-1, 1)
             if q.ndim != 2 or q.shape[0] != n:
@@ -426,6 +217,39 @@ class TrajectorySet:
         return self.positions[0].dtype if self.positions else np.dtype(np.float64)
 
     @property
+    def has_timestamps(self) -> bool:
+        """Whether the trajectories carry timestamps (False: uniformly sampled, step ``dt``)."""
+        return self.timestamps is not None
+
+    @property
+    def shape(self) -> tuple[int]:
+        """``(n,)``: one row per trajectory, as scikit-learn counts and indexes samples."""
+        return (len(self),)
+
+    def sample_times(self, dt: float | None = None) -> list[np.ndarray]:
+        """Time of every sample: the timestamps, or ``k * step`` for a set without them.
+
+        ``step`` is the set's :attr:`dt`, else ``dt`` given here.
+
+        Raises
+        ------
+        DataError
+            A set without timestamps and without ``dt``, and no ``dt`` given.
+        """
+        if self.timestamps is not None:
+            return list(self.timestamps)
+        step = self.dt if self.dt is not None else dt
+        if step is None:
+            raise DataError(
+                f"{self.name or 'the set'} has no timestamps and no dt; pass dt (the sampling "
+                "step) to sample_times(), or build the set with dt=..."
+            )
+        return [np.arange(p.shape[0], dtype=np.float64) * step for p in self.positions]
+
+    def _times_of(self, index: np.ndarray) -> list[np.ndarray] | None:
+        return None if self.timestamps is None else [self.timestamps[i] for i in index]
+
+    @property
     def lengths(self) -> np.ndarray:
         """Number of samples of each trajectory, int64 array, shape (n,)."""
         return np.asarray([p.shape[0] for p in self.positions], dtype=np.int64)
@@ -435,8 +259,10 @@ class TrajectorySet:
         """Sorted unique labels (None when unlabeled)."""
         return None if self.labels is None else np.unique(self.labels)
 
-    def __iter__(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-        return iter(zip(self.positions, self.timestamps, strict=True))
+    def __iter__(self) -> Iterator[tuple[np.ndarray, np.ndarray | None]]:
+        """``(positions_i, timestamps_i)`` pairs (``timestamps_i`` None without timestamps)."""
+        times = self.timestamps if self.timestamps is not None else [None] * len(self)
+        return iter(zip(self.positions, times, strict=True))
 
     def __repr__(self) -> str:
         lengths = self.lengths
@@ -451,7 +277,12 @@ class TrajectorySet:
     def summary(self) -> dict:
         """Counts for reports: n, d, classes, trajectories per class, length range, duration."""
         lengths = self.lengths
-        durations = [float(t[-1] - t[0]) for t in self.timestamps]
+        if self.timestamps is not None:
+            durations = [float(t[-1] - t[0]) for t in self.timestamps]
+        elif self.dt is not None:
+            durations = [float((n - 1) * self.dt) for n in lengths]
+        else:
+            durations = []  # uniformly sampled with an unknown step: no duration
         out: dict[str, Any] = {
             "name": self.name,
             "n_trajectories": len(self),
@@ -459,8 +290,10 @@ class TrajectorySet:
             "coord_names": list(self.coord_names),
             "min_length": int(lengths.min()) if len(self) else 0,
             "max_length": int(lengths.max()) if len(self) else 0,
-            "min_duration": min(durations) if durations else 0.0,
-            "max_duration": max(durations) if durations else 0.0,
+            "min_duration": min(durations) if durations else None,
+            "max_duration": max(durations) if durations else None,
+            "has_timestamps": self.has_timestamps,
+            "dt": self.dt,
         }
         if self.labels is not None:
             cls, counts = np.unique(self.labels, return_counts=True)
@@ -503,7 +336,7 @@ class TrajectorySet:
         idx = self._index(index)
         return TrajectorySet(
             positions=[self.positions[i] for i in idx],
-            timestamps=[self.timestamps[i] for i in idx],
+            timestamps=self._times_of(idx),
             labels=None if self.labels is None else self.labels[idx],
             groups=None if self.groups is None else self.groups[idx],
             queries=None if self.queries is None else self.queries[idx],
@@ -511,6 +344,7 @@ class TrajectorySet:
             coord_names=self.coord_names,
             metadata=self.metadata,
             name=self.name,
+            dt=self.dt,
         )._keep_value_dtypes(self)
 
     def _keep_value_dtypes(self, like: TrajectorySet) -> TrajectorySet:
@@ -522,13 +356,18 @@ class TrajectorySet:
                     setattr(self, attr, src[:0].copy())
         return self
 
-    def __getitem__(self, index: Any) -> tuple[np.ndarray, np.ndarray] | TrajectorySet:
-        """``ts[i]`` -> ``(positions_i, timestamps_i)``; arrays, masks, slices -> subset."""
+    def __getitem__(self, index: Any) -> tuple[np.ndarray, np.ndarray | None] | TrajectorySet:
+        """``ts[i]`` -> ``(positions_i, timestamps_i)``; arrays, masks, slices -> subset.
+
+        ``ts[index, ...]`` (how scikit-learn indexes arrays) is ``ts[index]``.
+        """
+        if isinstance(index, tuple) and len(index) == 2 and index[1] is Ellipsis:
+            index = index[0]
         if isinstance(index, int | np.integer):
             i = int(index)
             if not -len(self) <= i < len(self):
                 raise IndexError(f"index {i} out of range for a set of {len(self)} trajectories")
-            return self.positions[i], self.timestamps[i]
+            return self.positions[i], None if self.timestamps is None else self.timestamps[i]
         return self.subset(index)
 
     def index_of(self, trajectory_id: str) -> int:
@@ -594,24 +433,29 @@ class TrajectorySet:
         Returns
         -------
         positions : Tensor, shape (B, K, d), ``dtype``, ``device``
-        timestamps : Tensor, shape (B, K), ``dtype``, ``device``
+        timestamps : Tensor, shape (B, K), ``dtype``, ``device``, or None
+            None for a set without timestamps and without ``dt`` (the consumer's step applies);
+            ``k * dt`` for a set with ``dt``.
         lengths : LongTensor, shape (B,)
         """
         lengths = self.lengths
         n, d = len(self), self.dim
         k_max = int(lengths.max()) if n else 0
+        times = None if self.timestamps is None and self.dt is None else self.sample_times()
         if n == 0:
             return (
                 torch.zeros((0, 0, d), dtype=dtype, device=device),
-                torch.zeros((0, 0), dtype=dtype, device=device),
+                None if times is None else torch.zeros((0, 0), dtype=dtype, device=device),
                 torch.zeros((0,), dtype=torch.long, device=device),
             )
         offsets = np.concatenate(([0], np.cumsum(lengths)[:-1]))
         take = offsets[:, None] + np.minimum(np.arange(k_max)[None, :], lengths[:, None] - 1)
         flat_p = np.concatenate(self.positions, axis=0)
-        flat_t = np.concatenate(self.timestamps, axis=0)
         pos = torch.from_numpy(flat_p[take]).to(dtype=dtype, device=device)
-        tim = torch.from_numpy(flat_t[take]).to(dtype=dtype, device=device)
+        tim = None
+        if times is not None:
+            flat_t = np.concatenate(times, axis=0)
+            tim = torch.from_numpy(flat_t[take]).to(dtype=dtype, device=device)
         lens = torch.from_numpy(lengths).to(device=device)
         return pos, tim, lens
 
@@ -627,7 +471,7 @@ class TrajectorySet:
 
         ``kwargs`` go to the constructor (labels, ids, ...).
         """
-        pos = _as_float_array(positions)
+        pos = as_float_array(positions, "positions")
         if pos.ndim != 3:
             raise DataError(f"padded positions must have shape (B, K, d), got {pos.shape}")
         b, k = pos.shape[:2]
@@ -637,7 +481,7 @@ class TrajectorySet:
             if isinstance(lengths, torch.Tensor):
                 lengths = lengths.detach().cpu().numpy()
             lens = np.asarray(lengths, dtype=np.int64).reshape(-1)
-        tim = None if timestamps is None else _as_float_array(timestamps)
+        tim = None if timestamps is None else as_float_array(timestamps, "timestamps")
         return cls(
             positions=[pos[i, : lens[i]] for i in range(b)],
             timestamps=None if tim is None else [tim[i, : lens[i]] for i in range(b)],
@@ -662,6 +506,7 @@ class TrajectorySet:
             "coord_names",
             "metadata",
             "name",
+            "dt",
         }
         unknown = set(changes) - allowed
         if unknown:
@@ -671,7 +516,7 @@ class TrajectorySet:
         if lengths is not None or (
             isinstance(positions, np.ndarray | torch.Tensor) and positions.ndim == 3
         ):
-            pos = _as_float_array(positions)
+            pos = as_float_array(positions, "positions")
             lens = (
                 np.full(pos.shape[0], pos.shape[1], dtype=np.int64)
                 if lengths is None
@@ -684,7 +529,7 @@ class TrajectorySet:
             )
             positions = [pos[i, : lens[i]] for i in range(pos.shape[0])]
             if timestamps is not None and not isinstance(timestamps, list):
-                tim = _as_float_array(timestamps)
+                tim = as_float_array(timestamps, "timestamps")
                 if tim.ndim == 2:
                     timestamps = [tim[i, : lens[i]] for i in range(tim.shape[0])]
         if timestamps is None:
@@ -697,6 +542,7 @@ class TrajectorySet:
                         "replace(positions=...) changes trajectory lengths; pass timestamps too"
                     )
             timestamps = self.timestamps
+        dt = changes.get("dt", self.dt if timestamps is None else None)
         out = TrajectorySet(
             positions=positions,
             timestamps=timestamps,
@@ -707,6 +553,7 @@ class TrajectorySet:
             coord_names=changes.get("coord_names", self.coord_names),
             metadata=changes.get("metadata", self.metadata),
             name=changes.get("name", self.name),
+            dt=dt,
         )
         return out._keep_value_dtypes(self)
 
@@ -735,12 +582,8 @@ class TrajectorySet:
         """
         out: list[TrajectoryProblem] = []
         for i, (p, t) in enumerate(self):
-            for sample, reason in find_sample_problems(p, t, min_samples=min_samples):
-                out.append(
-                    TrajectoryProblem(
-                        index=i, reason=reason, sample=sample, trajectory_id=str(self.ids[i])
-                    )
-                )
+            for problem in find_sample_problems(p, t, min_samples=min_samples):
+                out.append(dataclasses.replace(problem, index=i, trajectory_id=str(self.ids[i])))
         return out
 
     def equals(self, other: TrajectorySet) -> bool:
@@ -766,8 +609,13 @@ class TrajectorySet:
             and same(self.labels, other.labels)
             and same(self.groups, other.groups)
             and same(self.queries, other.queries)
+            and self.dt == other.dt
+            and self.has_timestamps == other.has_timestamps
             and all(same(a, b) for a, b in zip(self.positions, other.positions, strict=True))
-            and all(same(a, b) for a, b in zip(self.timestamps, other.timestamps, strict=True))
+            and (
+                self.timestamps is None
+                or all(same(a, b) for a, b in zip(self.timestamps, other.timestamps, strict=True))
+            )
         )
 
     def fingerprint(self) -> str:
@@ -794,7 +642,10 @@ class TrajectorySet:
         add_bytes("lengths", self.lengths)
         if len(self):
             add_bytes("positions", np.concatenate(self.positions, axis=0))
-            add_bytes("timestamps", np.concatenate(self.timestamps))
+            if self.timestamps is not None:
+                add_bytes("timestamps", np.concatenate(self.timestamps))
+            else:
+                h.update(f"timestamps:none:dt={self.dt!r}|".encode())
         add_values("ids", self.ids)
         add_values("labels", self.labels)
         add_values("groups", self.groups)
@@ -806,166 +657,31 @@ class TrajectorySet:
 
     # ---------------------------------------------------------------- storage
 
-    def _schema_document(self) -> dict:
-        doc = {
-            "format": "aldmp_torch.long",
-            "version": FORMAT_VERSION,
-            "name": self.name,
-            "n_trajectories": len(self),
-            "coord_names": self.coord_names,
-            "positions_dtype": self.dtype.str,
-            "timestamps_dtype": (
-                self.timestamps[0].dtype if self.timestamps else np.dtype("f8")
-            ).str,
-            "label_kind": _value_kind(self.labels),
-            "group_kind": _value_kind(self.groups),
-            "query_dim": None if self.queries is None else int(self.queries.shape[1]),
-            "queries_dtype": None if self.queries is None else self.queries.dtype.str,
-            "metadata": self.metadata,
-        }
-        try:
-            json.dumps(doc, allow_nan=True)
-        except (TypeError, ValueError) as exc:
-            raise DataError(
-                f"metadata of {self.name!r} is not JSON-serializable ({exc}); store plain "
-                "dicts, lists, strings, numbers, bools and None"
-            ) from exc
-        return doc
-
     def to_long_columns(self) -> dict[str, np.ndarray]:
         """Columns of the long format, one row per sample (see ``docs/data_format.md``)."""
-        clash = set(self.coord_names) & set(RESERVED_COLUMNS)
-        q_dim = 0 if self.queries is None else self.queries.shape[1]
-        q_names = [f"{_QUERY_PREFIX}{j}" for j in range(q_dim)]
-        clash |= set(self.coord_names) & set(q_names)
-        if clash:
-            raise DataError(
-                f"coordinate names {sorted(clash)} collide with reserved long-format columns "
-                f"{list(RESERVED_COLUMNS) + q_names}; rename them with replace(coord_names=...)"
-            )
-        lengths = self.lengths
-        rep = np.repeat(np.arange(len(self)), lengths)
-        cols: dict[str, np.ndarray] = {"trajectory_id": self.ids[rep]}
-        tdtype = self.timestamps[0].dtype if len(self) else np.dtype(np.float64)
-        cols["t"] = np.concatenate(self.timestamps) if len(self) else np.zeros(0, tdtype)
-        flat = np.concatenate(self.positions, axis=0) if len(self) else np.zeros((0, self.dim))
-        for j, c in enumerate(self.coord_names):
-            cols[c] = np.ascontiguousarray(flat[:, j])
-        if self.labels is not None:
-            cols["label"] = self.labels[rep]
-        if self.groups is not None:
-            cols["subject"] = self.groups[rep]
-        for j, qn in enumerate(q_names):
-            cols[qn] = self.queries[rep, j]
-        return cols
+        return long_columns(self)
 
     def to_parquet(self, path: str | Path) -> Path:
         """Write the long format (one row per sample) to a Parquet file.
 
-        Columns: ``trajectory_id`` (string), ``t``, one column per coordinate name, ``label``
-        and ``subject`` (when present), ``q0, q1, ...`` (queries, repeated on every row of a
-        trajectory). Name, coordinate names, dtypes, value kinds and ``metadata`` are stored
-        as JSON in the Parquet schema metadata (key ``aldmp_torch``). Reading it back with
-        :meth:`from_parquet` gives an equal set (:meth:`equals`).
+        Columns: ``trajectory_id`` (string), ``t`` (absent for a set without timestamps), one
+        column per coordinate name, ``label`` and ``subject`` (when present), ``q0, q1, ...``
+        (queries, repeated on every row of a trajectory). Name, coordinate names, dtypes, value
+        kinds, ``dt`` and ``metadata`` are stored as JSON in the Parquet schema metadata (key
+        ``aldmp_torch``). Reading it back with :meth:`from_parquet` gives an equal set
+        (:meth:`equals`).
         """
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-
-        path = Path(path)
-        doc = self._schema_document()
-        cols = self.to_long_columns()
-        arrays = {}
-        for key, arr in cols.items():
-            if arr.dtype.kind == "U":
-                arrays[key] = pa.array(arr.tolist(), type=pa.string())
-            else:
-                arrays[key] = pa.array(arr)
-        table = pa.table(arrays)
-        table = table.replace_schema_metadata({_SCHEMA_KEY: json.dumps(doc).encode()})
-        path.parent.mkdir(parents=True, exist_ok=True)
-        pq.write_table(table, path)
-        return path
+        return write_parquet(self, path)
 
     @classmethod
     def from_parquet(cls, path: str | Path) -> TrajectorySet:
         """Read a file written by :meth:`to_parquet`.
 
-        Files in the long format without the ``aldmp_torch`` schema document (written by other
-        tools) are read with :func:`aldmp_torch.datasets.generic.load_long`, which also checks
-        the sample values.
+        Files in the long format written by other tools (without the ``aldmp_torch`` schema
+        document) are refused with a pointer to :func:`aldmp_torch.datasets.load_long`, which
+        reads them and checks their sample values.
         """
-        import pyarrow.parquet as pq
-
-        path = Path(path)
-        try:
-            table = pq.read_table(path)
-        except Exception as exc:  # pyarrow raises several types for unreadable files
-            raise DataError(f"cannot read Parquet file {path}: {exc}") from exc
-        meta = table.schema.metadata or {}
-        if _SCHEMA_KEY not in meta:
-            from aldmp_torch.datasets.generic import load_long
-
-            return load_long(path)
-        doc = json.loads(meta[_SCHEMA_KEY].decode())
-        if doc.get("version", 0) > FORMAT_VERSION:
-            raise DataError(
-                f"{path} was written by format version {doc['version']}; this aldmp_torch reads "
-                f"up to {FORMAT_VERSION}: upgrade aldmp_torch"
-            )
-        coord_names = list(doc["coord_names"])
-        missing = [c for c in ["trajectory_id", "t", *coord_names] if c not in table.column_names]
-        if missing:
-            raise DataError(f"{path}: missing columns {missing}")
-
-        def col(name: str) -> np.ndarray:
-            return table.column(name).to_numpy()
-
-        ids_flat = np.asarray(table.column("trajectory_id").to_pylist(), dtype=str)
-        uniq, rows = _group_rows(ids_flat)
-        pdt = np.dtype(doc["positions_dtype"])
-        tdt = np.dtype(doc["timestamps_dtype"])
-        flat = (
-            np.stack([col(c).astype(pdt, copy=False) for c in coord_names], axis=1)
-            if coord_names
-            else np.zeros((len(ids_flat), 0), pdt)
-        )
-        t_flat = col("t").astype(tdt, copy=False)
-        first = np.asarray([r[0] for r in rows], dtype=np.int64)
-
-        def per_traj(column: str, kind: str | None) -> np.ndarray | None:
-            if kind is None:
-                return None
-            if kind == "str":
-                values = table.column(column).to_pylist()
-                return np.asarray([values[i] for i in first], dtype=str)
-            return col(column)[first].astype(_kind_dtype(kind))
-
-        queries = None
-        if doc.get("query_dim") is not None:
-            qdt = np.dtype(doc["queries_dtype"])
-            q_flat = np.stack(
-                [col(f"{_QUERY_PREFIX}{j}") for j in range(doc["query_dim"])], axis=1
-            ).astype(qdt)
-            queries = q_flat[first].reshape(len(first), doc["query_dim"])
-        out = cls(
-            positions=[flat[r] for r in rows],
-            timestamps=[t_flat[r] for r in rows],
-            labels=per_traj("label", doc.get("label_kind")),
-            groups=per_traj("subject", doc.get("group_kind")),
-            queries=queries,
-            ids=uniq,
-            coord_names=coord_names,
-            metadata=doc.get("metadata") or {},
-            name=doc.get("name", ""),
-        )
-        if len(out) == 0:
-            for attr, kind in (
-                ("labels", doc.get("label_kind")),
-                ("groups", doc.get("group_kind")),
-            ):
-                if kind is not None:
-                    setattr(out, attr, np.zeros(0, dtype=_kind_dtype(kind)))
-        return out
+        return read_parquet(cls, path)
 
 
 def concat(
@@ -1006,13 +722,19 @@ def concat(
                 f"cannot concatenate: {attr} are present in some sets and not in others"
             )
     for attr in ("labels", "groups"):
-        kinds = {_value_kind(getattr(s, attr)) for s in sets if len(s)}
+        kinds = {value_kind(getattr(s, attr)) for s in sets if len(s)}
         if len(kinds) > 1:
             raise DataError(
                 f"cannot concatenate {attr} of different kinds {sorted(map(str, kinds))}"
             )
     if sets[0].queries is not None and len({s.queries.shape[1] for s in sets}) > 1:
         raise DataError("cannot concatenate queries of different dimensions")
+    timing = {(s.has_timestamps, s.dt) for s in sets}
+    if len(timing) > 1:
+        raise DataError(
+            "cannot concatenate sets with timestamps and sets without (or with different dt): "
+            f"{sorted((s.name, s.has_timestamps, s.dt) for s in sets)}"
+        )
 
     def join(attr: str) -> np.ndarray | None:
         parts = [getattr(s, attr) for s in sets]
@@ -1035,7 +757,7 @@ def concat(
             metadata = {"parts": [{"name": s.name, "metadata": s.metadata} for s in sets]}
     out = TrajectorySet(
         positions=[p for s in sets for p in s.positions],
-        timestamps=[t for s in sets for t in s.timestamps],
+        timestamps=None if not sets[0].has_timestamps else [t for s in sets for t in s.timestamps],
         labels=join("labels"),
         groups=join("groups"),
         queries=join("queries"),
@@ -1043,5 +765,6 @@ def concat(
         coord_names=names,
         metadata=metadata,
         name=name if name is not None else "+".join(s.name for s in sets),
+        dt=sets[0].dt,
     )
     return out._keep_value_dtypes(sets[0])

@@ -32,6 +32,7 @@ kept); the interpolation itself runs in float64 with scipy.
 
 from __future__ import annotations
 
+import dataclasses
 import zlib
 from collections.abc import Callable
 from typing import Any
@@ -96,9 +97,7 @@ def _check_trajectory(positions: np.ndarray, timestamps: np.ndarray) -> None:
         )
     found = find_sample_problems(positions, timestamps, min_samples=2)
     if found:
-        raise InvalidTrajectoryError(
-            [TrajectoryProblem(index=None, sample=s, reason=r) for s, r in found]
-        )
+        raise InvalidTrajectoryError(found)
 
 
 # --------------------------------------------------------------------------------------------
@@ -620,7 +619,8 @@ def warp_set(
     new_tim: list[Any] = []
     keep: list[int] = []
     problems: list[TrajectoryProblem] = []
-    for i, (p, t) in enumerate(ts):
+    # a set without timestamps is re-timed in samples (or in its step dt)
+    for i, (p, t) in enumerate(zip(ts.positions, ts.sample_times(dt=1.0), strict=True)):
         tid = str(ts.ids[i])
         call_params = dict(params)
         if kind == "random" and fn is random_warp:
@@ -629,11 +629,7 @@ def warp_set(
             wp, wt = fn(p, t, **call_params)
         except InvalidTrajectoryError as exc:
             for prob in exc.problems:
-                problems.append(
-                    TrajectoryProblem(
-                        index=i, sample=prob.sample, trajectory_id=tid, reason=prob.reason
-                    )
-                )
+                problems.append(dataclasses.replace(prob, index=i, trajectory_id=tid))
             continue
         new_pos.append(np.asarray(wp, dtype=p.dtype))
         new_tim.append(np.asarray(wt, dtype=t.dtype))

@@ -42,7 +42,7 @@ class _ExportPredictor:
     def predict_frame(self, ts: Any) -> Any:
         import pandas as pd
 
-        times = None if ts.metadata.get("uniform_time") else list(ts.timestamps)
+        times = list(ts.sample_times()) if ts.has_timestamps or ts.dt else None
         result = self.runtime.predict(list(ts.positions), times, list(ts.ids))
         return pd.DataFrame(result.rows())
 
@@ -54,8 +54,7 @@ class _ModelPredictor:
         self.units = model.input_units_
 
     def predict_frame(self, ts: Any) -> Any:
-        if ts.metadata.get("uniform_time"):  # no time column: the features' step dt applies
-            return self.model.predict_trajectories(list(ts.positions), ids=ts.ids).to_frame()
+        # a set without timestamps (no time column): the features' step dt applies
         return self.model.predict_trajectories(ts).to_frame()
 
 
@@ -193,19 +192,7 @@ def read_trajectories(
             if exc.problems and "nothing left" in str(exc):
                 return None, list(exc.problems)
             raise
-    if fmt != "c3d" and not has_time:
-        ts.metadata["uniform_time"] = True
-    problems = [
-        TrajectoryProblem(
-            r.get("index"),
-            r.get("reason", ""),
-            r.get("sample"),
-            r.get("trajectory_id"),
-            r.get("source"),
-            r.get("row"),
-        )
-        for r in ts.metadata.get("skipped", [])
-    ]
+    problems = list(ts.metadata.get("skipped", []))
     if fmt == "c3d" and ts.dim != len(coord_names):
         raise ModelError(
             f"the C3D markers give {ts.dim} coordinates, the model takes {len(coord_names)}"

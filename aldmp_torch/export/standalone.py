@@ -1032,7 +1032,8 @@ def _json_safe(value: Any) -> Any:
 
 def _as_lists(example: Any) -> tuple[list[np.ndarray], list[np.ndarray] | None]:
     if hasattr(example, "positions") and hasattr(example, "timestamps"):
-        return list(example.positions), list(example.timestamps)
+        times = None if example.timestamps is None else list(example.timestamps)
+        return list(example.positions), times
     return [np.asarray(p) for p in example], None
 
 

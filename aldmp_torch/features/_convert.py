@@ -1,4 +1,11 @@
-"""Turn the inputs users have (lists of arrays, 3-D arrays, TrajectorySets) into padded tensors."""
+"""The one adapter from what users have to a padded trajectory batch.
+
+Accepted: a :class:`~aldmp_torch.datasets.TrajectorySet`, a long-format pandas DataFrame (read by
+:func:`aldmp_torch.datasets.long_format.frame_to_set`, one trajectory per id, nothing dropped), an
+``(n, T, d)`` array or tensor (``(n, T)``: ``n`` one-dimensional trajectories; other array-likes
+with ``__array__`` likewise), or a sequence of ``(T_i, d)`` arrays / tensors. Complex, text and
+sparse input is refused here, once for every transformer.
+"""
 
 from __future__ import annotations
 
@@ -10,15 +17,29 @@ from torch import Tensor
 
 from ..errors import ShapeError
 
-__all__ = ["to_padded_batch", "n_trajectories"]
+__all__ = ["to_padded_batch", "n_trajectories", "as_trajectories"]
 
 
 def _is_trajectory_set(x) -> bool:
     return hasattr(x, "to_padded") and hasattr(x, "positions")
 
 
+def _is_frame(x) -> bool:
+    return type(x).__name__ == "DataFrame" and hasattr(x, "columns") and hasattr(x, "iloc")
+
+
+def as_trajectories(X):
+    """A long-format DataFrame as a TrajectorySet (every id kept); other inputs unchanged."""
+    if _is_frame(X):
+        from aldmp_torch.datasets.long_format import frame_to_set
+
+        return frame_to_set(X)
+    return X
+
+
 def n_trajectories(X) -> int:
     """Number of trajectories in any accepted input."""
+    X = as_trajectories(X)
     if _is_trajectory_set(X):
         return len(X)
     if isinstance(X, np.ndarray | Tensor):
@@ -57,18 +78,22 @@ def to_padded_batch(
 
     Parameters
     ----------
-    X : TrajectorySet, array-like (n, T, d), or sequence of (T_i, d) arrays/tensors
-        A TrajectorySet brings its own timestamps; the other inputs are taken as uniformly
-        sampled (the fits then use their ``dt``). A 3-D array is used without any Python loop over
+    X : TrajectorySet, DataFrame (long format), array-like (n, T, d), or sequence of (T_i, d)
+        A TrajectorySet (or a DataFrame with a ``t`` column) brings its own timestamps; a set
+        without timestamps and the other inputs are taken as uniformly sampled (the fits then
+        use their ``dt``, or the set's ``dt`` when it has one). A 3-D array is used without any Python loop over
         trajectories.
     dtype, device
         Of the returned tensors.
     """
+    X = as_trajectories(X)
     if _is_trajectory_set(X):
         pos, t, lengths = X.to_padded(dtype=dtype, device=device)
         return pos, t, lengths
     if hasattr(X, "toarray") or type(X).__module__.startswith("scipy.sparse"):
         raise ShapeError("sparse input is not supported: pass dense trajectories")
+    if not isinstance(X, Tensor | np.ndarray | Sequence) and hasattr(X, "__array__"):
+        X = np.asarray(X)  # array-likes (objects with __array__)
     if isinstance(X, Tensor | np.ndarray):
         if (
             X.dtype == np.complex64
@@ -78,13 +103,16 @@ def to_padded_batch(
             raise ShapeError("Complex data not supported: trajectories must be real-valued")
         if isinstance(X, np.ndarray) and X.dtype.kind == "O":
             X = _real_array(X, "X")
+        if X.ndim == 2:
+            X = X[:, :, None]  # (n, T): n one-dimensional trajectories
         if isinstance(X, np.ndarray) and not X.flags.writeable:
             X = X.copy()  # torch cannot wrap read-only memory (e.g. memory-mapped files)
         arr = torch.as_tensor(X, device=device)
         if arr.dim() != 3:
             raise ShapeError(
                 f"expected an array of shape (n_trajectories, n_samples, n_dims), got "
-                f"{tuple(arr.shape)}; pass a list of (T_i, d) arrays for ragged data"
+                f"{tuple(arr.shape)}. Reshape your data: x[None] is one trajectory, or pass a "
+                "list of (T_i, d) arrays for ragged data"
             )
         return arr.to(dtype), None, None
     if not isinstance(X, Sequence) or isinstance(X, str | bytes):

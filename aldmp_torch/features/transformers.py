@@ -6,7 +6,10 @@ Each transformer is a thin shell over the batched torch fits of :mod:`aldmp_torc
 - a list of ``(T_i, d)`` arrays or tensors (ragged, uniformly sampled with step ``dt``),
 - one ``(n, T, d)`` array of equal-length trajectories (no Python loop over trajectories),
 - a ``(n, T)`` array, read as ``n`` one-dimensional trajectories,
-- a :class:`~aldmp_torch.datasets.TrajectorySet` (its timestamps are used),
+- a :class:`~aldmp_torch.datasets.TrajectorySet` (its timestamps are used; a set without
+  timestamps is uniformly sampled with the set's ``dt``, else the transformer's ``dt``),
+- a long-format pandas DataFrame (``trajectory_id``, optional ``t``, numeric coordinate columns;
+  one feature row per id, in order of first appearance),
 
 and returns an ``(n, n_features)`` float64 array: the forcing-term weights flattened per dimension
 (``d * N`` columns: all N weights of dimension 0, then dimension 1, ...), followed by the optional
@@ -40,7 +43,7 @@ from ..primitives._batch import chord_arc_length
 from ..primitives._params import default_chunk_size
 from ..primitives.aldmp import aldmp_chunk_size
 from ..problems import Problem
-from ._convert import to_padded_batch
+from ._convert import as_trajectories, to_padded_batch
 from .registry import register_feature
 
 __all__ = [
@@ -57,8 +60,6 @@ _DTYPES = {"float32": torch.float32, "float64": torch.float64}
 
 
 def _as_batch(X, dtype, device):
-    if isinstance(X, np.ndarray | torch.Tensor) and X.ndim == 2:
-        X = X[:, :, None]  # (n, T): n one-dimensional trajectories
     return to_padded_batch(X, dtype=dtype, device=device)
 
 
@@ -171,7 +172,7 @@ class _TrajectoryFeatures(TransformerMixin, BaseEstimator):
         """Validate the parameters and record the input dimension; returns ``self``."""
         self._check_common()
         self._config()
-        pos, _, _ = _as_batch(X, _DTYPES[self.dtype], "cpu")
+        pos, _, _ = _as_batch(as_trajectories(X), _DTYPES[self.dtype], "cpu")
         if pos.shape[0] == 0:
             raise ShapeError("X contains no trajectories")
         if pos.shape[1] == 0:
@@ -211,6 +212,7 @@ class _TrajectoryFeatures(TransformerMixin, BaseEstimator):
         """
         self._check_common()
         dtype = _DTYPES[self.dtype]
+        X = as_trajectories(X)
         pos, t, lengths = _as_batch(X, dtype, self.device)
         if hasattr(self, "n_dims_") and pos.shape[-1] != self.n_dims_:
             raise ShapeError(

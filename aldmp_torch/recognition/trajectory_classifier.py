@@ -175,26 +175,26 @@ def trajectories_from_long(
 ) -> tuple[Any, list[TrajectoryProblem]]:
     """Trajectories of a long-format DataFrame (one row per sample), bad ones reported by id.
 
-    The columns are ``trajectory_id`` (any type, used as a string), ``t`` (optional: absent or
-    all missing means uniform sampling) and the coordinate columns ``coord_names`` in this
-    order. Rows of one trajectory are taken in the frame's order.
+    :func:`aldmp_torch.datasets.load_long` reads the frame (the one long-format reader, with
+    ``on_error="skip"``). The columns are ``trajectory_id`` (any type, used as a string), ``t``
+    (optional: absent or all missing means uniform sampling: the set has no timestamps), the
+    coordinate columns ``coord_names`` in this order, and optionally ``label`` / ``subject``
+    (kept). Rows of one trajectory are taken in the frame's order.
 
     Returns
     -------
-    TrajectorySet or list of ndarray
-        A TrajectorySet (ids set; timestamps when ``t`` is given) of the good trajectories.
+    TrajectorySet or None
+        The good trajectories (None when none is left).
     problems : list of TrajectoryProblem
-        Trajectories left out (NaN positions, non-increasing time, too few samples), with their
-        id and the 0-based row of the frame.
+        Trajectories left out (bad cells, NaN positions, non-increasing time, too few samples,
+        an id used by two blocks of rows), with their id and the 0-based row of the frame.
 
     Raises
     ------
     ModelError
         When a coordinate column of the model is missing from the frame.
     """
-    import pandas as pd
-
-    from aldmp_torch.datasets import TrajectorySet, find_sample_problems
+    from aldmp_torch.datasets import load_long
 
     columns = [str(c) for c in frame.columns]
     missing = [c for c in [id_column, *coord_names] if c not in columns]
@@ -203,41 +203,24 @@ def trajectories_from_long(
             f"the input has no column(s) {missing}; the model needs {id_column!r}, optionally "
             f"{time_column!r}, and the coordinates {list(coord_names)} (got {columns})"
         )
-    ids = frame[id_column].astype(str).to_numpy()
-    coords = frame[list(coord_names)].apply(pd.to_numeric, errors="coerce").to_numpy(np.float64)
     has_time = time_column in columns and bool(frame[time_column].notna().any())
-    times = (
-        pd.to_numeric(frame[time_column], errors="coerce").to_numpy(np.float64)
-        if has_time
-        else None
-    )
-    order: dict[str, list[int]] = {}
-    for row, tid in enumerate(ids):
-        order.setdefault(tid, []).append(row)
-    positions, stamps, kept, problems = [], [], [], []
-    for index, (tid, rows) in enumerate(order.items()):
-        rows_a = np.asarray(rows)
-        p = coords[rows_a]
-        t = times[rows_a] if times is not None else np.arange(len(rows_a), dtype=np.float64)
-        found = find_sample_problems(p, t, min_samples=min_samples)
-        if found:
-            for sample, reason in found:
-                row = int(rows_a[0] if sample is None else rows_a[min(sample, len(rows_a) - 1)])
-                problems.append(TrajectoryProblem(index, reason, sample, tid, None, row))
-            continue
-        positions.append(p)
-        stamps.append(t)
-        kept.append(tid)
-    if not positions:
-        return None, problems
-    ts = TrajectorySet(
-        positions,
-        timestamps=stamps if times is not None else None,
-        ids=kept,
-        coord_names=list(coord_names),
-        metadata={"uniform_time": times is None},
-    )
-    return ts, problems
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the skipped trajectories are returned instead
+        try:
+            ts = load_long(
+                frame,
+                coords=list(coord_names),
+                id_column=id_column,
+                time_column=time_column if has_time else None,
+                query_columns=None,
+                min_samples=min_samples,
+                on_error="skip",
+            )
+        except DataError as exc:
+            if exc.problems and "nothing left" in str(exc):
+                return None, list(exc.problems)
+            raise
+    return ts, list(ts.metadata.get("skipped", []))
 
 
 def as_trajectory_input(
@@ -275,8 +258,6 @@ def as_trajectory_input(
         ts, problems = trajectories_from_long(X, coord_names)
         if ts is None:
             return None, np.asarray([], dtype=str), problems
-        if ts.metadata.get("uniform_time"):
-            return list(ts.positions), ts.ids, problems
         return ts, ts.ids, problems
     if _is_trajectory_set(X):
         return X, np.asarray(X.ids, dtype=str), []
