@@ -96,9 +96,9 @@ def test_problems_are_found_and_the_rest_is_kept(tmp_path):
     reasons = {}
     for p in batch.problems:
         reasons.setdefault(p.trajectory_id, []).append(p.reason)
-    assert "non-finite positions" in reasons["nan"][0]
-    assert "decreasing timestamps" in reasons["back"][0]
-    assert "only 1 sample" in reasons["short"][0]
+    assert "NaN or Inf in positions" in reasons["nan"][0]
+    assert "timestamps not strictly increasing" in reasons["back"][0]
+    assert "too few samples (1)" in reasons["short"][0]
     assert "label changes within the trajectory" in reasons["lab"][0]
     assert "not contiguous" in reasons["split"][0]
     assert set(reasons) == {tid for tid, ok in valid.items() if not ok}
