@@ -315,3 +315,29 @@ def test_parquet_round_trip_property(tmp_path_factory, lengths, d, str_labels, d
     ts = TrajectorySet(positions, labels=labels, ids=ids)
     path = tmp_path_factory.mktemp("rt") / "p.parquet"
     assert TrajectorySet.from_parquet(ts.to_parquet(path)).equals(ts)
+
+
+def test_list_of_complex_arrays_is_refused_not_cast():
+    with pytest.raises(DataError, match=r"positions of trajectory 1 are complex \(complex128\)"):
+        TrajectorySet([np.zeros((3, 2)), np.ones((3, 2), dtype=complex)])
+    with pytest.raises(DataError, match="timestamps are complex"):
+        TrajectorySet([np.zeros((3, 2))], [np.arange(3) + 0j])
+
+
+def test_list_of_text_arrays_is_refused_with_the_trajectory():
+    with pytest.raises(DataError, match="positions of trajectory 0 must be numeric"):
+        TrajectorySet([np.array([["a", "b"], ["c", "d"]])])
+
+
+def test_set_with_dt_and_no_timestamps_keeps_both_through_subset_and_concat():
+    ts = TrajectorySet([np.zeros((4, 2)), np.ones((3, 2))], dt=0.1, ids=["a", "b"])
+    part = ts.subset([1])
+    assert part.timestamps is None and part.dt == 0.1
+    joined = concat([ts.subset([0]), part])
+    assert joined.dt == 0.1 and joined.ids.tolist() == ["a", "b"]
+    pos, t, lengths = ts.to_padded()
+    np.testing.assert_allclose(t[0].numpy(), [0.0, 0.1, 0.2, 0.3])
+    np.testing.assert_allclose(t[1].numpy(), [0.0, 0.1, 0.2, 0.2])  # padding repeats the last
+    assert TrajectorySet([np.zeros((2, 1))]).to_padded()[1] is None
+    with pytest.raises(DataError, match="timestamps and sets without"):
+        concat([ts, TrajectorySet([np.zeros((2, 2))], [np.arange(2.0)], ids=["c"])])
