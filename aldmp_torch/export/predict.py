@@ -15,7 +15,6 @@ are reported by id on stderr and in the ``problem`` column; the rest are still c
 
 from __future__ import annotations
 
-import argparse
 import sys
 import warnings
 from collections.abc import Sequence
@@ -251,20 +250,9 @@ def _write(frame: Any, output: str | None) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Console script ``aldmp-predict``; exit 0 when something was classified, 1 when nothing
     could be, 2 on errors (bad model, missing columns, unreadable file)."""
-    parser = argparse.ArgumentParser(
-        prog="aldmp-predict",
-        description="Classify the trajectories of a CSV / Parquet / C3D file with a trained "
-        "model (export folder, model folder, models:/name@alias, runs:/<run>/model or run id).",
-    )
-    parser.add_argument("data", help="CSV / Parquet (long format) or C3D file or folder")
-    parser.add_argument("--model", required=True, help="export folder, model folder, URI, run id")
-    parser.add_argument("--format", choices=["csv", "parquet", "c3d"], help="default: suffix")
-    parser.add_argument("--output", help="write to .csv / .parquet / .json instead of stdout")
-    parser.add_argument("--coords", nargs="+", help="file columns for the model's coordinates")
-    parser.add_argument("--markers", nargs="+", help="C3D markers (default from the model)")
-    parser.add_argument("--units", help="C3D unit (m, cm, mm; default the model's)")
-    parser.add_argument("--tracking-uri", help="MLflow store (default $MLFLOW_TRACKING_URI)")
-    parser.add_argument("--model-name", default="model", help="model name within a run")
+    from aldmp_torch.commands import predict_parser
+
+    parser = predict_parser()
     args = parser.parse_args(argv)
     try:
         predictor = load_predictor(

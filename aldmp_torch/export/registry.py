@@ -14,7 +14,6 @@ resolve_tracking_uri`). A registered model is loaded back with
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from collections.abc import Mapping, Sequence
@@ -175,21 +174,9 @@ def load_registered(name: str, alias: str = "champion", *, tracking_uri: str | N
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Console script ``aldmp-register``."""
-    parser = argparse.ArgumentParser(
-        prog="aldmp-register",
-        description="Register a run's trajectory classifier in the MLflow model registry and "
-        "set aliases (load it with models:/NAME@ALIAS).",
-    )
-    parser.add_argument(
-        "source", nargs="?", help="run id, runs:/<run id>/model or models:/<model id>"
-    )
-    parser.add_argument("--name", required=True, help="registered model name")
-    parser.add_argument("--alias", help="alias to set, e.g. champion")
-    parser.add_argument("--version", help="with --alias and no source: move the alias here")
-    parser.add_argument("--delete-alias", action="store_true", help="remove --alias")
-    parser.add_argument("--list", action="store_true", help="list the versions and aliases")
-    parser.add_argument("--model-name", default="model", help="model name within the run")
-    parser.add_argument("--tracking-uri", help="MLflow store (default $MLFLOW_TRACKING_URI)")
+    from aldmp_torch.commands import register_parser
+
+    parser = register_parser()
     args = parser.parse_args(argv)
     try:
         if args.list:

@@ -33,7 +33,6 @@ within float round-off (tested, and checked again on every export: the manifest'
 
 from __future__ import annotations
 
-import argparse
 import json
 import shutil
 import sys
@@ -1081,23 +1080,9 @@ def _load_source(source: str, tracking_uri: str | None, model_name: str) -> Traj
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Console script ``aldmp-export``."""
-    parser = argparse.ArgumentParser(
-        prog="aldmp-export",
-        description="Export a trained trajectory classifier to a folder that needs only numpy "
-        "and onnxruntime (ONNX feature extractor + classifier, manifest, aldmp_runtime.py).",
-    )
-    parser.add_argument(
-        "model",
-        help="model folder, MLflow URI (models:/name@alias, models:/<id>, runs:/<run>/model) "
-        "or run id",
-    )
-    parser.add_argument("output", help="new folder to write")
-    parser.add_argument("--archive", action="store_true", help="also write <output>.zip")
-    parser.add_argument("--tracking-uri", help="MLflow store (default $MLFLOW_TRACKING_URI)")
-    parser.add_argument("--model-name", default="model", help="model name within a run")
-    parser.add_argument(
-        "--example", help="CSV/Parquet trajectories for the parity check (default synthetic)"
-    )
+    from aldmp_torch.commands import export_parser
+
+    parser = export_parser()
     args = parser.parse_args(argv)
     try:
         model = _load_source(args.model, args.tracking_uri, args.model_name)
