@@ -28,7 +28,10 @@ installed package (a wheel), else the ``configs/`` folder of the source checkout
 
 from __future__ import annotations
 
+import difflib
 import importlib
+import inspect
+import logging
 import os
 import sys
 from collections.abc import Sequence
@@ -54,7 +57,10 @@ __all__ = [
     "check_overrides",
     "check_run_settings",
     "runs_main",
+    "check_keys",
 ]
+
+log = logging.getLogger(__name__)
 
 #: ``cfg.task`` -> module with ``run(cfg: dict, logger) -> dict[str, float]``.
 TASKS: dict[str, str] = {
@@ -167,6 +173,134 @@ def check_overrides(overrides: Sequence[str], config_dir: str | Path = CONFIG_DI
                 )
 
 
+#: Mappings whose keys are free-form (names of test sets, classifier parameters, ...): new keys
+#: may be added with ``+``. Patterns of dotted paths, ``*`` = one key.
+_OPEN_NODES = (
+    "classifier.*.params",
+    "classifier.*.grid",
+    "warp.tests",
+    "skill.aldmp",
+    "skill.dmp",
+    "skill.datasets",
+    "skill.datasets.*",
+)
+
+
+def _is_open(path: list[str]) -> bool:
+    for pattern in _OPEN_NODES:
+        parts = pattern.split(".")
+        if len(parts) == len(path) and all(p in ("*", k) for p, k in zip(parts, path, strict=True)):
+            return True
+    return False
+
+
+def _target_accepts(node: dict[str, Any], key: str) -> tuple[bool, list[str]]:
+    """Whether the callable of a ``_target_`` node takes the keyword ``key``; its parameters."""
+    target = node.get("_target_")
+    try:
+        module, _, name = str(target).rpartition(".")
+        function = getattr(importlib.import_module(module), name)
+        signature = inspect.signature(function)
+    except (ImportError, AttributeError, ValueError, TypeError):
+        return True, []  # an unknown target is reported by the build step, with its own message
+    params = signature.parameters
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return True, list(params)
+    names = [n for n, p in params.items() if p.kind is not inspect.Parameter.VAR_POSITIONAL]
+    return key in names, names
+
+
+def _unknown_key_message(path: list[str], depth: int, candidates: Sequence[str]) -> str:
+    full = ".".join(path)
+    parent = ".".join(path[:depth])
+    known = sorted({str(c) for c in candidates if not str(c).startswith("_")})
+    close = difflib.get_close_matches(path[depth], known, n=3, cutoff=0.6)
+    where = f"{parent}" if parent else "the top level"
+    message = f"unknown config key {full!r}"
+    if close:
+        message += (
+            " (did you mean "
+            + " or ".join(repr(".".join([*path[:depth], c])) for c in close)
+            + "?)"
+        )
+    return message + f"; {where} has: {', '.join(known) or '(nothing)'}"
+
+
+def _group_override_strings(parsed: Sequence[Any]) -> list[str]:
+    """The config-group choices among parsed overrides, one value of each sweep."""
+    out = []
+    for override in parsed:
+        if override.is_sweep_override():
+            value = next(iter(override.sweep_string_iterator()), None)
+            if value is None:
+                continue
+            out.append(f"{'+' if override.is_add() else ''}{override.get_key_element()}={value}")
+        else:
+            out.append(override.input_line)
+    return out
+
+
+def check_keys(
+    overrides: Sequence[str], config_name: str = "train", config_dir: str | Path = CONFIG_DIR
+) -> None:
+    """Refuse overrides of keys that no config defines, with or without ``+``.
+
+    Hydra refuses ``split.ratio=0.3`` (a typo for ``split.ratios``) but suggests
+    ``+split.ratio=0.3``, which it then accepts silently. Here a key must exist after the
+    config-group choices are applied, or be a keyword of the ``_target_`` callable of its node,
+    or lie in a free-form mapping (:data:`_OPEN_NODES`); ``hydra.*`` keys are left to Hydra.
+
+    Raises
+    ------
+    ConfigError
+        Naming the unknown key, the close matches and the keys its parent has.
+    """
+    from hydra import compose, initialize_config_dir
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+
+    config_dir = Path(config_dir)
+    try:
+        parsed = OverridesParser.create().parse_overrides(list(overrides))
+    except HydraException as exc:
+        raise ConfigError(f"cannot parse the overrides: {exc}") from None
+    groups = {p.name for p in config_dir.iterdir() if p.is_dir()} if config_dir.is_dir() else set()
+    choices, keys = [], []
+    for override in parsed:
+        head = override.key_or_group.split(".", 1)[0].split("/", 1)[0]
+        if head == "hydra" or override.is_delete():
+            continue
+        if override.key_or_group in groups:
+            choices.append(override)
+        else:
+            keys.append(override)
+    if not keys:
+        return
+    try:
+        with initialize_config_dir(config_dir=str(config_dir), version_base="1.3"):
+            base = compose(config_name, overrides=_group_override_strings(choices))
+        base = OmegaConf.to_container(base, resolve=False)
+    except (HydraException, OmegaConfBaseException):
+        return  # the composition itself fails: reported with Hydra's message afterwards
+    for override in keys:
+        path = override.key_or_group.split(".")
+        node: Any = base
+        for depth, key in enumerate(path):
+            if isinstance(node, dict) and key in node:
+                node = node[key]
+                continue
+            if not isinstance(node, dict):
+                break  # below a value: Hydra reports it
+            if _is_open(path[:depth]):
+                break
+            if "_target_" in node:
+                accepted, names = _target_accepts(node, key)
+                if accepted and depth == len(path) - 1:
+                    break
+                raise ConfigError(_unknown_key_message(path, depth, [*node, *names]))
+            raise ConfigError(_unknown_key_message(path, depth, list(node)))
+
+
 def _precompose(overrides: Sequence[str], config_name: str, config_dir: str) -> dict[str, Any]:
     """Compose once with Hydra's compose API to turn composition errors into one message."""
     from hydra import compose, initialize_config_dir
@@ -222,6 +356,7 @@ def _prepare(argv: Sequence[str], config_name: str, *, check_groups: bool = True
     try:
         if check_groups:
             check_overrides(args.overrides, config_dir)
+        check_keys(args.overrides, args.config_name or config_name, config_dir)
         if not args.multirun:
             plain = _precompose(args.overrides, args.config_name or config_name, config_dir)
             if check_groups:  # aldmp-run: the task's own checks, before Hydra creates anything
@@ -316,6 +451,7 @@ def run_task(cfg: DictConfig | dict[str, Any], context: dict[str, Any] | None = 
         raise ConfigError(str(exc).splitlines()[0]) from None
     plain = {k: v for k, v in dict(plain).items() if k != "hydra"}
     context = _hydra_context() if context is None else context
+    _apply_verbosity(plain, context)
     module = _task_module(plain.get("task", "recognition"))
     check_run_settings(plain)
     check = getattr(module, "check_config", None)
@@ -360,7 +496,25 @@ def run_task(cfg: DictConfig | dict[str, Any], context: dict[str, Any] | None = 
         if context.get("output_dir"):
             logger.set_tags({"aldmp.output_dir": context["output_dir"]})
         metrics = module.run(plain, logger)
+    print(trk.format_run_summary(trk.describe_run(logger.client, logger.run_id)), flush=True)
     return _objective(plain, metrics)
+
+
+def _apply_verbosity(plain: dict[str, Any], context: dict[str, Any]) -> None:
+    """``quiet=true``: no progress bars, only warnings and errors on the console (the job's
+    log file keeps INFO); ``hydra.verbose=true``: the project's DEBUG messages too."""
+    package = logging.getLogger("aldmp_torch")
+    if logging.getLogger().getEffectiveLevel() <= logging.DEBUG:
+        package.setLevel(logging.DEBUG)  # hydra.verbose=true sets only the root logger
+    if not plain.get("quiet", False):
+        return
+    plain["progress"] = False
+    if context:  # a Hydra job: its console handlers (not the log file) keep warnings only
+        for handler in logging.getLogger().handlers:
+            if isinstance(handler, logging.StreamHandler) and not isinstance(
+                handler, logging.FileHandler
+            ):
+                handler.setLevel(logging.WARNING)
 
 
 def _objective(cfg: dict[str, Any], metrics: dict[str, float]) -> Any:
@@ -401,12 +555,14 @@ def run_main(argv: Sequence[str] | None = None) -> None:
 
 def run_compare(cfg: DictConfig | dict[str, Any]) -> Path:
     """Write the comparison report of ``configs/compare.yaml`` settings; returns its path."""
-    from aldmp_torch.reporting.compare import compare
+    from aldmp_torch.reporting.compare import DEFAULT_REPORT_DIR, compare
 
     try:
         plain = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else cfg
     except OmegaConfBaseException as exc:
         raise ConfigError(str(exc).splitlines()[0]) from None
+    if plain.get("quiet", False):
+        logging.getLogger("aldmp_torch").setLevel(logging.WARNING)
     tracking = dict(plain.get("tracking") or {})
     path = compare(
         tracking.get("uri"),
@@ -414,7 +570,7 @@ def run_compare(cfg: DictConfig | dict[str, Any]) -> Path:
         sweep_id=plain.get("sweep"),
         filter_string=plain.get("filter"),
         name=plain.get("name"),
-        output_dir=plain.get("output_dir", "reports"),
+        output_dir=plain.get("output_dir", DEFAULT_REPORT_DIR),
         metric=plain.get("metric", "accuracy"),
     )
     print(f"report written to {path}")

@@ -41,6 +41,18 @@ class RunLogger(Protocol):
     def log_model(self, model: Any, name: str, tags: Mapping[str, str] | None = None) -> Any:
         """Record a fitted model (a ``TrajectoryClassifier``) under ``name``."""
 
+    def log_dataset(
+        self,
+        name: str,
+        digest: str,
+        *,
+        source: Mapping[str, Any] | None = None,
+        profile: Mapping[str, Any] | None = None,
+        context: str = "training",
+    ) -> None:
+        """Record a data set the run used: its name, content fingerprint (``digest``), where it
+        came from and its size; ``context`` says how (``"training"``, ``"evaluation"``)."""
+
 
 class NullLogger:
     """A :class:`RunLogger` that keeps everything in memory (for tests and interactive use)."""
@@ -54,6 +66,7 @@ class NullLogger:
         self.artifacts: list[tuple[str, str | None]] = []
         self.tags: dict[str, str] = {}
         self.models: dict[str, Any] = {}
+        self.datasets: list[dict[str, Any]] = []
 
     def log_params(self, params: Mapping[str, Any]) -> None:
         self.params.update(params)
@@ -77,3 +90,22 @@ class NullLogger:
 
     def log_model(self, model: Any, name: str, tags: Mapping[str, str] | None = None) -> None:
         self.models[name] = model
+
+    def log_dataset(
+        self,
+        name: str,
+        digest: str,
+        *,
+        source: Mapping[str, Any] | None = None,
+        profile: Mapping[str, Any] | None = None,
+        context: str = "training",
+    ) -> None:
+        self.datasets.append(
+            {
+                "name": name,
+                "digest": digest,
+                "source": dict(source or {}),
+                "profile": dict(profile or {}),
+                "context": context,
+            }
+        )

@@ -66,7 +66,12 @@ __all__ = [
     "describe_left_out",
     "find_abandoned_runs",
     "mark_abandoned",
+    "describe_run",
+    "format_run_summary",
+    "EXPERIMENT_KIND_TAG",
 ]
+
+log = logging.getLogger(__name__)
 
 #: Environment variable carrying the parent run id of a multirun to its jobs.
 PARENT_RUN_ENV = "ALDMP_MLFLOW_PARENT_RUN_ID"
@@ -82,6 +87,10 @@ TAG_TASK = "aldmp.task"
 #: Host name and process id of the process that created the run (to tell abandoned runs).
 TAG_HOST = "aldmp.host"
 TAG_PID = "aldmp.pid"
+#: Experiment tag that makes MLflow 3's UI open an experiment on its "Training runs" (model
+#: development) view rather than the GenAI view; set on the experiments this project creates.
+EXPERIMENT_KIND_TAG = "mlflow.experimentKind"
+_EXPERIMENT_KIND = "custom_model_development"
 _TAG_PARENT = "mlflow.parentRunId"
 _TAG_RUN_NAME = "mlflow.runName"
 
@@ -265,13 +274,19 @@ def get_or_create_experiment(client: Any, name: str, artifact_location: str | No
     experiment = client.get_experiment_by_name(name)
     if experiment is None:
         try:
-            return client.create_experiment(name, artifact_location=artifact_location)
+            return client.create_experiment(
+                name,
+                artifact_location=artifact_location,
+                tags={EXPERIMENT_KIND_TAG: _EXPERIMENT_KIND},
+            )
         except MlflowException:  # another process created it in the meantime
             experiment = client.get_experiment_by_name(name)
             if experiment is None:
                 raise
     if experiment.lifecycle_stage == "deleted":
         client.restore_experiment(experiment.experiment_id)
+    if EXPERIMENT_KIND_TAG not in (experiment.tags or {}):  # never override the user's choice
+        client.set_experiment_tag(experiment.experiment_id, EXPERIMENT_KIND_TAG, _EXPERIMENT_KIND)
     return experiment.experiment_id
 
 
@@ -413,6 +428,41 @@ class MlflowRunLogger:
     def log_artifact(self, path: str | Path, artifact_path: str | None = None) -> None:
         self.client.log_artifact(self.run_id, str(path), artifact_path)
 
+    def log_dataset(
+        self,
+        name: str,
+        digest: str,
+        *,
+        source: Mapping[str, Any] | None = None,
+        profile: Mapping[str, Any] | None = None,
+        context: str = "training",
+    ) -> None:
+        """Record a data set as an MLflow dataset input of the run (Inputs in the UI).
+
+        Parameters
+        ----------
+        name : str
+        digest : str
+            Content fingerprint (:meth:`~aldmp_torch.datasets.TrajectorySet.fingerprint`); MLflow
+            shows its first 36 characters, the full value is in the source.
+        source, profile : mapping, optional
+            JSON-able description of where the data came from (e.g. the loader spec) and of its
+            size (counts, lengths).
+        context : str
+            The ``mlflow.data.context`` tag: ``"training"``, ``"evaluation"``, ...
+        """
+        from mlflow.entities import Dataset, DatasetInput, InputTag
+
+        dataset = Dataset(
+            name=str(name)[:500],
+            digest=str(digest)[:36],
+            source_type="aldmp_torch",
+            source=json.dumps({"fingerprint": digest, **dict(source or {})}, default=str),
+            profile=json.dumps(dict(profile or {}), default=str),
+        )
+        tags = [InputTag("mlflow.data.context", context)]
+        self.client.log_inputs(self.run_id, datasets=[DatasetInput(dataset, tags)])
+
     def log_text(self, text: str, name: str) -> None:
         """Record ``text`` as the artifact file ``name`` (e.g. ``"config/resolved.yaml"``)."""
         self.client.log_text(self.run_id, text, name)
@@ -463,6 +513,7 @@ def start_run(
         TAG_EXPERIMENT: experiment,
         TAG_HOST: socket.gethostname(),
         TAG_PID: str(os.getpid()),
+        **_source_tags(),
         **dict(tags or {}),
     }
     if parent_run_id:
@@ -476,7 +527,31 @@ def start_run(
     run = client.create_run(
         experiment_id, tags={k: str(v) for k, v in all_tags.items()}, run_name=run_name
     )
+    log.info(
+        "MLflow run %s started (experiment %r, tracking URI %s)",
+        run.info.run_id,
+        experiment,
+        client.tracking_uri,
+    )
     return MlflowRunLogger(client, run.info.run_id)
+
+
+def _source_tags() -> dict[str, str]:
+    """The tags MLflow's fluent API sets on a run and its client API does not: the user and
+    the source (the command and its arguments)."""
+    import getpass
+    import sys
+
+    try:
+        user = getpass.getuser()
+    except (KeyError, OSError):  # no user name in the environment or passwd database
+        user = "unknown"
+    command = " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]) if sys.argv else "python"
+    return {
+        "mlflow.user": user,
+        "mlflow.source.name": command[:_MAX_TAG_VALUE],
+        "mlflow.source.type": "LOCAL",
+    }
 
 
 @contextmanager
@@ -508,6 +583,57 @@ def mlflow_run(
         raise
     finally:
         logger.client.set_terminated(logger.run_id, status)
+
+
+def describe_run(client: Any, run_id: str) -> dict[str, Any]:
+    """Where a run's results are: its id, name, status, experiment, tracking URI, the models it
+    logged (``{name: "models:/<model id>"}``, from its ``aldmp.model.<name>`` tags) and its sweep.
+    """
+    run = client.get_run(run_id)
+    experiment = client.get_experiment(run.info.experiment_id)
+    tags = run.data.tags
+    prefix = "aldmp.model."
+    return {
+        "run_id": run_id,
+        "run_name": run.info.run_name,
+        "status": run.info.status,
+        "experiment": experiment.name,
+        "experiment_id": run.info.experiment_id,
+        "tracking_uri": client.tracking_uri,
+        "models": {k[len(prefix) :]: v for k, v in sorted(tags.items()) if k.startswith(prefix)},
+        "sweep_id": tags.get(TAG_SWEEP, ""),
+        "parent_run_id": tags.get(_TAG_PARENT, ""),
+    }
+
+
+def _ui_hint(tracking_uri: str, experiment_id: str, run_id: str | None = None) -> str:
+    if tracking_uri.startswith(("http://", "https://")):
+        url = f"{tracking_uri.rstrip('/')}/#/experiments/{experiment_id}"
+        return url + (f"/runs/{run_id}" if run_id else "")
+    return f"mlflow ui --backend-store-uri {tracking_uri} (the experiment's Training runs tab)"
+
+
+def format_run_summary(info: Mapping[str, Any]) -> str:
+    """The lines ``aldmp-run`` prints at the end of a run (:func:`describe_run`'s dict)."""
+    lines = [
+        f"MLflow run: {info['run_id']} ({info['status']})",
+        f"  experiment: {info['experiment']} (id {info['experiment_id']})",
+        f"  tracking URI: {info['tracking_uri']}",
+    ]
+    if info.get("sweep_id"):
+        lines.append(f"  sweep: {info['sweep_id']} (parent run {info['parent_run_id']})")
+    models = list(info.get("models") or {})
+    if models:
+        lines.append(f"  models: {', '.join(models)}")
+        lines.append(
+            f"  use: aldmp-predict new.csv --model {info['run_id']} --model-name {models[0]}"
+        )
+    else:
+        lines.append("  models: none logged")
+    lines.append(
+        f"  browse: {_ui_hint(info['tracking_uri'], info['experiment_id'], info['run_id'])}"
+    )
+    return "\n".join(lines)
 
 
 # --------------------------------------------------------------------------------------------
@@ -601,8 +727,18 @@ class MlflowMultirunCallback(Callback):
         failed = [c.info.run_id for c in children if c.info.status != "FINISHED"]
         logger.set_tags({"aldmp.n_jobs": str(len(children)), "aldmp.n_failed": str(len(failed))})
         logger.client.set_terminated(logger.run_id, "FAILED" if failed else "FINISHED")
+        sweep_id = os.environ.get(SWEEP_ID_ENV, "")
         for var in (PARENT_RUN_ENV, SWEEP_ID_ENV):
             os.environ.pop(var, None)
+        print(
+            f"MLflow sweep: {sweep_id}, parent run {logger.run_id}: {len(children)} jobs"
+            + (f", {len(failed)} failed" if failed else "")
+            + f"\n  experiment: {config.get('name', 'default')} (id {experiment_id})"
+            + f"\n  tracking URI: {logger.tracking_uri}"
+            + f"\n  compare: aldmp-compare sweep={sweep_id}"
+            + f"\n  browse: {_ui_hint(logger.tracking_uri, experiment_id, logger.run_id)}",
+            flush=True,
+        )
 
 
 # --------------------------------------------------------------------------------------------

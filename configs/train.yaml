@@ -18,7 +18,8 @@ defaults:
 task: recognition   # recognition | skills
 name: default       # MLflow experiment name (experiment files set their own)
 seed: 0             # global seed (splits use split.seeds)
-progress: true      # tqdm progress bars
+progress: true      # tqdm progress bars (on stderr)
+quiet: false        # true: no progress bars or INFO messages, only warnings, errors and the results
 print_table: true   # print the result table at the end
 model_logging: true # log each trained feature x classifier model to MLflow (aldmp-predict, aldmp-export)
 objective: null     # final metric returned to Hydra sweepers, e.g. accuracy/aldmp/linear_svm/r0.2/mean

@@ -37,7 +37,8 @@ def _plain(cfg) -> dict:
 
 
 def test_every_config_file_is_covered_by_a_test():
-    covered = {"train.yaml", "compare.yaml", "hydra/default.yaml", "hydra/job_logging/quiet.yaml"}
+    covered = {"train.yaml", "compare.yaml", "hydra/default.yaml", "hydra/job_logging/aldmp.yaml"}
+    covered |= {"hydra/job_logging/console.yaml"}
     covered |= {f"{g}/{o}.yaml" for g in GROUPS for o in _options(g)}
     covered |= {f"experiment/{o}.yaml" for o in _options("experiment")}
     covered |= {f"skill/{o}.yaml" for o in _options("skill")}
@@ -110,7 +111,10 @@ def test_hydra_settings():
         hydra_cfg.callbacks.mlflow_parent._target_ == "aldmp_torch.tracking.MlflowMultirunCallback"
     )
     assert hydra_cfg.job.chdir is False
-    assert hydra_cfg.job_logging.handlers.console.level == "WARNING"
+    # the project's INFO messages reach stderr and the job's cli.log; other libraries' warnings
+    assert hydra_cfg.job_logging.loggers.aldmp_torch.level == "INFO"
+    assert hydra_cfg.job_logging.root.level == "WARNING"
+    assert set(hydra_cfg.job_logging.root.handlers) == {"console", "file"}
     assert str(hydra_cfg.run.dir).startswith("outputs/")
     assert str(hydra_cfg.sweep.dir).startswith("outputs/")
 
@@ -125,7 +129,9 @@ def test_tracking_uri_lives_in_the_tracking_group(monkeypatch):
 
 def test_compare_config_composes():
     cfg = _plain(_compose(["experiments=paper_sim"], name="compare"))
-    assert cfg["experiments"] == "paper_sim" and cfg["output_dir"] == "reports"
+    assert (
+        cfg["experiments"] == "paper_sim" and cfg["output_dir"] == "outputs/reports"
+    )  # never the committed reports/ by default
     assert "uri" in cfg["tracking"]
 
 
@@ -211,5 +217,124 @@ def test_fewer_samples_than_classes_is_one_message(capsys, monkeypatch, tmp_path
     argv = ["dataset=tiny", "dataset.loader.n_per_class=1", "tracking=none", "progress=false"]
     code, err = _run_main_in_process(capsys, argv)
     assert code == 2
-    assert err.startswith("error: ") and "fewer than 2 trajectories" in err
+    # found after loading: the progress messages come first, the one error line last
+    lines = err.strip().splitlines()
+    assert lines[-1].startswith("error: ") and "fewer than 2 trajectories" in lines[-1]
+    assert sum(line.startswith("error:") for line in lines) == 1
     assert "Traceback" not in err
+
+
+# --------------------------------------------------------------------------------------------
+# unknown keys, logging, quiet, help
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "argv,expected",
+    [
+        (["split.ratio=0.3"], "'split.ratios'"),
+        (["+split.ratio=0.3"], "'split.ratios'"),  # Hydra's hint must not train silently
+        (["-m", "+split.ratio=0.1,0.3"], "'split.ratios'"),
+        (["+features.aldmp.n_basi=3"], "'features.aldmp.n_basis'"),
+        (["+dataset.loader.n_per_clas=3"], "'dataset.loader.n_per_class'"),
+        (["+quite=true"], "'quiet'"),
+    ],
+)
+def test_unknown_keys_are_refused_naming_the_close_match(
+    capsys, monkeypatch, tmp_path, argv, expected
+):
+    monkeypatch.chdir(tmp_path)
+    code, err = _run_main_in_process(capsys, ["dataset=tiny", "tracking=none", *argv])
+    assert code == 2
+    assert err.startswith("error: unknown config key") and expected in err
+    assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "outputs").exists()  # refused before Hydra creates anything
+
+
+def test_keys_a_target_accepts_and_free_form_keys_pass():
+    cli.check_keys(["dataset=tiny", "+dataset.loader.progress=false"])  # a loader keyword
+    cli.check_keys(["+classifier.linear_svm.params.tol=0.01", "features.aldmp.n_basis=5"])
+    cli.check_keys(["experiment=paper_real", "split.ratios=[0.1]", "hydra.verbose=true"])
+    cli.check_keys(["+skill=default", "task=skills", "dataset=sim_skill", "skill.n_basis=5"])
+    with pytest.raises(ConfigError, match="'features.aldmp.n_basis'"):
+        cli.check_keys(["features.aldmp.nbasis=5"])
+    with pytest.raises(ConfigError, match="unknown config key 'metrc'.*'metric'"):
+        cli.check_keys(["metrc=accuracy"], "compare")
+
+
+def _tiny_job(tmp_path, *extra):
+    return [
+        "dataset=tiny",
+        "features=[aldmp]",
+        "features.aldmp.n_basis=6",
+        "warp=none",
+        "tracking=none",
+        f"hydra.run.dir={tmp_path}/run",
+        *extra,
+    ]
+
+
+def test_a_job_logs_to_stderr_and_to_its_log_file(capsys, monkeypatch, tmp_path):
+    monkeypatch.chdir(tmp_path)
+    cli.run_main(_tiny_job(tmp_path, "progress=false"))
+    err = capsys.readouterr().err
+    assert "loading the data set tiny" in err and "fitting and evaluating" in err
+    text = (tmp_path / "run" / "cli.log").read_text()
+    assert "[aldmp_torch.recognition.experiment][INFO]" in text and "loaded 18 trajectories" in text
+
+
+def test_quiet_keeps_the_console_to_warnings_and_the_results(capsys, monkeypatch, tmp_path):
+    monkeypatch.chdir(tmp_path)
+    cli.run_main(_tiny_job(tmp_path, "quiet=true"))
+    captured = capsys.readouterr()
+    assert "loading" not in captured.err and "fit+evaluate" not in captured.err
+    assert "accuracy (%)" in captured.out  # the results are still printed
+    assert "loading the data set tiny" in (tmp_path / "run" / "cli.log").read_text()
+
+
+def test_hydra_verbose_shows_the_projects_debug_messages(capsys, monkeypatch, tmp_path):
+    monkeypatch.chdir(tmp_path)
+    cli.run_main(_tiny_job(tmp_path, "progress=false", "hydra.verbose=true"))
+    assert "features aldmp of original" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "app,expected,absent",
+    [
+        (
+            "run",
+            [
+                "aldmp-run",
+                "experiment=paper_sim",
+                "'split.seeds=[0],[1],[2]'",
+                "quiet=true",
+                "classifier:",
+            ],
+            [],
+        ),
+        (
+            "compare",
+            ["aldmp-compare", "experiments=", "sweep=", "output_dir"],
+            ["classifier:", "peers:", "warp:"],
+        ),
+    ],
+)
+def test_help_texts(app, expected, absent):
+    proc = _run_cli_app(app, ["--help"])
+    assert proc.returncode == 0, proc.stderr
+    for text in expected:
+        assert text in proc.stdout, text
+    for text in absent:
+        assert text not in proc.stdout, text
+    assert "powered by Hydra" not in proc.stdout
+
+
+def _run_cli_app(app, args):
+    code = f"import sys; from aldmp_torch.cli import {app}_main; {app}_main(sys.argv[1:])"
+    return subprocess.run(
+        [sys.executable, "-c", code, *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "PYTHONWARNINGS": "ignore"},
+    )

@@ -268,6 +268,22 @@ def test_end_to_end_run_is_tracked(tmp_path, capsys):
     experiment = client.get_experiment_by_name("tiny_test")
     (run,) = client.search_runs([experiment.experiment_id])
     assert run.info.status == "FINISHED"
+    # where the results are: printed at the end of the run
+    summary = out[out.index("MLflow run: ") :]
+    assert run.info.run_id in summary and "experiment: tiny_test" in summary
+    assert trk.resolve_tracking_uri(store) in summary
+    assert "models: aldmp-linear_svm, dmp-linear_svm" in summary
+    # MLflow metadata: the training data as a dataset input, source and user, the UI's view
+    (dataset_input,) = run.inputs.dataset_inputs
+    assert dataset_input.dataset.name == "tiny"
+    assert run.data.params["dataset.fingerprint"].startswith(dataset_input.dataset.digest)
+    assert (
+        json.loads(dataset_input.dataset.source)["fingerprint"]
+        == (run.data.params["dataset.fingerprint"])
+    )
+    assert {t.key: t.value for t in dataset_input.tags}["mlflow.data.context"] == "training"
+    assert run.data.tags["mlflow.user"] and run.data.tags["mlflow.source.type"] == "LOCAL"
+    assert experiment.tags[trk.EXPERIMENT_KIND_TAG] == "custom_model_development"
     params, metrics, tags = run.data.params, run.data.metrics, run.data.tags
     assert params["features.aldmp.n_basis"] == "8"
     assert json.loads(params["split.ratios"]) == [0.3, 0.5]

@@ -35,9 +35,9 @@ from __future__ import annotations
 import copy
 import inspect
 import json
+import logging
 import math
 import re
-import sys
 import time
 import warnings
 from collections import OrderedDict
@@ -52,6 +52,8 @@ from tqdm.auto import tqdm
 from aldmp_torch._specs import build, import_target, is_spec
 from aldmp_torch.errors import ConfigError, DataError
 from aldmp_torch.runlog import NullLogger, RunLogger
+
+log = logging.getLogger(__name__)
 
 __all__ = [
     "run",
@@ -431,7 +433,10 @@ def make_test_sets(ts: Any, cfg: Mapping[str, Any]) -> dict[str, tuple[Any, np.n
         if key in _DATA_CACHE:
             sets[warp.name] = _DATA_CACHE[key]
             continue
+        start = time.perf_counter()
+        log.info("warping the test set %r (%d trajectories) ...", warp.name, len(ts))
         warped = build(warp.spec, ts, where=f"warp.{warp.name}", **warp.extra)
+        log.info("warped %r in %.1f s", warp.name, time.perf_counter() - start)
         try:
             rows = np.array([position[str(tid)] for tid in warped.ids], dtype=np.int64)
         except KeyError as exc:
@@ -737,11 +742,13 @@ def _compute_all_features(
     X: dict[tuple[str, str], np.ndarray] = {}
     per_trajectory: dict[str, float] = {}
     jobs = [(f, t) for f in features for t in test_sets]
+    log.info("features: %s on %s", ", ".join(features), ", ".join(test_sets))
     for feature, testset in tqdm(jobs, desc="features", disable=not show, leave=False):
         tset, set_rows = test_sets[testset]
         values, seconds, cached = compute_features(
             features[feature], tset, where=f"features.{feature}"
         )
+        log.debug("features %s of %s: %.2f s%s", feature, testset, seconds, " (cached)" * cached)
         full = np.full((len(ts), values.shape[1]), np.nan)
         full[set_rows] = values
         X[feature, testset] = full
@@ -796,9 +803,11 @@ def _usable_rows(
             ),
             "skipped.csv",
         )
-        print(
-            f"note: {skipped.size} of {len(ts)} trajectories could not be encoded by every feature "
-            "type and are left out of every split (see skipped.csv)"
+        log.warning(
+            "note: %d of %d trajectories could not be encoded by every feature type and are "
+            "left out of every split (see skipped.csv)",
+            skipped.size,
+            len(ts),
         )
     logger.log_params({"dataset.n_used": int(valid.sum()), "dataset.n_skipped": int(skipped.size)})
     return np.flatnonzero(valid)
@@ -965,9 +974,16 @@ def _log_models(
     from aldmp_torch.recognition.trajectory_classifier import TrajectoryClassifier
 
     units = (getattr(ts, "metadata", None) or {}).get("units")
-    for model in models:
-        if model.is_peer:  # methods on raw trajectories are not exported
-            continue
+    exported = [m for m in models if not m.is_peer]  # peers on raw data are not exported
+    for i, model in enumerate(exported):
+        log.info(
+            "model %d of %d: refitting %s-%s on all %d trajectories and logging it ...",
+            i + 1,
+            len(exported),
+            model.feature,
+            model.classifier,
+            len(used),
+        )
         estimator = model.make(seed).fit(X[model.feature, ORIGINAL][used], labels)
         fitted = TrajectoryClassifier.from_fitted(
             build(features[model.feature], where=f"features.{model.feature}"),
@@ -1041,13 +1057,26 @@ def run(cfg: Mapping[str, Any], logger: RunLogger | None = None) -> dict[str, fl
 
     # 1. data and warped copies ------------------------------------------------------------
     t0 = time.perf_counter()
-    if show:
-        print(f"loading {cfg['dataset'].get('name', 'the data set')} ...", file=sys.stderr)
+    log.info("loading the data set %s ...", cfg["dataset"].get("name", ""))
     ts = load_dataset(cfg["dataset"])
     labels_all = np.asarray(ts.labels)
+    log.info(
+        "loaded %d trajectories, %d classes, %d dims in %.1f s",
+        len(ts),
+        np.unique(labels_all).size,
+        ts.dim if len(ts) else 0,
+        time.perf_counter() - t0,
+    )
     _check_class_counts(labels_all, split_cfg)
-    logger.log_params(_dataset_params(cfg, ts))
+    dataset_params = _dataset_params(cfg, ts)
+    logger.log_params(dataset_params)
     logger.set_tags({"aldmp.dataset_fingerprint": ts.fingerprint()})
+    logger.log_dataset(
+        str(cfg["dataset"].get("name") or ts.name or "dataset"),
+        ts.fingerprint(),
+        source={"loader": cfg["dataset"].get("loader")},
+        profile={k.split(".", 1)[1]: v for k, v in dataset_params.items()},
+    )
     test_sets = make_test_sets(ts, cfg)
     logger.log_metrics({"time/load_and_warp": time.perf_counter() - t0})
 
@@ -1072,6 +1101,12 @@ def run(cfg: Mapping[str, Any], logger: RunLogger | None = None) -> dict[str, fl
     out = _Evaluation()
     split_names: list[str] = []
     bar = None
+    log.info(
+        "fitting and evaluating %d models x %d seeds (%s)",
+        len(models),
+        len(seeds),
+        ", ".join(f"{m.feature}/{m.classifier}" for m in models),
+    )
     for seed in seeds:
         splits = make_splits(split_cfg, labels, groups, seed)
         if bar is None:
@@ -1116,13 +1151,14 @@ def run(cfg: Mapping[str, Any], logger: RunLogger | None = None) -> dict[str, fl
             "fit_warnings.csv",
         )
         for text, count in out.fit_warnings.items():
-            print(f"warning ({count} fits): {text}", file=sys.stderr)
+            log.warning("warning (%d fits): %s", count, text)
 
     _log_models(cfg, models, features, X, ts, used, labels, seeds[0], logger)
 
     # 5. aggregates --------------------------------------------------------------------------
     summary, final = _aggregate(pd.DataFrame(out.rows), logger)
     if out.confusions:
+        log.info("logging the confusion matrices ...")
         _log_confusions(logger, out.confusions, classes, split_names[-1])
     if cfg.get("print_table", True):
         name = cfg.get("name") or cfg["dataset"].get("name", "")

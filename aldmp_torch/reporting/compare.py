@@ -18,6 +18,7 @@ The pipeline has three layers, so that each can be used alone:
 
 from __future__ import annotations
 
+import logging
 import re
 import sys
 import time
@@ -32,7 +33,10 @@ from matplotlib.figure import Figure
 
 from aldmp_torch.errors import ConfigError, DataError
 
+log = logging.getLogger(__name__)
+
 __all__ = [
+    "DEFAULT_REPORT_DIR",
     "RESULT_COLUMNS",
     "results_from_metrics",
     "run_variants",
@@ -47,6 +51,10 @@ __all__ = [
     "write_report",
     "compare",
 ]
+
+#: Where :func:`compare` writes report folders by default: outside the committed ``reports/``
+#: (``outputs/`` is git-ignored); pass ``output_dir="reports"`` to regenerate those.
+DEFAULT_REPORT_DIR = "outputs/reports"
 
 #: Columns of the long result frame of :func:`results_from_metrics`.
 RESULT_COLUMNS = [
@@ -244,11 +252,16 @@ def load_results(
     """
     from aldmp_torch.tracking import finished_only, load_runs
 
+    start = time.perf_counter()
+    log.info("reading runs from the tracking store ...")
     runs, metrics = load_runs(
         tracking_uri, experiments=experiments, sweep_id=sweep_id, filter_string=filter_string
     )
     runs, metrics, left_out = finished_only(runs, metrics)  # partial results stay out
     runs.attrs["left_out"] = left_out
+    log.info(
+        "read %d runs, %d metrics in %.1f s", len(runs), len(metrics), time.perf_counter() - start
+    )
     return (
         results_from_metrics(runs, metrics),
         feature_times_from_metrics(runs, metrics),
@@ -540,7 +553,14 @@ def write_report(
     lines.append("")
     summary.to_csv(out / "summary.csv", index=False)
     sections = list(dict.fromkeys(zip(summary["dataset"], summary["variant"], strict=True)))
-    for dataset, variant in sections:
+    for i, (dataset, variant) in enumerate(sections):
+        log.info(
+            "report section %d of %d: %s%s (tables and figures) ...",
+            i + 1,
+            len(sections),
+            dataset,
+            f" ({variant})" if variant else "",
+        )
         part = summary[(summary["dataset"] == dataset) & (summary["variant"] == variant)]
         results_part = results[(results["dataset"] == dataset) & (results["variant"] == variant)]
         tag = dataset if not variant else f"{dataset}_{variant}"
@@ -643,7 +663,7 @@ def compare(
     sweep_id: str | None = None,
     filter_string: str | None = None,
     name: str | None = None,
-    output_dir: str | Path = "reports",
+    output_dir: str | Path = DEFAULT_REPORT_DIR,
     metric: str = "accuracy",
 ) -> Path:
     """Read runs and write ``<output_dir>/<name>/report.md`` (the ``aldmp-compare`` command).
@@ -843,6 +863,7 @@ def write_skill_report(
         "",
     ]
     for dataset in sorted(results.dataset.unique()):
+        log.info("skill report: %s ...", dataset)
         fig = plot_skill_mse(results, dataset)
         png = f"mse_{_slug(dataset)}.png"
         fig.savefig(out_dir / png, dpi=120)

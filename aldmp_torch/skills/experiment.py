@@ -32,6 +32,7 @@ pooled subset is called ``all``.
 from __future__ import annotations
 
 import copy
+import logging
 import math
 import re
 import time
@@ -44,6 +45,8 @@ import torch
 from aldmp_torch._specs import build
 from aldmp_torch.errors import ConfigError, DataError
 from aldmp_torch.runlog import NullLogger, RunLogger
+
+log = logging.getLogger(__name__)
 
 __all__ = [
     "run",
@@ -617,8 +620,16 @@ def run(cfg: Mapping[str, Any], logger: RunLogger | None = None) -> dict[str, fl
 
     for ds_name, ds_cfg in _dataset_configs(cfg, skill).items():
         t0 = time.perf_counter()
+        log.info("loading the data set %s ...", ds_name)
         ts = _load(ds_name, ds_cfg)
+        log.info("loaded %d demonstrations in %.1f s", len(ts), time.perf_counter() - t0)
         logger.set_tags({f"aldmp.fingerprint.{ds_name}": ts.fingerprint()})
+        logger.log_dataset(
+            ds_name,
+            ts.fingerprint(),
+            source={"loader": ds_cfg.get("loader")},
+            profile={"n_trajectories": len(ts), "dim": ts.dim},
+        )
         logger.log_params(
             {
                 f"data.{ds_name}.n_trajectories": len(ts),
@@ -634,6 +645,13 @@ def run(cfg: Mapping[str, Any], logger: RunLogger | None = None) -> dict[str, fl
         for subset, idx in _subsets(ts, mode):
             t1 = time.perf_counter()
             sub = ts.subset(idx)
+            log.info(
+                "%s/%s: leave-one-out over %d demonstrations (AL-DMP and DMP fits, LWR, "
+                "reproduction) ...",
+                ds_name,
+                subset,
+                len(sub),
+            )
             pos, t, lengths = sub.to_padded(dtype=dtype)
             queries = np.asarray(sub.queries, dtype=np.float64)
             result = leave_one_out(
@@ -677,6 +695,7 @@ def run(cfg: Mapping[str, Any], logger: RunLogger | None = None) -> dict[str, fl
                         via_d[prim].max()
                     )
             metrics[f"time/loo/{ds_name}/{subset}"] = time.perf_counter() - t1
+            log.info("%s/%s done in %.1f s", ds_name, subset, time.perf_counter() - t1)
             logger.log_metrics(metrics)
             final.update(metrics)
             if len(result):
@@ -694,6 +713,7 @@ def run(cfg: Mapping[str, Any], logger: RunLogger | None = None) -> dict[str, fl
                     f"tables/skipped_{ds_name}_{subset}.csv",
                 )
             if skill["figures"] and len(result) >= 1:
+                log.info("%s/%s: drawing and logging the figures ...", ds_name, subset)
                 _log_figures(logger, result, sub, queries, skill, arm, via, ds_name, subset)
     if cfg.get("print_table", True):
         print(format_table(final))
