@@ -5,7 +5,7 @@
 defaults:
   - tracking: sqlite
   - override hydra/job_logging: console
-  - override hydra/hydra_logging: disabled
+  - override hydra/hydra_logging: none
   - _self_
 
 experiments: null  # MLflow experiment name or list of names (null: every experiment)

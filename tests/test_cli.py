@@ -244,7 +244,9 @@ def test_unknown_keys_are_refused_naming_the_close_match(
     capsys, monkeypatch, tmp_path, argv, expected
 ):
     monkeypatch.chdir(tmp_path)
-    code, err = _run_main_in_process(capsys, ["dataset=tiny", "tracking=none", *argv])
+    flags = [a for a in argv if a == "-m"]
+    argv = [*flags, "dataset=tiny", "tracking=none", *(a for a in argv if a != "-m")]
+    code, err = _run_main_in_process(capsys, argv)
     assert code == 2
     assert err.startswith("error: unknown config key") and expected in err
     assert len(err.strip().splitlines()) == 1

@@ -147,8 +147,12 @@ def test_compare_command_on_a_temporary_store(tmp_path, capsys, monkeypatch):
     cli.run_task(cfg, context={})
     monkeypatch.chdir(tmp_path)
     cli.compare_main(["experiments=cmp_test", f"tracking.uri={store}", "name=my report"])
-    assert "report written to" in capsys.readouterr().out
-    report = tmp_path / "reports" / "my_report" / "report.md"
+    captured = capsys.readouterr()
+    assert "report written to" in captured.out
+    assert "reading runs" in captured.err and "report section 1 of 1" in captured.err
+    # the user's reports go to the ignored outputs/ folder, never over the committed reports/
+    assert not (tmp_path / "reports").exists()
+    report = tmp_path / "outputs" / "reports" / "my_report" / "report.md"
     text = report.read_text()
     assert "| aldmp | linear_svm | original |" in text
     assert "| bspline | linear_svm | warped |" in text
@@ -163,7 +167,11 @@ def test_compare_command_on_a_temporary_store(tmp_path, capsys, monkeypatch):
     with pytest.raises(SystemExit) as exc:
         cli.compare_main(["experiments=nope", f"tracking.uri={store}"])
     assert exc.value.code == 2
-    assert capsys.readouterr().err.startswith("error: no MLflow experiment named 'nope'")
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines[-1].startswith("error: no MLflow experiment named 'nope'")
+    assert sum(line.startswith("error:") for line in lines) == 1
+    cli.compare_main(["experiments=cmp_test", f"tracking.uri={store}", "quiet=true"])
+    assert "reading runs" not in capsys.readouterr().err
 
 
 def test_run_variants_pool_seeds_and_separate_other_differences():
