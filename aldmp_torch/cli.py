@@ -319,6 +319,7 @@ def _precompose(overrides: Sequence[str], config_name: str, config_dir: str) -> 
 _RUN_SETTINGS: dict[str, tuple[tuple[type, ...], str]] = {
     "seed": ((int,), "an integer"),
     "progress": ((bool,), "true or false"),
+    "quiet": ((bool,), "true or false"),
     "print_table": ((bool,), "true or false"),
     "model_logging": ((bool,), "true or false"),
     "name": ((str,), "a name"),

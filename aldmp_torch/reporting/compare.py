@@ -85,7 +85,7 @@ _SUMMARY_KEYS = [
 ]
 #: Parameters that may differ between runs whose results are pooled: seeds (pooling over them is
 #: the point), run bookkeeping, and what the loaders compute (fingerprint, counts).
-_POOLED_PARAMS = {"split.seeds", "seed", "name", "progress", "print_table", "objective"}
+_POOLED_PARAMS = {"split.seeds", "seed", "name", "progress", "quiet", "print_table", "objective"}
 _COMPUTED_DATASET_PARAMS = {
     "dataset.name",
     "dataset.fingerprint",
