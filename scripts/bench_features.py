@@ -13,7 +13,8 @@ and the fits:
 - AL-DMP weights, fast method (``method="uniform"``) on the fused CPU kernel (the default on
   CPUs) and on the batched torch code (the reference, also used on GPUs), with and without the
   speed profile, and the paper's eq. (20) (``"adaptive"``),
-- DMP weights and cubic B-spline control points,
+- DMP weights and cubic B-spline control points, on their fused CPU kernel (the default on CPUs)
+  and on the torch code,
 
 and prints trajectories per second, the ratio of each time to the floor and to the bandwidth
 limit, and the target of issue 13 (as a multiple of the floor). Every row is measured with the
@@ -74,6 +75,8 @@ def warmups(x, n: int) -> dict:
     """First calls that compile (or load from numba's cache) each CPU kernel, by name."""
     return {
         "AL-DMP kernel": lambda: fit_aldmp(x, config=ALDMPConfig(n_basis=n), fit_speed=True),
+        "DMP kernel": lambda: fit_dmp(x, config=DMPConfig(n_basis=n)),
+        "B-spline kernel": lambda: fit_bspline(x, config=BSplineConfig(n_basis=n)),
     }
 
 
@@ -160,7 +163,17 @@ def main(argv=None) -> None:
             lambda: fit_aldmp(x, config=ALDMPConfig(n_basis=n), fit_speed=True, backend="torch"),
         ),
         ("DMP weights", 6, lambda: fit_dmp(x, config=DMPConfig(n_basis=n))),
+        (
+            "DMP weights, torch backend",
+            None,
+            lambda: fit_dmp(x, config=DMPConfig(n_basis=n), backend="torch"),
+        ),
         ("B-spline control points", 6, lambda: fit_bspline(x, config=BSplineConfig(n_basis=n))),
+        (
+            "B-spline control points, torch backend",
+            None,
+            lambda: fit_bspline(x, config=BSplineConfig(n_basis=n), backend="torch"),
+        ),
     ]
     if not args.skip_adaptive:
         small = x[: max(1, b // 10)]

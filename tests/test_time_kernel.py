@@ -1,8 +1,9 @@
-"""The fused CPU kernel of the fits over normalised time against the torch reference.
+"""The fused CPU kernels of the fits over normalised time against the torch references.
 
-The kernel (``aldmp_torch/primitives/_time_kernel.py``) resamples each trajectory on its C1
-Hermite interpolant over time, as ``_batch.hermite_resample`` does; the fits keep the projection
-in torch. It must give the torch code's results to rounding, leave every trajectory it cannot fit
+The kernels (``aldmp_torch/primitives/_time_kernel.py``) resample each trajectory over
+normalised time as the torch code does: the C1 Hermite interpolant with Bessel tangents
+(B-spline control points) and the C2 spline over ``u = (t - t0) / tau`` in float64 (DMP); the
+fits keep the projection in torch. It must give the torch code's results to rounding, leave every trajectory it cannot fit
 with certainty to it, and so report exactly the same problems. In float64 both evaluate the same
 formulas in the same precision (the kernel groups the terms differently): 1e-9 relative. In
 float32 the kernel works in float64 inside and is compared with the float64 reference.
@@ -20,7 +21,14 @@ from hypothesis import strategies as st
 from test_uniform_kernel import _random_batch  # the same random ragged, partly spoilt batches
 
 from aldmp_torch.errors import ConfigError, InvalidTrajectoryError
-from aldmp_torch.primitives import BSplineConfig, BSplineParams, fit_bspline
+from aldmp_torch.primitives import (
+    BSplineConfig,
+    BSplineParams,
+    DMPConfig,
+    DMPParams,
+    fit_bspline,
+    fit_dmp,
+)
 from aldmp_torch.primitives._time_kernel import HAVE_NUMBA
 
 pytestmark = [
@@ -112,3 +120,93 @@ def test_bspline_backend_choice_and_its_limits(demo_2d):
         fit_bspline(pos, t, backend="numba")
     with pytest.raises(ConfigError, match="backend must be one of"):
         fit_bspline(pos.detach(), t, backend="cuda")
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    b=st.integers(1, 12),
+    k_max=st.integers(3, 60),
+    d=st.integers(1, 4),
+    spoil=st.booleans(),
+    timed=st.booleans(),
+    scaling=st.sampled_from(["length", "goal", "none"]),
+    dtype=st.sampled_from([torch.float64, torch.float32]),
+)
+def test_dmp_kernel_equals_the_torch_reference(seed, b, k_max, d, spoil, timed, scaling, dtype):
+    """Random ragged batches (garbage padding, non-uniform times, some spoilt trajectories),
+    float64 and float32 (both fits work in float64 inside): same values to rounding, same
+    validity, same problem reports; the inputs are left as they were."""
+    pos, t, lengths = _random_batch(np.random.default_rng(seed), b, k_max, d, spoil)
+    pos = pos.to(dtype)
+    before = pos.clone(), t.clone()
+    cfg = DMPConfig(scaling=scaling, n_basis=7)
+    t = t if timed else None
+    kernel = fit_dmp(pos, t, lengths, cfg, dt=0.01, on_error="skip", backend="numba")
+    ref = fit_dmp(pos, t, lengths, cfg, dt=0.01, on_error="skip", backend="torch")
+    rtol = 1e-9 if dtype == torch.float64 else 1e-6  # the float32 results are rounded copies
+    _assert_same(kernel, ref, _fields(DMPParams), rtol=rtol)
+    assert torch.equal(pos.nan_to_num(7.0), before[0].nan_to_num(7.0))
+    assert t is None or torch.equal(t, before[1])
+
+
+def test_dmp_kernel_keeps_the_precision_of_absolute_timestamps(kit):
+    """float64 clock times (an offset of 1e5 s) with float32 positions: both backends subtract
+    the first timestamp in float64, before any cast."""
+    demos = [kit.make_demo("curved_2d", "minimum_jerk"), kit.make_demo("helix_3d", "bounded_speed")]
+    pos, t, lengths = kit.pad_batch(demos)
+    t = t + 1e5
+    kernel = fit_dmp(pos.float(), t, lengths, backend="numba")
+    ref = fit_dmp(pos.float(), t, lengths, backend="torch")
+    _assert_same(kernel, ref, _fields(DMPParams), rtol=1e-6)
+
+
+def test_dmp_kernel_raises_the_same_error(kit):
+    demos = [kit.make_demo("curved_2d", "minimum_jerk"), kit.make_demo("helix_3d", "bounded_speed")]
+    pos, t, lengths = kit.pad_batch(demos)
+    pos[1, 20, 2] = float("nan")
+    t[0, 5] = t[0, 4]
+    for scaling in ("length", "goal"):
+        cfg = DMPConfig(scaling=scaling)
+        with pytest.raises(InvalidTrajectoryError) as by_kernel:
+            fit_dmp(pos, t, lengths, cfg, backend="numba")
+        with pytest.raises(InvalidTrajectoryError) as by_torch:
+            fit_dmp(pos, t, lengths, cfg, backend="torch")
+        assert str(by_kernel.value) == str(by_torch.value)
+
+
+def test_dmp_kernel_defers_rows_the_output_dtype_cannot_hold():
+    """A float32 trajectory whose weights overflow float32 is fitted by the reference, which
+    reports it (the kernel has no wording of its own)."""
+    u = torch.linspace(0, 1, 40, dtype=torch.float64)
+    pos = torch.stack([u, torch.sin(3 * u)], -1).unsqueeze(0).repeat(2, 1, 1)
+    pos[0] *= 1e37  # representable in float32, its weights (about 576 y) are not
+    pos, t = pos.float(), u.unsqueeze(0).repeat(2, 1)
+    kernel = fit_dmp(pos, t, config=DMPConfig(scaling="none"), on_error="skip", backend="numba")
+    ref = fit_dmp(pos, t, config=DMPConfig(scaling="none"), on_error="skip", backend="torch")
+    assert ref.valid.tolist() == [False, True] and ref.problems[0].index == 0
+    _assert_same(kernel, ref, _fields(DMPParams), rtol=1e-6)
+
+
+def test_dmp_kernel_chunks_and_threads_do_not_change_the_results():
+    pos, t, lengths = _random_batch(np.random.default_rng(4), 600, 50, 3, spoil=True)
+    one = fit_dmp(pos, t, lengths, backend="numba", on_error="skip")
+    chunked = fit_dmp(pos, t, lengths, backend="numba", on_error="skip", chunk_size=250)
+    torch.set_num_threads(2)  # the single_thread fixture restores the setting afterwards
+    two = fit_dmp(pos, t, lengths, backend="numba", on_error="skip")
+    for other in (chunked, two):
+        for name in _fields(DMPParams):
+            a, b = getattr(one, name).nan_to_num(7.0), getattr(other, name).nan_to_num(7.0)
+            assert torch.equal(a, b), name
+        assert one.problems == other.problems
+
+
+def test_dmp_backend_choice_and_its_limits(demo_2d):
+    pos, t = demo_2d.batch()
+    pos = pos.clone().requires_grad_(True)
+    fit_dmp(pos, t).weights.sum().backward()  # "auto" takes torch for gradients
+    assert pos.grad is not None and bool(torch.isfinite(pos.grad).all())
+    with pytest.raises(ConfigError, match="requires grad"):
+        fit_dmp(pos, t, backend="numba")
+    with pytest.raises(ConfigError, match="backend must be one of"):
+        fit_dmp(pos.detach(), t, backend="cuda")

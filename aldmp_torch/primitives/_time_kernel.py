@@ -259,3 +259,264 @@ def use_time_kernel(backend: str, positions) -> bool:
     if backend == "numba" and reasons:
         raise ConfigError("backend='numba' cannot run: " + "; ".join(reasons))
     return not reasons
+
+
+@_jit
+def dmp_targets(
+    pos,
+    t,
+    has_t,
+    dt,
+    lengths,
+    lo,
+    hi,
+    min_samples,
+    grid,
+    alpha_z,
+    beta,
+    check_length,
+    check_goal,
+    eps,
+    f_out,
+    length_out,
+    tau_out,
+    z0_out,
+    status,
+):
+    """Forcing targets of the DMP fit (``dmp._fit_dmp_chunk``) for trajectories ``lo .. hi - 1``.
+
+    As the torch reference: timestamps relative to the first one, subtracted in their own
+    precision, then float64; normalised time ``u = t / tau``; the C2 cubic spline over ``u``
+    (three-point end slopes, Thomas sweep); at the points ``grid`` (``linspace(0, 1, J)``) the
+    values ``y_uu + a_z y_u + a_z b_z y`` (eq. 1 before ``- a_z b_z g`` and the division by
+    ``amp x``, which the caller folds into the projection), the chord length L, ``tau`` and
+    ``z0 = y_u(0)``.
+
+    Parameters
+    ----------
+    pos : ndarray, shape (B, K, d), float32 or float64
+    t : ndarray, shape (B, K), float32 or float64
+        Raw timestamps when ``has_t``.
+    grid : ndarray of float64, shape (J,)
+    f_out : ndarray of float64, shape (B, d, J)
+    length_out, tau_out : ndarray of float64, shape (B,)
+    z0_out : ndarray of float64, shape (B, d)
+    status : ndarray of int8, shape (B,)
+    """
+    k_pad = pos.shape[1]
+    d = pos.shape[2]
+    n_out = f_out.shape[2]
+    ab = alpha_z * beta
+    tt = np.empty(k_pad)
+    y = np.empty((k_pad, d))
+    dif = np.empty((k_pad, d))
+    h = np.empty(k_pad)
+    m = np.empty((k_pad, d))
+    cp = np.empty(k_pad)
+    first = np.empty(d)
+    last = np.empty(d)
+    for b in range(lo, hi):
+        n = lengths[b]
+        status[b] = STATUS_DEFER
+        if n < min_samples or n < 3:
+            continue
+        if has_t:
+            t_first = t[b, 0]
+            for k in range(n):
+                tt[k] = float(t[b, k] - t_first)  # in the precision of the timestamps
+            if not (math.isfinite(float(t_first)) and math.isfinite(tt[n - 1])):
+                continue
+        else:
+            for k in range(n):
+                tt[k] = k * dt
+        increasing = True
+        for k in range(n - 1):
+            if not tt[k + 1] > tt[k]:
+                increasing = False
+        if not increasing:
+            continue
+        total = 0.0
+        for k in range(n):
+            for j in range(d):
+                y[k, j] = float(pos[b, k, j])
+        for k in range(n - 1):
+            acc = 0.0
+            for j in range(d):
+                e = y[k + 1, j] - y[k, j]
+                dif[k, j] = e
+                acc += e * e
+            total += math.sqrt(acc)
+        if not math.isfinite(total):  # NaN/Inf positions (or an overflow): torch decides
+            continue
+        scale = 1e-30
+        for j in range(d):
+            scale = max(scale, abs(y[0, j]), abs(y[n - 1, j]))
+        if check_length and total <= 400.0 * eps * scale:
+            continue
+        if check_goal:
+            limit = 4e-6 * max(total, scale * eps)
+            coincide = False
+            for j in range(d):
+                if abs(y[n - 1, j] - y[0, j]) <= limit:
+                    coincide = True
+            if coincide:
+                continue
+        tau = tt[n - 1] - tt[0]
+        positive = True
+        for k in range(n):
+            tt[k] = (tt[k] - tt[0]) / tau if k > 0 else 0.0
+        for k in range(n - 1):
+            h[k] = tt[k + 1] - tt[k]
+            if not h[k] > 0.0:
+                positive = False
+        if not positive:  # normalised steps below float64 resolution: torch decides
+            continue
+        # Knot tangents over u: three-point end slopes, C2 spline (Thomas sweep) inside.
+        h0, h1 = h[0], h[1]
+        ha, hb = h[n - 3], h[n - 2]
+        for j in range(d):
+            first[j] = ((2 * h0 + h1) / (h0 * (h0 + h1))) * dif[0, j] - (
+                h0 / (h1 * (h0 + h1))
+            ) * dif[1, j]
+            last[j] = ((2 * hb + ha) / (hb * (ha + hb))) * dif[n - 2, j] - (
+                hb / (ha * (ha + hb))
+            ) * dif[n - 3, j]
+            m[0, j] = first[j]
+            m[n - 1, j] = last[j]
+        if k_pad > 3:
+            for r in range(1, n - 1):
+                hl, hr = h[r - 1], h[r]
+                upper = hl if r < n - 2 else 0.0
+                pivot = 2.0 * (hl + hr)
+                if r > 1:
+                    pivot -= hr * cp[r - 1]
+                inv = 1.0 / pivot
+                cp[r] = upper * inv
+                for j in range(d):
+                    rhs = 3.0 * (hr / hl) * dif[r - 1, j] + 3.0 * (hl / hr) * dif[r, j]
+                    if r == 1:
+                        rhs -= hr * first[j]
+                    else:
+                        rhs -= hr * m[r - 1, j]
+                    if r == n - 2:
+                        rhs -= hl * last[j]
+                    m[r, j] = rhs * inv
+            for r in range(n - 3, 0, -1):
+                for j in range(d):
+                    m[r, j] -= cp[r] * m[r + 1, j]
+        else:  # the reference takes Bessel tangents when the padded length is 3
+            for r in range(1, n - 1):
+                hl, hr = h[r - 1], h[r]
+                for j in range(d):
+                    m[r, j] = (hr * dif[r - 1, j] / hl + hl * dif[r, j] / hr) / (hl + hr)
+        # y_uu + a_z y_u + a_z b_z y at the grid, in the Hermite form of each segment.
+        i = 0
+        for q in range(n_out):
+            target = grid[q]
+            while i + 1 <= n - 2 and tt[i + 1] <= target:
+                i += 1
+            hs = h[i]
+            tq = min(max((target - tt[i]) / hs, 0.0), 1.0)
+            t2 = tq * tq
+            t3 = t2 * tq
+            r0 = 1.0 / hs
+            c_d = (
+                r0 * r0 * (-12 * tq + 6)
+                + alpha_z * r0 * (-6 * t2 + 6 * tq)
+                + ab * (-2 * t3 + 3 * t2)
+            )
+            c_m0 = (
+                r0 * (6 * tq - 4) + alpha_z * (3 * t2 - 4 * tq + 1) + ab * (t3 - 2 * t2 + tq) * hs
+            )
+            c_m1 = r0 * (6 * tq - 2) + alpha_z * (3 * t2 - 2 * tq) + ab * (t3 - t2) * hs
+            for j in range(d):
+                f_out[b, j, q] = (
+                    ab * y[i, j] + c_d * dif[i, j] + c_m0 * m[i, j] + c_m1 * m[i + 1, j]
+                )
+        for j in range(d):
+            z0_out[b, j] = first[j]
+        length_out[b] = total
+        tau_out[b] = tau
+        status[b] = STATUS_OK
+
+
+def fit_dmp_kernel(positions, timestamps, lengths, cfg, dt: float, on_error: str, reference):
+    """One chunk of ``fit_dmp`` by :func:`dmp_targets`; what it defers goes to ``reference``.
+
+    ``positions``, ``timestamps``, ``lengths`` come from ``coerce_inputs`` (timestamps in their
+    own precision); ``reference(positions, timestamps, lengths, on_error="skip")`` is the torch
+    chunk fit. Rows whose results the output dtype cannot represent are deferred as well, so
+    that the reference words their problem.
+    """
+    import torch
+
+    from ._batch import _gather_last, raise_or_keep
+    from ._params import scatter_deferred
+    from ._threads import run_in_threads
+    from .aldmp import _project_targets, amplitude_of
+    from .dmp import DMPParams
+
+    raise_or_keep([], on_error)  # validates on_error before any work
+    b, k, d = positions.shape
+    if b == 0 or k < max(cfg.min_samples, 3):  # nothing the kernel could fit
+        return reference(positions, timestamps, lengths, on_error=on_error)
+    out_dtype, f64 = positions.dtype, torch.float64
+    pos = positions.detach().contiguous()
+    t = None
+    if timestamps is not None:
+        t = timestamps.detach()
+        t = (t if t.dtype in (torch.float32, torch.float64) else t.to(f64)).contiguous()
+    n_out = cfg.resample_size
+    grid = torch.linspace(0.0, 1.0, n_out, dtype=f64)
+    f = torch.empty(b, d, n_out, dtype=f64)
+    L, tau = torch.empty(b, dtype=f64), torch.empty(b, dtype=f64)
+    z0 = torch.empty(b, d, dtype=f64)
+    status = torch.empty(b, dtype=torch.int8)
+    args = (
+        pos.numpy(),
+        (t if t is not None else pos.new_zeros(1, 1)).numpy(),
+        t is not None,
+        float(dt),
+        lengths.contiguous().numpy(),
+    )
+    options = (
+        int(cfg.min_samples),
+        grid.numpy(),
+        float(cfg.alpha_z),
+        float(cfg.beta),
+        cfg.scaling == "length",
+        cfg.scaling == "goal",
+        float(torch.finfo(out_dtype).eps),
+    )
+    outputs = (f.numpy(), L.numpy(), tau.numpy(), z0.numpy(), status.numpy())
+    run_in_threads(lambda lo, hi: dmp_targets(*args, lo, hi, *options, *outputs), b)
+    ok = status == STATUS_OK
+    start = pos[:, 0].to(f64, copy=True)  # a view of the input otherwise: rows are scattered in
+    goal = _gather_last(pos, lengths).to(f64)
+    amp = amplitude_of(cfg.scaling, start, goal, L)
+    w = _project_targets(f, goal, amp, cfg)
+    results = {
+        "weights": w,
+        "goal": goal,
+        "start": start,
+        "z0": z0,
+        "tau": tau,
+        "amplitude": amp,
+        "length": L,
+    }
+    results = {name: v.to(out_dtype) for name, v in results.items()}
+    for v in results.values():  # not representable in the output dtype: the reference says so
+        ok = ok & torch.isfinite(v.reshape(b, -1)).all(1)
+    results["valid"] = torch.ones(b, dtype=torch.bool)
+    problems = scatter_deferred(
+        results,
+        ok,
+        lambda idx: reference(
+            positions[idx],
+            None if timestamps is None else timestamps[idx],
+            lengths[idx],
+            on_error="skip",
+        ),
+    )
+    raise_or_keep(problems, on_error)
+    return DMPParams(**results, problems=problems, config=cfg)

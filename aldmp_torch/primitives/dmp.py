@@ -131,6 +131,7 @@ def fit_dmp(
     dt: float = 1.0,
     on_error: str = "raise",
     chunk_size: int | None = None,
+    backend: str = "auto",
 ) -> DMPParams:
     """Estimate standard DMPs for a batch of trajectories (eqs. 1-4, ``tau`` = duration).
 
@@ -146,14 +147,27 @@ def fit_dmp(
         As in :func:`fit_aldmp`.
     chunk_size : int, optional
         Trajectories processed at once (default 8192 on CPU, where large temporaries are slow
-        to allocate, and 131072 on GPUs); results do not depend on it.
+        to allocate, 65536 for the fused CPU kernel and 131072 on GPUs); results do not depend
+        on it.
+    backend : {"auto", "torch", "numba"}
+        ``"torch"``: batched tensor operations (any device, differentiable). ``"numba"``: the
+        fused CPU kernel of ``_time_kernel.py`` (validation, the spline over normalised time and
+        the forcing targets in one pass per trajectory, float64 as here; the projection stays in
+        torch; same results to rounding, trajectories it cannot fit with certainty are left to
+        the torch code). ``"auto"``: the kernel for CPU tensors that need no gradient when numba
+        is installed.
 
     Returns
     -------
     DMPParams
     """
+    from ._time_kernel import KERNEL_CHUNK_SIZE, use_time_kernel
     from .aldmp import warn_ill_conditioned
 
+    if not torch.is_tensor(positions):
+        positions = torch.as_tensor(positions)
+    if chunk_size is None and positions.dim() == 3 and use_time_kernel(backend, positions):
+        chunk_size = KERNEL_CHUNK_SIZE
     params = run_chunked(
         _fit_dmp_chunk,
         positions,
@@ -163,6 +177,7 @@ def fit_dmp(
         on_error=on_error,
         dt=dt,
         config=config,
+        backend=backend,
     )
     warn_ill_conditioned(
         params.config.scaling, params.valid, params.start, params.goal, params.length
@@ -178,11 +193,30 @@ def _fit_dmp_chunk(
     *,
     dt: float = 1.0,
     on_error: str = "raise",
+    backend: str = "torch",
 ) -> DMPParams:
     """One chunk of :func:`fit_dmp` (computed in float64, returned in the input dtype)."""
     from .aldmp import amplitude_of, scaling_problems
 
     cfg = (config or DMPConfig()).check()
+    if backend != "torch":
+        from ._time_kernel import fit_dmp_kernel, use_time_kernel
+
+        # Shapes and dtypes checked; the timestamps stay in their own precision (the fit makes
+        # them relative before any cast, as the reference does).
+        positions, _, lengths = coerce_inputs(positions, timestamps, lengths, dt=dt)
+        if timestamps is not None and not torch.is_tensor(timestamps):
+            timestamps = torch.as_tensor(timestamps)
+        if use_time_kernel(backend, positions):
+            return fit_dmp_kernel(
+                positions,
+                timestamps,
+                lengths,
+                cfg,
+                dt,
+                on_error,
+                lambda *a, **kw: _fit_dmp_chunk(*a, cfg, dt=dt, **kw),
+            )
     positions = coerce_inputs(positions, None, lengths, dt=dt)[0]  # dtype and shape checks
     out_dtype = positions.dtype
     f64 = torch.float64
