@@ -210,3 +210,28 @@ def test_dmp_backend_choice_and_its_limits(demo_2d):
         fit_dmp(pos, t, backend="numba")
     with pytest.raises(ConfigError, match="backend must be one of"):
         fit_dmp(pos.detach(), t, backend="cuda")
+
+
+def test_importing_the_primitives_loads_no_kernel_and_nothing_heavy():
+    """numba (about 1 s to import) loads on the first fit that runs a kernel, not on import;
+    the primitives and the skills never import scikit-learn, MLflow or Hydra."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    code = (
+        "import sys; import aldmp_torch.primitives, aldmp_torch.skills\n"
+        "heavy = ('numba', 'sklearn', 'mlflow', 'hydra', 'matplotlib')\n"
+        "print(','.join(m for m in heavy if m in sys.modules))\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        cwd=root,
+        env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"},
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "", proc.stdout

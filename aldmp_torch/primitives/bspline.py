@@ -16,7 +16,6 @@ from torch import Tensor
 from ..errors import ConfigError, TrajectoryProblem
 from ._batch import _gather_last, coerce_inputs, hermite_resample, prepare_batch, raise_or_keep
 from ._params import TensorParams, nan_invalid, run_chunked, scatter_deferred
-from ._time_kernel import KERNEL_CHUNK_SIZE, use_time_kernel
 from .basis import ridge_projection
 
 __all__ = ["BSplineConfig", "BSplineParams", "fit_bspline", "evaluate_bspline", "bspline_basis"]
@@ -131,6 +130,8 @@ def fit_bspline(
     -------
     BSplineParams
     """
+    from ._time_kernel import KERNEL_CHUNK_SIZE, use_time_kernel  # numba loads on first use
+
     if not torch.is_tensor(positions):
         positions = torch.as_tensor(positions)
     if chunk_size is None and positions.dim() == 3 and use_time_kernel(backend, positions):
@@ -161,6 +162,8 @@ def _fit_bspline_chunk(
     """One chunk of :func:`fit_bspline`."""
     cfg = (config or BSplineConfig()).check()
     if backend != "torch":
+        from ._time_kernel import use_time_kernel
+
         positions, timestamps, lengths = coerce_inputs(positions, timestamps, lengths, dt=dt)
         if use_time_kernel(backend, positions):
             return _fit_bspline_kernel(positions, timestamps, lengths, cfg, dt, on_error)
