@@ -8,8 +8,9 @@ where a decision flips.
 
 This script moves both thresholds by a relative ``--nudge`` (default 0.1 %) and prints, per data
 set, the relative change of each trajectory's weight vector, ``||w' - w|| / ||w||``. It does this
-with thinning (the default) and without it (``min_step=0``), and for a few widths of Gaussian
-input smoothing (sigma in samples).
+with thinning (the default), without it (``min_step=0``) and for the penalised least-squares
+spline (``interpolation="penalized"``, which uses every moving sample and no thinning), and for
+a few widths of input smoothing (``--smoothing``, as the ``smoothing`` option of the features).
 
 Usage::
 
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import warnings
+from dataclasses import replace
 
 import numpy as np
 import torch
@@ -33,7 +35,8 @@ DATASETS = {"roag": {}, "msr_action3d": {"cvpr12_only": True}, "lasa": {}}
 
 def relative_changes(pos, t, lengths, base_cfg: ALDMPConfig, nudge: float) -> np.ndarray:
     """``||w(nudged) - w|| / ||w||`` per trajectory (thresholds scaled by ``1 + nudge``)."""
-    moved = ALDMPConfig(
+    moved = replace(
+        base_cfg,
         stationary_threshold=base_cfg.stationary_threshold * (1 + nudge),
         min_step=base_cfg.thinning_step * (1 + nudge),
     )
@@ -53,7 +56,12 @@ def main(argv=None) -> None:
         f"relative change of the weights when both thresholds move by {args.nudge:.1%}: "
         "median / 90th percentile / max over the trajectories"
     )
-    print(f"{'data set':14s} {'sigma':>5s}  {'thinning (default)':>26s}  {'min_step=0':>26s}")
+    configs = {
+        "thinning (default)": ALDMPConfig(),
+        "min_step=0": ALDMPConfig(min_step=0.0),
+        "penalized": ALDMPConfig(interpolation="penalized"),
+    }
+    print(f"{'data set':14s} {'sigma':>5s}  " + "  ".join(f"{c:>26s}" for c in configs))
     for name in args.datasets:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -62,11 +70,11 @@ def main(argv=None) -> None:
         for sigma in args.smoothing:
             p = gaussian_smooth(pos, sigma, lengths) if sigma > 0 else pos
             cells = []
-            for cfg in (ALDMPConfig(), ALDMPConfig(min_step=0.0)):
+            for cfg in configs.values():
                 r = relative_changes(p, t, lengths, cfg, args.nudge)
                 r = r[np.isfinite(r)]
                 cells.append(f"{np.median(r):7.1e} / {np.quantile(r, 0.9):7.1e} / {r.max():7.1e}")
-            print(f"{name:14s} {sigma:5.1f}  {cells[0]:>26s}  {cells[1]:>26s}")
+            print(f"{name:14s} {sigma:5.1f}  " + "  ".join(f"{c:>26s}" for c in cells))
 
 
 if __name__ == "__main__":

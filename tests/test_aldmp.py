@@ -571,3 +571,131 @@ def test_goal_scaling_warns_when_start_and_goal_nearly_coincide(fit):
     with warnings.catch_warnings():
         warnings.simplefilter("error", IllConditionedWarning)
         fit(far[None], config=cfg)
+
+
+# --------------------------------------------------------------------------------------------
+# issue 12: the penalised least-squares spline (interpolation="penalized")
+# --------------------------------------------------------------------------------------------
+
+PENALIZED = {"interpolation": "penalized"}
+
+
+@pytest.mark.parametrize("path", SMOOTH_PATHS)
+def test_penalized_keeps_the_paper_warp_bound(kit, path):
+    demo = kit.make_demo(path, "minimum_jerk")
+    warped = kit.warp_demo(demo, kit.paper_warp, kit.paper_warp_duration(demo.duration))
+    ref = _fit(demo, **PENALIZED)
+    assert kit.rel_change(_fit(warped, **PENALIZED).weights, ref.weights) < 0.02
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    path=st.sampled_from(SMOOTH_PATHS),
+    amplitudes=st.lists(st.floats(-0.5, 0.5), min_size=3, max_size=3),
+    phases=st.lists(st.floats(0.0, 2 * math.pi), min_size=3, max_size=3),
+    log_scale=st.floats(math.log(0.5), math.log(2.0)),
+)
+def test_penalized_keeps_the_random_warp_bound(kit, path, amplitudes, phases, log_scale):
+    demo = kit.make_demo(path, "minimum_jerk")
+    sigma, new_duration = kit.random_speed_warp(
+        amplitudes, phases, math.exp(log_scale), demo.duration
+    )
+    warped = kit.warp_demo(demo, sigma, new_duration)
+    ref = _fit(demo, **PENALIZED)
+    assert kit.rel_change(_fit(warped, **PENALIZED).weights, ref.weights) < 0.02
+
+
+@pytest.mark.parametrize("path", SMOOTH_PATHS)
+def test_penalized_agrees_with_the_interpolant_on_smooth_data(kit, path):
+    # The penalty flattens features narrower than the bandwidth (2 % of L): a bias of a few
+    # percent against the C2 interpolant on noise-free paths that turn as fast as the helix.
+    demo = kit.make_demo(path, "minimum_jerk")
+    interpolant = _fit(demo).weights
+    wide = kit.rel_change(_fit(demo, **PENALIZED).weights, interpolant)
+    narrow = _fit(demo, interpolation="penalized", spline_bandwidth=0.005)
+    assert wide < 0.06
+    assert kit.rel_change(narrow.weights, interpolant) < min(0.02, 0.5 * wide)
+
+
+def _noisy_reach(seed: int, k: int = 70) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    u = torch.linspace(0.0, 1.0, k, dtype=torch.float64)
+    s = 10 * u**3 - 15 * u**4 + 6 * u**5  # minimum jerk: still ends, as recorded reaches
+    y = torch.stack([torch.sin(2.5 * s), s - s * s, 0.3 * s], -1)
+    return y + 2e-3 * torch.randn(k, 3, generator=g, dtype=torch.float64)
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 10_000), nudge=st.floats(0.001, 0.1))
+def test_penalized_weights_do_not_jump_when_the_selection_thresholds_move(seed, nudge):
+    # With the interpolant the weights of such noisy reaches jump by tens of percent when the
+    # thinning keeps other samples (scripts/selection_sensitivity.py); the penalised spline
+    # weights every sample continuously and does not thin.
+    pos = _noisy_reach(seed)[None]
+    cfg = ALDMPConfig(**PENALIZED)
+    moved = ALDMPConfig(**PENALIZED, stationary_threshold=0.03 * (1 + nudge))
+    w0 = fit_aldmp(pos, config=cfg).weights
+    w1 = fit_aldmp(pos, config=moved).weights
+    assert float((w1 - w0).norm() / w0.norm()) < 0.02
+
+
+def test_penalized_weights_move_continuously_with_the_samples():
+    pos = _noisy_reach(1)[None]
+    cfg = ALDMPConfig(**PENALIZED)
+    w0 = fit_aldmp(pos, config=cfg).weights
+    g = torch.Generator().manual_seed(5)
+    step = torch.randn(pos.shape, generator=g, dtype=torch.float64)
+    changes = [
+        float((fit_aldmp(pos + e * step, config=cfg).weights - w0).norm() / w0.norm())
+        for e in (1e-9, 1e-7, 1e-5)
+    ]
+    # linear in the perturbation: no decision flips however the samples move
+    assert changes[1] == pytest.approx(100 * changes[0], rel=0.05)
+    assert changes[2] == pytest.approx(100 * changes[1], rel=0.05)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_penalized_auto_backend_is_the_torch_reference_and_numba_is_refused(dtype):
+    pos = torch.stack([_noisy_reach(i) for i in range(4)]).to(dtype)
+    t, lengths = None, torch.tensor([70, 50, 64, 31])
+    cfg = ALDMPConfig(**PENALIZED)
+    auto = fit_aldmp(pos, t, lengths, cfg, backend="auto")
+    ref = fit_aldmp(pos, t, lengths, cfg, backend="torch")
+    for name in FIELDS:
+        torch.testing.assert_close(getattr(auto, name), getattr(ref, name), rtol=0, atol=0)
+    with pytest.raises(ConfigError, match="penalized"):
+        fit_aldmp(pos, t, lengths, cfg, backend="numba")
+
+
+def test_penalized_ragged_batch_equals_its_pieces():
+    pos = torch.stack([_noisy_reach(i) for i in range(3)])
+    lengths = torch.tensor([70, 41, 55])
+    cfg = ALDMPConfig(**PENALIZED)
+    batch = fit_aldmp(pos, lengths=lengths, config=cfg)
+    for i, n in enumerate(lengths.tolist()):
+        one = fit_aldmp(pos[i : i + 1, :n], config=cfg)
+        for name in FIELDS:
+            torch.testing.assert_close(getattr(batch, name)[i : i + 1], getattr(one, name))
+
+
+def test_penalized_float32_is_close_to_float64():
+    pos = torch.stack([_noisy_reach(i) for i in range(3)])
+    cfg = ALDMPConfig(**PENALIZED)
+    p64 = fit_aldmp(pos, config=cfg)
+    p32 = fit_aldmp(pos.float(), config=cfg)
+    rel = (p32.weights.double() - p64.weights).flatten(1).norm(dim=1) / p64.weights.flatten(1).norm(
+        dim=1
+    )
+    assert float(rel.max()) < 1e-4  # no 1 / h^2 amplification of the rounding any more
+
+
+def test_penalized_is_invariant_to_rigid_motion_and_scaling():
+    pos = _noisy_reach(3)[None]
+    q, _ = torch.linalg.qr(
+        torch.randn(3, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    )
+    cfg = ALDMPConfig(**PENALIZED)
+    ref = fit_aldmp(pos, config=cfg)
+    moved = fit_aldmp(2.5 * pos @ q.T + torch.tensor([1.0, -2.0, 3.0]), config=cfg)
+    # w rotates with the path (the forcing term is a vector) and is scale invariant (L scaling)
+    torch.testing.assert_close(moved.weights, torch.einsum("ij,bjn->bin", q, ref.weights))

@@ -355,3 +355,13 @@ def test_cli_exports_a_saved_model(small_export, tmp_path, test_set, capsys):
     assert got.valid.all()
     assert main([str(tmp_path / "nothing"), str(tmp_path / "out2")]) == 2
     assert "error:" in capsys.readouterr().err
+
+
+def test_the_penalized_spline_is_refused_by_the_feature_graph():
+    from aldmp_torch.errors import ConfigError
+
+    transformer = ALDMPFeatures(n_basis=6, interpolation="penalized")
+    positions, times = synthetic_trajectories(2, n=16, seed=3)
+    transformer.fit(TrajectorySet(positions, timestamps=times))
+    with pytest.raises(ConfigError, match="interpolation='penalized'"):
+        FeatureGraph(transformer)

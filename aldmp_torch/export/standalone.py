@@ -279,6 +279,11 @@ class FeatureGraph(torch.nn.Module):
         self.extra = tuple(self.params.get("extra") or ())
         self.config = transformer._config()
         cfg, dt = self.config, self.dtype
+        if name == "ALDMPFeatures" and getattr(cfg, "interpolation", None) == "penalized":
+            raise ConfigError(
+                "no feature graph for ALDMPFeatures(interpolation='penalized') (its batched "
+                "Cholesky solve has no ONNX operator); export a model with interpolation='spline'"
+            )
         if name == "ALDMPFeatures":
             u = torch.linspace(0.0, 1.0, cfg.resample_size, dtype=dt)
             x = torch.exp(-cfg.alpha_x * u)

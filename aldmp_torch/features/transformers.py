@@ -312,8 +312,12 @@ class ALDMPFeatures(_TrajectoryFeatures):
         Arc-length step of eq. (20) as a fraction of L (adaptive method).
     n_resample : int or None
         Resampling size of the uniform method.
-    interpolation : {"spline", "hermite"}
-        Interpolant over arc length of the uniform method (C2 cubic spline, or C1 Hermite).
+    interpolation : {"spline", "hermite", "penalized"}
+        Curve over arc length of the uniform method: C2 cubic spline or C1 Hermite through the
+        thinned samples, or the penalised least-squares spline through all of them, which
+        averages the noise (see :class:`~aldmp_torch.primitives.ALDMPConfig`).
+    spline_intervals, spline_bandwidth : int or None, float
+        Knot intervals and smoothing bandwidth (fraction of L) of ``interpolation="penalized"``.
     min_step : float or None
         Thinning step of the uniform method, a fraction of L (None: half the resampling step;
         0: no thinning).

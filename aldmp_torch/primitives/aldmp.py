@@ -68,6 +68,7 @@ from .basis import basis_centers, basis_widths, normalized_basis, ridge_projecti
 __all__ = ["ALDMPConfig", "ALDMPParams", "IllConditionedWarning", "fit_aldmp", "SCALINGS"]
 
 SCALINGS = ("length", "goal", "none")
+INTERPOLATIONS = ("spline", "hermite", "penalized")
 
 
 @dataclass(frozen=True)
@@ -97,10 +98,24 @@ class ALDMPConfig:
     n_resample : int or None
         Uniform method only: samples along ``s / L``; None means ``max(100, 5 N, 5 M)``. It does
         not depend on the input length, so weights of different batches are comparable.
-    interpolation : {"spline", "hermite"}
-        Uniform method only: the interpolant over arc length whose derivatives are used, the C2
-        cubic spline (second derivatives second-order accurate; default) or the C1 Hermite
-        spline with Bessel tangents (local, slightly faster, first-order ``y''``).
+    interpolation : {"spline", "hermite", "penalized"}
+        Uniform method only: the curve over arc length whose derivatives are used, the C2
+        cubic spline through the (thinned) samples (second derivatives second-order accurate;
+        default), the C1 Hermite spline with Bessel tangents (local, slightly faster,
+        first-order ``y''``), or ``"penalized"``: a least-squares cubic spline through every
+        moving sample, weighted by the arc length around it, with a roughness penalty
+        (:mod:`._smoothing_spline`). The interpolants pass through the samples, so their
+        ``y''`` (which dominates eq. 23) carries the measurement noise amplified by the inverse
+        square of the sample spacing, and which samples the thinning keeps moves the weights;
+        the penalised spline averages the noise and has no such yes/no decision (no thinning).
+        Torch only (``backend="auto"`` uses torch for it).
+    spline_intervals : int or None
+        ``"penalized"`` only: uniform knot intervals over ``s / L``; None means half the
+        resampling size, ``resample_size // 2``.
+    spline_bandwidth : float
+        ``"penalized"`` only: smoothing bandwidth as a fraction of ``L``; the roughness penalty
+        is ``lambda = spline_bandwidth ** 4`` (the equivalent kernel of a smoothing spline is
+        about ``lambda ** 0.25`` wide). Features shorter than it are flattened.
     min_step : float or None
         Uniform method only: samples are thinned to about one per ``min_step * L`` of arc length
         before the interpolation, so that densely sampled slow stretches (the ends of
@@ -130,6 +145,8 @@ class ALDMPConfig:
     delta: float = 0.01
     n_resample: int | None = None
     interpolation: str = "spline"
+    spline_intervals: int | None = None
+    spline_bandwidth: float = 0.02
     min_step: float | None = None
     regularization: float = 1e-8
     stationary_threshold: float = 0.03
@@ -145,6 +162,11 @@ class ALDMPConfig:
         if self.min_step is not None:
             return float(self.min_step)
         return 0.5 / (self.resample_size - 1)
+
+    @property
+    def intervals(self) -> int:
+        """Knot intervals of ``interpolation="penalized"``."""
+        return self.spline_intervals or max(1, self.resample_size // 2)
 
     @property
     def resample_size(self) -> int:
@@ -165,9 +187,15 @@ class ALDMPConfig:
             raise ConfigError(f"delta is a fraction of the path length in (0, 1), got {self.delta}")
         if self.n_resample is not None and self.n_resample < 4:
             raise ConfigError("n_resample must be >= 4")
-        if self.interpolation not in ("spline", "hermite"):
+        if self.interpolation not in INTERPOLATIONS:
             raise ConfigError(
-                f"interpolation must be 'spline' or 'hermite', got {self.interpolation!r}"
+                f"interpolation must be one of {INTERPOLATIONS}, got {self.interpolation!r}"
+            )
+        if self.spline_intervals is not None and self.spline_intervals < 1:
+            raise ConfigError(f"spline_intervals must be >= 1, got {self.spline_intervals}")
+        if not 0 <= self.spline_bandwidth < 1:
+            raise ConfigError(
+                f"spline_bandwidth is a fraction of L in [0, 1), got {self.spline_bandwidth}"
             )
         if self.min_step is not None and not 0 <= self.min_step < 0.5:
             raise ConfigError(f"min_step is a fraction of L in [0, 0.5), got {self.min_step}")
@@ -513,6 +541,8 @@ def _use_kernel(backend: str, positions: Tensor, cfg: ALDMPConfig) -> bool:
         reasons.append("numba is not installed (pip install numba)")
     if cfg.method != "uniform":
         reasons.append(f"method={cfg.method!r} (the kernel implements method='uniform')")
+    elif cfg.interpolation == "penalized":
+        reasons.append("interpolation='penalized' (the kernel implements the interpolants)")
     if positions.device.type != "cpu":
         reasons.append(f"the input is on {positions.device} (the kernel runs on CPUs)")
     if positions.requires_grad:
@@ -625,6 +655,7 @@ def _fit_chunk(
             return _fit_chunk_kernel(
                 positions, timestamps, lengths, cfg, dt, on_error, fit_speed, data_dtype, raw_t
             )
+        timestamps = raw_t  # the torch code below makes them relative itself
     batch = prepare_batch(
         positions, timestamps, lengths, dt=dt, min_samples=cfg.min_samples, relative_time=True
     )
@@ -638,7 +669,7 @@ def _fit_chunk(
             batch.timestamps,
             batch.lengths,
             cfg.stationary_threshold,
-            cfg.thinning_step if cfg.method == "uniform" else 0.0,
+            cfg.thinning_step if _thins(cfg) else 0.0,
         )
         start, goal = batch.positions[:, 0], _gather_last(batch.positions, batch.lengths)
         bad, problems = _degenerate_problems(
@@ -648,32 +679,14 @@ def _fit_chunk(
             break
         batch = mark_bad(batch, bad, problems)
     raise_or_keep(batch.problems, on_error)
-
-    mask = torch.arange(keep.shape[1], device=keep.device) < batch.lengths.unsqueeze(1)
-    if bool((keep | ~mask).all()):
-        clen, pt = batch.lengths, pt.contiguous()
+    if cfg.method == "uniform" and cfg.interpolation == "penalized":
+        L = _gather_last(s_mov, batch.lengths)
+        start, goal = batch.positions[:, 0], _gather_last(batch.positions, batch.lengths)
+        amp = amplitude_of(cfg.scaling, start, goal, L)
+        w, z0 = _fit_penalized(batch.positions, chords, s_mov, batch.lengths, L, goal, amp, cfg)
+        pt = batch.positions.transpose(1, 2)
     else:
-        clen = (keep & mask).sum(1)
-        pt = _compact_time(keep & mask, batch.lengths, pt)
-    diffs = pt[:, :, 1:] - pt[:, :, :-1]  # (B, d, K-1)
-    seg = _chord_lengths(diffs)
-    pair = torch.arange(1, pt.shape[2], device=pt.device) < clen.unsqueeze(1)
-    seg = torch.where(pair, seg, torch.zeros_like(seg))
-    s = torch.cat([torch.zeros_like(seg[:, :1]), torch.cumsum(seg, dim=1)], dim=1)
-    # L (eq. 18) is the length of the moving polyline through all samples; the kept samples'
-    # chord parameter is rescaled to it (thinning shortens the polyline by a tiny fraction).
-    L = _gather_last(s_mov, batch.lengths)
-    scale = L / _gather_last(s, clen).clamp_min(torch.finfo(s.dtype).tiny)
-    s = s * scale.unsqueeze(1)
-    seg = seg * scale.unsqueeze(1)
-    start = pt[:, :, 0]
-    goal = pt.gather(2, (clen - 1).view(-1, 1, 1).expand(-1, pt.shape[1], 1)).squeeze(2)
-
-    amp = amplitude_of(cfg.scaling, start, goal, L)
-    if cfg.method == "uniform":
-        w, z0 = _fit_uniform(pt, diffs, seg, s, clen, L, goal, amp, cfg)
-    else:
-        w, z0 = _fit_adaptive(pt.transpose(1, 2), clen, s, L, goal, amp, cfg)
+        w, z0, L, start, goal, amp, pt = _fit_interpolated(batch, keep, pt, s_mov, cfg)
     if fit_speed:
         # Eq. (28) runs over all measurement times, pauses included: only the spatial fit needs
         # a regular curve, and the slow samples are what the timing of the movement consists of.
@@ -701,6 +714,68 @@ def _fit_chunk(
         problems=batch.problems,
         config=cfg,
     )
+
+
+def _fit_interpolated(batch, keep, pt, s_mov, cfg: ALDMPConfig):
+    """The uniform method with an interpolant (compacted, thinned samples), or eq. (20)."""
+    mask = torch.arange(keep.shape[1], device=keep.device) < batch.lengths.unsqueeze(1)
+    if bool((keep | ~mask).all()):
+        clen, pt = batch.lengths, pt.contiguous()
+    else:
+        clen = (keep & mask).sum(1)
+        pt = _compact_time(keep & mask, batch.lengths, pt)
+    diffs = pt[:, :, 1:] - pt[:, :, :-1]  # (B, d, K-1)
+    seg = _chord_lengths(diffs)
+    pair = torch.arange(1, pt.shape[2], device=pt.device) < clen.unsqueeze(1)
+    seg = torch.where(pair, seg, torch.zeros_like(seg))
+    s = torch.cat([torch.zeros_like(seg[:, :1]), torch.cumsum(seg, dim=1)], dim=1)
+    # L (eq. 18) is the length of the moving polyline through all samples; the kept samples'
+    # chord parameter is rescaled to it (thinning shortens the polyline by a tiny fraction).
+    L = _gather_last(s_mov, batch.lengths)
+    scale = L / _gather_last(s, clen).clamp_min(torch.finfo(s.dtype).tiny)
+    s = s * scale.unsqueeze(1)
+    seg = seg * scale.unsqueeze(1)
+    start = pt[:, :, 0]
+    goal = pt.gather(2, (clen - 1).view(-1, 1, 1).expand(-1, pt.shape[1], 1)).squeeze(2)
+
+    amp = amplitude_of(cfg.scaling, start, goal, L)
+    if cfg.method == "uniform":
+        w, z0 = _fit_uniform(pt, diffs, seg, s, clen, L, goal, amp, cfg)
+    else:
+        w, z0 = _fit_adaptive(pt.transpose(1, 2), clen, s, L, goal, amp, cfg)
+    return w, z0, L, start, goal, amp, pt
+
+
+def _thins(cfg: ALDMPConfig) -> bool:
+    """Whether the kept samples are thinned (the interpolants of the uniform method)."""
+    return cfg.method == "uniform" and cfg.interpolation != "penalized"
+
+
+def _fit_penalized(pos, chords, s_mov, lengths, L, goal, amp, cfg: ALDMPConfig):
+    """Weights from the penalised least-squares spline over ``p = s / L`` (all samples).
+
+    Every valid sample is used at the arc length of the moving path, with the quadrature weight
+    ``(c_{k-1} + c_k) / 2`` of its two chords (pauses weigh almost nothing); see
+    :mod:`._smoothing_spline`. ``f = y_pp + a_z y_p + a_z b_z y`` on the uniform grid in ``p``,
+    where ``y_p = L y'`` and ``y_pp = L^2 y''``, then the projection of eqs. (21)-(24).
+    """
+    from ._smoothing_spline import basis_matrices, fit_penalized_spline
+
+    b, k, d = pos.shape
+    f64 = torch.float64
+    pair = torch.arange(1, k, device=pos.device).unsqueeze(0) < lengths.unsqueeze(1)
+    c = torch.where(pair, chords, torch.zeros_like(chords)).to(f64)
+    zero = torch.zeros_like(c[:, :1])
+    omega = 0.5 * (torch.cat([zero, c], 1) + torch.cat([c, zero], 1))
+    p = s_mov.to(f64) / L.to(f64).clamp_min(torch.finfo(f64).tiny).unsqueeze(1)
+    m = cfg.intervals
+    coef = fit_penalized_spline(pos, p, omega, m, cfg.spline_bandwidth**4)  # (B, M + 3, d)
+    u = torch.linspace(0.0, 1.0, cfg.resample_size, dtype=f64, device=pos.device)
+    e0, e1, e2 = basis_matrices(u, m)
+    q = e2 + cfg.alpha_z * e1 + (cfg.alpha_z * cfg.beta) * e0
+    f = torch.einsum("jc,bcd->bdj", q, coef).to(pos.dtype)
+    z0 = (e1[0] @ coef).to(pos.dtype)  # y_p(0) = L y'(0)
+    return _project_targets(f, goal, amp, cfg), z0
 
 
 def _fit_chunk_kernel(
