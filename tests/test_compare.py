@@ -224,3 +224,15 @@ def test_skill_runs_get_their_own_report(tmp_path):
     path = write_skill_report(res, tmp_path / "rep", title="t")
     text = path.read_text()
     assert "## sim_skill" in text and (tmp_path / "rep" / "mse_sim_skill.png").exists()
+
+
+def test_warp_sweep_starts_from_the_resampled_test_set_when_there_is_one():
+    # issue 12: the strength-0 point must go through the warps' interpolation too
+    runs, metrics = _fake_metrics()
+    summary = rc.summarize_results(rc.results_from_metrics(runs, metrics))
+    original = summary[(summary["dataset"] == "msr") & (summary["testset"] == "original")]
+    resampled = original.assign(testset="resampled", strength=np.nan, mean=0.123)
+    with_ref = pd.concat([summary, resampled], ignore_index=True)
+    line = rc.plot_accuracy_vs_strength(with_ref, "msr", "r0.3").axes[0].get_lines()[0]
+    assert list(line.get_xdata()) == [0.0, 0.5, 1.0]
+    assert line.get_ydata()[0] == pytest.approx(12.3)

@@ -36,6 +36,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from ..errors import ConfigError, InvalidTrajectoryError, ShapeError, TrajectoryProblem
 from ._convert import to_padded_batch
+from .registry import register_feature
 
 __all__ = [
     "ARC_LENGTH_MODES",
@@ -204,6 +205,7 @@ def arc_length_resample(
     return pts[idx] * (1.0 - w) + pts[idx + 1] * w
 
 
+@register_feature
 class ArcLengthResampler(TransformerMixin, BaseEstimator):
     """A view of each trajectory resampled uniformly in arc length (speed invariant).
 

@@ -473,12 +473,17 @@ def plot_accuracy_vs_strength(
     summary: pd.DataFrame, dataset: str, split: str, metric: str = "accuracy"
 ) -> Figure:
     """Warp robustness: ``metric`` vs random-warp strength (0 = the original test set), one
-    line per feature x classifier."""
+    line per feature x classifier.
+
+    When the run has a ``resampled`` test set (the unwarped test set sampled by the warps' own
+    interpolant, ``warp.reference``), it is the strength-0 point instead of the raw original, so
+    that every point of a line went through the same interpolation (issue 12)."""
+    here = (summary["dataset"] == dataset) & (summary["split"] == split)
+    reference = "resampled" if (summary.loc[here, "testset"] == "resampled").any() else _ORIGINAL
     part = summary[
-        (summary["dataset"] == dataset)
-        & (summary["split"] == split)
-        & (summary["testset"].str.match(r"^warped\d") | (summary["testset"] == _ORIGINAL))
-    ]
+        here & (summary["testset"].str.match(r"^warped\d") | (summary["testset"] == reference))
+    ].copy()
+    part.loc[part["testset"] == reference, "strength"] = 0.0
     part = part[np.isfinite(part["strength"].astype(float))]
     if part["testset"].nunique() < 2:
         raise DataError(f"no warp-strength results for data set {dataset!r}, split {split!r}")
@@ -492,7 +497,10 @@ def plot_accuracy_vs_strength(
         style = "--" if feature == "raw" else "-"
         (handle,) = ax.plot(s, m, style, marker="o", label=f"{feature} / {classifier}")
         ax.fill_between(s, m - e, m + e, color=handle.get_color(), alpha=0.15)
-    ax.set_xlabel("warp strength (0: original timing)")
+    ax.set_xlabel(
+        "warp strength (0: original timing"
+        + (", resampled like the warps)" if reference == "resampled" else ")")
+    )
     ax.set_ylabel(_label(metric))
     ax.set_title(f"{dataset}, {split}: robustness to random time warps")
     ax.grid(alpha=0.3)
