@@ -738,9 +738,13 @@ def _compute_all_features(
     logger: RunLogger,
     show: bool,
 ) -> tuple[dict[tuple[str, str], np.ndarray], dict[str, float]]:
-    """Features of every (feature type, test set), rows in the order of ``ts`` (NaN: missing)."""
+    """Features of every (feature type, test set), rows in the order of ``ts`` (NaN: missing).
+
+    Returns the features and, per feature type, the seconds of one trajectory's extraction
+    (median over the test sets computed here, so that one-off compilation does not count).
+    """
     X: dict[tuple[str, str], np.ndarray] = {}
-    per_trajectory: dict[str, float] = {}
+    per_set: dict[str, list[float]] = {}
     jobs = [(f, t) for f in features for t in test_sets]
     log.info("features: %s on %s", ", ".join(features), ", ".join(test_sets))
     for feature, testset in tqdm(jobs, desc="features", disable=not show, leave=False):
@@ -753,8 +757,8 @@ def _compute_all_features(
         full[set_rows] = values
         X[feature, testset] = full
         suffix = "" if testset == ORIGINAL else f"_{testset}"
-        if testset == ORIGINAL:
-            per_trajectory[feature] = seconds / max(len(tset), 1)
+        if not cached:
+            per_set.setdefault(feature, []).append(seconds / max(len(tset), 1))
         logger.log_metrics(
             {
                 f"time/features{suffix}/{feature}": seconds,
@@ -763,6 +767,8 @@ def _compute_all_features(
         )
         if cached:
             logger.set_tags({f"aldmp.features_cached.{feature}": "true"})
+    # the median over the test sets: the first set also pays one-off compilation (numba)
+    per_trajectory = {f: float(np.median(v)) for f, v in per_set.items()}
     return X, per_trajectory
 
 
