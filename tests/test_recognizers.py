@@ -113,3 +113,15 @@ def test_recommended_classifier_is_speed_invariant_on_raw_input():
         arc_length_classifier("dtw").fit(ts.subset(train), y[train]).score(ts.subset(test), y[test])
         > 0.8
     )
+
+
+def test_cost_tolerance_prefers_the_cheaper_subset():
+    ts = _shapes()
+    y = np.asarray(ts.labels)
+    views = [("all", _view()), ("hand", _view(joints=[1])), ("centred", _view(centre=0))]
+    exact = ViewEnsembleClassifier(views, select="cv", cv=4).fit(ts, y)
+    loose = ViewEnsembleClassifier(views, select="cv", cv=4, cost_tolerance=0.5).fit(ts, y)
+    assert set(exact.view_cost_) == {"all", "hand", "centred"}
+    cost = sum(loose.view_cost_[n] for n in loose.selected_)
+    assert len(loose.selected_) == 1 and cost == min(loose.view_cost_.values())
+    assert loose.oof_accuracy_["ensemble"] >= max(exact.oof_accuracy_.values()) - 0.5

@@ -160,6 +160,10 @@ class ViewEnsembleClassifier(ClassifierMixin, BaseEstimator):
         views).
     weights : sequence of float or None, default=None
         Soft voting weights of the views (None: equal).
+    cost_tolerance : float, default=0.0
+        ``select="cv"``: among the subsets whose out-of-fold accuracy is within this much of the
+        best (a fraction, 0.01 = one point), take the one with the smallest measured prediction
+        time (the views' out-of-fold prediction seconds summed).
     calibrate : bool, default=True
         Fit a softmax temperature on out-of-fold scores for ``predict_proba`` (soft voting).
         Without it (or without folds) ``predict_proba`` is the softmax of the summed scores
@@ -175,6 +179,8 @@ class ViewEnsembleClassifier(ClassifierMixin, BaseEstimator):
     estimators_ : dict of str -> fitted estimator
         The selected views refitted on all training data.
     selected_ : list of str
+    view_cost_ : dict of str -> float
+        Seconds per trajectory of each view's out-of-fold predictions (empty without folds).
     oof_accuracy_ : dict of str -> float
         Out-of-fold accuracy of each view and of the selected combination (``"ensemble"``);
         empty without folds.
@@ -191,6 +197,7 @@ class ViewEnsembleClassifier(ClassifierMixin, BaseEstimator):
         voting: str = "soft",
         select: str = "all",
         weights: Sequence[float] | None = None,
+        cost_tolerance: float = 0.0,
         calibrate: bool = True,
         cv: int = 5,
         random_state: int | None = 0,
@@ -199,6 +206,7 @@ class ViewEnsembleClassifier(ClassifierMixin, BaseEstimator):
         self.voting = voting
         self.select = select
         self.weights = weights
+        self.cost_tolerance = cost_tolerance
         self.calibrate = calibrate
         self.cv = cv
         self.random_state = random_state
@@ -269,26 +277,36 @@ class ViewEnsembleClassifier(ClassifierMixin, BaseEstimator):
         folds = inner_folds(y, g, int(self.cv), self.random_state) if need_oof else []
         names = [n for n, _ in views]
         oof = {n: np.zeros((len(y), self.classes_.shape[0])) for n in names}
+        seconds = dict.fromkeys(names, 0.0)
         for train, test in folds:
             Xtr, Xte = take(X, train), take(X, test)
             for name, est in views:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", UserWarning)
                     model = self._new(est).fit(Xtr, y[train])
+                tic = time.perf_counter()
                 oof[name][test] = normalized_scores(model, Xte, self.classes_)
+                seconds[name] += time.perf_counter() - tic
+        self.view_cost_ = {n: seconds[n] / len(y) for n in names} if folds else {}
         self.oof_accuracy_ = {}
         selected = names
         if folds:
             for n in names:
                 self.oof_accuracy_[n] = float((oof[n].argmax(1) == y_index).mean())
             if self.select == "cv" and self.voting == "soft":
-                best = None
+                tried = []
                 for k in range(1, len(names) + 1):
                     for subset in itertools.combinations(names, k):
                         acc = float((self._combine(oof, subset).argmax(1) == y_index).mean())
-                        if best is None or acc > best[0] + 1e-12:
-                            best = (acc, list(subset))
-                selected = best[1]
+                        cost = sum(self.view_cost_[n] for n in subset)
+                        tried.append((acc, -cost, list(subset)))
+                best = max(acc for acc, _, _ in tried)
+                tolerance = float(self.cost_tolerance)
+                if not 0.0 <= tolerance < 1.0:
+                    raise ConfigError(f"cost_tolerance must be in [0, 1), got {tolerance}")
+                near = [t for t in tried if t[0] >= best - tolerance - 1e-12]
+                # cheapest within the tolerance (the most accurate of equally cheap ones)
+                selected = max(near, key=lambda t: (t[1], t[0]) if tolerance > 0 else t[:2])[2]
         self.selected_ = list(selected)
         self.meta_ = None
         self.temperature_ = 0.1

@@ -117,6 +117,7 @@ def recommended_classifier(
     joint_dim: int = 3,
     select: str = "cv",
     voting: str = "soft",
+    cost_tolerance: float = 0.01,
     calibrate: bool = True,
     cv: int = 5,
     random_state: int | None = 0,
@@ -128,8 +129,9 @@ def recommended_classifier(
     arc-length-resampled MiniRocket views of :data:`RECOMMENDED_VIEWS`: the whole body, the most
     moving joint (the acting hand, found from the training data), the body-centred joints with
     the centroid's own path, and the five most moving body-centred joints with the centroid's
-    path. ``fit`` picks the subset of views with the best out-of-fold accuracy (folds grouped by
-    subject when the input is a TrajectorySet with groups, or ``groups`` is given), sums their
+    path. ``fit`` picks the cheapest subset of views within one point of the best out-of-fold
+    accuracy (folds grouped by subject when the input is a TrajectorySet with groups, or
+    ``groups`` is given), sums their
     min-max normalised scores and calibrates a softmax temperature for ``predict_proba``.
     No skeleton layout is needed: ``joint_dim`` says how many columns one joint has; input whose
     dimension is not a multiple of it is one joint (every view then sees the whole path).
@@ -141,6 +143,10 @@ def recommended_classifier(
     kind : {"minirocket", "dtw", "cnn"}, default="minirocket"
     n_samples : int, default=64
     joint_dim : int, default=3
+    cost_tolerance : float, default=0.01
+        The cheapest subset of views whose out-of-fold accuracy is within one point of the
+        best one is used (one point is 3 of MSR's 284 training trajectories, within the noise
+        of the folds), so that prediction stays cheap.
     select, voting, calibrate, cv, random_state
         Of the ensemble.
     **params
@@ -174,6 +180,7 @@ def recommended_classifier(
         members,
         voting=voting,
         select=select,
+        cost_tolerance=cost_tolerance,
         calibrate=calibrate,
         cv=cv,
         random_state=random_state,

@@ -9,5 +9,6 @@ recommended:
   joint_dim: 3
   select: cv
   voting: soft
+  cost_tolerance: 0.01  # the cheapest subset within one point of the best out-of-fold accuracy
   calibrate: true
   cv: 5
