@@ -7,7 +7,10 @@ The commands run in this process (``main([...])``), so the battery stays fast.
 from __future__ import annotations
 
 import socket
+from pathlib import Path
 
+import numpy as np
+import pandas as pd
 import pytest
 
 from aldmp_torch import cli
@@ -142,3 +145,233 @@ def test_check_run_settings_names_the_key():
         cli.check_run_settings({"seed": True})
     with pytest.raises(ConfigError, match=r"tracking.enabled='yes' is not true or false"):
         cli.check_run_settings({"tracking": {"enabled": "yes"}})
+
+
+# --------------------------------------------------------------------------------------------
+# aldmp-predict: files and models that cannot be used
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def predict_model(tmp_path_factory):
+    """A small model as an export folder and as a saved model folder, and a clean data file."""
+    import export_samples
+
+    from aldmp_torch.export.mlflow_model import save_model
+    from aldmp_torch.export.standalone import export_standalone
+    from aldmp_torch.features import ALDMPFeatures
+    from aldmp_torch.recognition import TrajectoryClassifier, make_classifier
+
+    train = export_samples.tiny_set(6, 0, time_scale=0.01)
+    model = TrajectoryClassifier(ALDMPFeatures(n_basis=6), make_classifier("linear_svm"))
+    model.fit(train)
+    base = tmp_path_factory.mktemp("predict")
+    frame = export_samples.long_frame(export_samples.tiny_set(4, 1, time_scale=0.01))
+    frame.to_csv(base / "good.csv", index=False)
+    frame.to_parquet(base / "good.parquet", index=False)
+    return {
+        "export": export_standalone(model, base / "export"),
+        "saved": save_model(model, base / "saved"),
+        "csv": base / "good.csv",
+        "parquet": base / "good.parquet",
+        "frame": frame,
+    }
+
+
+def _predict(capsys, argv: list[str]) -> tuple[int, str, str]:
+    from aldmp_torch.export.predict import main
+
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _predict_error(capsys, data, model, *extra) -> str:
+    code, out, err = _predict(capsys, [data, "--model", model, *extra])
+    assert code == 2
+    assert out == ""
+    return _one_error_line(err)
+
+
+def test_predict_path_that_does_not_exist(predict_model, tmp_path, capsys):
+    line = _predict_error(capsys, tmp_path / "nope.csv", predict_model["export"])
+    assert f"{tmp_path / 'nope.csv'}: no such file or folder" in line
+
+
+def test_predict_empty_file(predict_model, tmp_path, capsys):
+    (tmp_path / "empty.csv").write_bytes(b"")
+    line = _predict_error(capsys, tmp_path / "empty.csv", predict_model["export"])
+    assert "empty.csv: the file is empty (0 bytes)" in line
+
+
+def test_predict_header_only_file(predict_model, tmp_path, capsys):
+    (tmp_path / "header.csv").write_text("trajectory_id,t,x,y\n")
+    line = _predict_error(capsys, tmp_path / "header.csv", predict_model["export"])
+    assert "header" in line and "no trajectories" in line
+
+
+def test_predict_binary_file(predict_model, tmp_path, capsys):
+    (tmp_path / "binary.csv").write_bytes(bytes(range(128, 256)) * 20)
+    line = _predict_error(capsys, tmp_path / "binary.csv", predict_model["export"])
+    assert "binary.csv: not UTF-8 text (byte 0x80 at offset 0)" in line
+
+
+def test_predict_non_utf8_cell_in_a_csv(predict_model, tmp_path, capsys):
+    text = predict_model["csv"].read_bytes().replace(b"reach_1_2", b"r\xe9ach_1_2")
+    (tmp_path / "latin1.csv").write_bytes(text)
+    line = _predict_error(capsys, tmp_path / "latin1.csv", predict_model["export"])
+    assert "latin1.csv" in line and ("UTF-8" in line or "utf-8" in line)
+
+
+@pytest.mark.parametrize("damage", ["truncated", "garbage"])
+def test_predict_truncated_or_garbage_parquet(predict_model, tmp_path, capsys, damage):
+    good = predict_model["parquet"].read_bytes()
+    data = good[: len(good) // 2] if damage == "truncated" else bytes(range(256)) * 8
+    path = tmp_path / f"{damage}.parquet"
+    path.write_bytes(data)
+    line = _predict_error(capsys, path, predict_model["export"])
+    assert f"{path}: not a readable Parquet file" in line
+
+
+def test_predict_output_pointing_at_a_folder(predict_model, tmp_path, capsys):
+    line = _predict_error(
+        capsys, predict_model["csv"], predict_model["export"], "--output", tmp_path
+    )
+    assert f"--output {tmp_path}: is a folder" in line
+
+
+def test_predict_output_in_a_folder_that_does_not_exist(predict_model, tmp_path, capsys):
+    target = tmp_path / "nowhere" / "pred.csv"
+    line = _predict_error(capsys, predict_model["csv"], predict_model["export"], "--output", target)
+    assert f"the folder {tmp_path / 'nowhere'} does not exist" in line
+
+
+def _resign(folder) -> None:
+    """Rewrite the manifest's checksums for the files as they are now (a tampered export that
+    passes the checks: only onnxruntime can tell)."""
+    import json
+
+    from aldmp_torch.export import runtime
+
+    path = folder / runtime.MANIFEST
+    manifest = json.loads(path.read_text())
+    for name in manifest["files"]:
+        manifest["files"][name] = runtime.sha256_file(folder / name)
+    manifest.pop("content_sha256", None)
+    manifest["content_sha256"] = runtime.manifest_digest(manifest)
+    path.write_text(json.dumps(manifest, indent=1))
+
+
+@pytest.mark.parametrize("tamper", ["damaged", "swapped"])
+def test_predict_model_damaged_or_swapped_past_the_checksums(
+    predict_model, tmp_path, capsys, tamper
+):
+    import shutil
+
+    folder = Path(shutil.copytree(predict_model["export"], tmp_path / tamper))
+    features, classifier = folder / "features.onnx", folder / "classifier.onnx"
+    if tamper == "damaged":
+        features.write_bytes(features.read_bytes()[:200])
+    else:
+        a, b = features.read_bytes(), classifier.read_bytes()
+        features.write_bytes(b)
+        classifier.write_bytes(a)
+    _resign(folder)
+    line = _predict_error(capsys, predict_model["csv"], folder)
+    assert f"model {folder}: onnxruntime cannot run it" in line
+
+
+def test_predict_model_damaged_is_caught_by_the_checksum(predict_model, tmp_path, capsys):
+    import shutil
+
+    folder = Path(shutil.copytree(predict_model["export"], tmp_path / "damaged"))
+    features = folder / "features.onnx"
+    features.write_bytes(features.read_bytes()[:200])
+    line = _predict_error(capsys, predict_model["csv"], folder)
+    assert "features.onnx: checksum mismatch" in line
+
+
+# --------------------------------------------------------------------------------------------
+# aldmp-predict: bad trajectories are reported by id, the rest classified, one row each
+# --------------------------------------------------------------------------------------------
+
+
+def _spoil(frame, tid: str, cells: dict[int, tuple[str, object]]):
+    """A copy of the long frame with cells of trajectory ``tid`` changed: {sample: (col, value)}."""
+    frame = frame.astype({"x": object, "t": object})
+    rows = frame.index[frame["trajectory_id"] == tid]
+    for sample, (column, value) in cells.items():
+        frame.loc[rows[sample], column] = value
+    return frame
+
+
+def _clean_predictions(predict_model, kind: str, path=None):
+    from aldmp_torch.export.predict import load_predictor, predict_file
+
+    path = predict_model["csv"] if path is None else path
+    frame, _ = predict_file(load_predictor(str(predict_model[kind])), path)
+    return frame.set_index("trajectory_id")
+
+
+@pytest.mark.parametrize("kind", ["export", "saved"])
+def test_predict_one_bad_cell_the_rest_classified(predict_model, tmp_path, capsys, kind):
+    frame = _spoil(predict_model["frame"], "wave_1_2", {7: ("x", "abc")})
+    frame.to_csv(tmp_path / "cell.csv", index=False)
+    out = tmp_path / "pred.csv"
+    code, _, err = _predict(
+        capsys, [tmp_path / "cell.csv", "--model", predict_model[kind], "--output", out]
+    )
+    assert code == 0
+    assert "Traceback" not in err
+    assert "11 of 12 trajectories classified" in err
+    assert "trajectory 'wave_1_2'" in err and "'abc'" in err
+    pred = pd.read_csv(out).set_index("trajectory_id")
+    assert pred.index.is_unique and len(pred) == 12
+    assert not pred.loc["wave_1_2", "valid"] and "'abc'" in pred.loc["wave_1_2", "problem"]
+    # the good rows are bitwise those of the clean file
+    clean = _clean_predictions(predict_model, kind)
+    spoilt = _clean_predictions(predict_model, kind, tmp_path / "cell.csv")
+    good = [i for i in clean.index if i != "wave_1_2"]
+    columns = [c for c in clean.columns if c.startswith(("decision.", "proba."))]
+    assert list(pred.loc[good, "label"]) == list(clean.loc[good, "label"])
+    np.testing.assert_array_equal(
+        spoilt.loc[good, columns].to_numpy(), clean.loc[good, columns].to_numpy()
+    )
+
+
+@pytest.mark.parametrize("kind", ["export", "saved"])
+def test_predict_trajectory_with_several_problems_is_one_row(predict_model, tmp_path, capsys, kind):
+    frame = predict_model["frame"]
+    for tid in ("reach_1_1", "circle_1_0"):
+        t = frame.loc[frame["trajectory_id"] == tid, "t"].to_numpy()
+        frame = _spoil(
+            frame, tid, {3: ("x", "nan"), 6: ("t", t[2]), 9: ("x", "nan"), 12: ("t", t[8])}
+        )
+    frame.to_csv(tmp_path / "multi.csv", index=False)
+    out = tmp_path / "pred.csv"
+    code, _, err = _predict(
+        capsys, [tmp_path / "multi.csv", "--model", predict_model[kind], "--output", out]
+    )
+    assert code == 0
+    assert "10 of 12 trajectories classified" in err
+    pred = pd.read_csv(out)
+    assert pred["trajectory_id"].is_unique and len(pred) == 12
+    bad = pred.set_index("trajectory_id").loc[["reach_1_1", "circle_1_0"]]
+    assert not bad["valid"].any()
+    for problem in bad["problem"]:  # every problem of the trajectory, in its one row
+        assert problem.count("; ") >= 1
+        assert "NaN" in problem and "not strictly increasing" in problem
+
+
+def test_predict_every_trajectory_bad_is_exit_1_one_row_each(predict_model, tmp_path, capsys):
+    frame = predict_model["frame"].copy()
+    frame["x"] = np.nan
+    frame.to_csv(tmp_path / "allbad.csv", index=False)
+    out = tmp_path / "pred.csv"
+    code, _, err = _predict(
+        capsys, [tmp_path / "allbad.csv", "--model", predict_model["export"], "--output", out]
+    )
+    assert code == 1
+    assert "0 of 12 trajectories classified" in err
+    pred = pd.read_csv(out)
+    assert pred["trajectory_id"].is_unique and len(pred) == 12

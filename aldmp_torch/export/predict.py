@@ -15,15 +15,17 @@ are reported by id on stderr and in the ``problem`` column; the rest are still c
 
 from __future__ import annotations
 
+import contextlib
+import os
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from aldmp_torch.errors import ALDMPError, ConfigError, ModelError, TrajectoryProblem
+from aldmp_torch.errors import ALDMPError, ConfigError, DataError, ModelError, TrajectoryProblem
 
 __all__ = ["load_predictor", "read_trajectories", "predict_file", "main"]
 
@@ -97,16 +99,69 @@ def _file_format(path: Path, fmt: str | None) -> str:
     return "csv"
 
 
+def _unreadable(path: Path, fmt: str, exc: BaseException) -> DataError:
+    """The one message for a data file that cannot be read at all (exception -> DataError)."""
+    if isinstance(exc, FileNotFoundError):
+        return DataError(f"{path}: no such file or folder")
+    if isinstance(exc, IsADirectoryError | PermissionError):
+        return DataError(f"{path}: cannot be read ({exc.strerror or exc})")
+    if isinstance(exc, UnicodeDecodeError):
+        return DataError(
+            f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}): "
+            "a binary file, or a CSV saved in another encoding; save it as UTF-8 CSV or give a "
+            "Parquet file"
+        )
+    if fmt == "parquet":
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        return DataError(
+            f"{path}: not a readable Parquet file ({first}); it is truncated, damaged or not "
+            "Parquet (write it again, or give --format csv for a CSV file)"
+        )
+    first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    return DataError(f"{path}: cannot be read as CSV ({first})")
+
+
+def _read_errors() -> tuple[type[BaseException], ...]:
+    """Exceptions of the file readers that mean "this file cannot be read"."""
+    import pandas as pd
+
+    errors: list[type[BaseException]] = [
+        OSError,
+        UnicodeDecodeError,
+        pd.errors.ParserError,
+        pd.errors.EmptyDataError,
+    ]
+    try:
+        import pyarrow as pa
+
+        errors.append(pa.ArrowException)
+    except ImportError:  # pragma: no cover - pyarrow is a dependency
+        pass
+    return tuple(errors)
+
+
+def _check_readable(path: Path) -> None:
+    if not path.exists():
+        raise DataError(f"{path}: no such file or folder")
+    if path.is_file() and path.stat().st_size == 0:
+        raise DataError(f"{path}: the file is empty (0 bytes)")
+
+
 def _columns(path: Path, fmt: str) -> list[str] | None:
     if path.is_dir():
         return None
     import pandas as pd
 
-    if fmt == "csv":
-        return [str(c) for c in pd.read_csv(path, nrows=0).columns]
-    import pyarrow.parquet as pq
+    try:
+        if fmt == "csv":
+            return [str(c) for c in pd.read_csv(path, nrows=0, encoding="utf-8").columns]
+        import pyarrow.parquet as pq
 
-    return list(pq.read_schema(path).names)
+        return list(pq.read_schema(path).names)
+    except pd.errors.EmptyDataError:
+        raise DataError(f"{path}: no header line (the file holds only blank lines)") from None
+    except _read_errors() as exc:
+        raise _unreadable(path, fmt, exc) from None
 
 
 def read_trajectories(
@@ -146,9 +201,9 @@ def read_trajectories(
         When the file lacks the model's coordinates.
     """
     from aldmp_torch.datasets import load_c3d, load_long
-    from aldmp_torch.errors import DataError
 
     path = Path(path)
+    _check_readable(path)
     fmt = _file_format(path, fmt)
     columns = list(coords) if coords else list(coord_names)
     has_time = True
@@ -191,6 +246,8 @@ def read_trajectories(
             if exc.problems and "nothing left" in str(exc):
                 return None, list(exc.problems)
             raise
+        except _read_errors() as exc:
+            raise _unreadable(path, fmt, exc) from None
     problems = list(ts.metadata.get("skipped", []))
     if fmt == "c3d" and ts.dim != len(coord_names):
         raise ModelError(
@@ -202,36 +259,71 @@ def read_trajectories(
 def predict_file(
     predictor: Any, path: str | Path, **read_options: Any
 ) -> tuple[Any, list[TrajectoryProblem]]:
-    """Predictions (DataFrame, one row per trajectory id) and every problem found."""
+    """Predictions and every problem found.
+
+    Returns
+    -------
+    frame : DataFrame
+        Exactly one row per trajectory id of the file: the classified ones, then those that
+        could not be read or fitted (``valid`` False, every problem of the trajectory in
+        ``problem``, joined by ``"; "``).
+    problems : list of TrajectoryProblem
+        Every problem, also several of one trajectory and those of the file itself (no id).
+    """
     import pandas as pd
 
     ts, problems = read_trajectories(path, predictor.coord_names, **read_options)
+    if (ts is None or not len(ts)) and not any(p.trajectory_id is not None for p in problems):
+        # nothing read and no trajectory to report: the file itself is the problem
+        raise DataError(
+            "; ".join(p.describe() for p in problems) or f"{path}: no trajectories in the file"
+        )
     frames = []
+    done: set[str] = set()
     if ts is not None and len(ts):
         frame = predictor.predict_frame(ts)
         if ts.labels is not None:
             frame.insert(1, "true_label", list(ts.labels))
+        frame = frame.drop_duplicates("trajectory_id", keep="first")
         frames.append(frame)
+        done = set(map(str, frame["trajectory_id"]))
         for _, row in frame.iterrows():
             if not row["valid"]:
                 problems.append(
                     TrajectoryProblem(None, str(row["problem"]), trajectory_id=row["trajectory_id"])
                 )
-    unread = [p for p in problems if p.trajectory_id is not None or p.source is not None]
+    by_id: dict[str, list[TrajectoryProblem]] = {}
+    for p in problems:  # trajectories left out while reading: one row each
+        if p.trajectory_id is not None and str(p.trajectory_id) not in done:
+            by_id.setdefault(str(p.trajectory_id), []).append(p)
     read_rows = [
         {
-            "trajectory_id": p.trajectory_id if p.trajectory_id is not None else f"<{p.source}>",
+            "trajectory_id": tid,
             "label": None,
             "valid": False,
-            "problem": p.describe(),
+            "problem": "; ".join(dict.fromkeys(p.describe() for p in found)),
         }
-        for p in unread
-        if ts is None or p.trajectory_id not in set(map(str, ts.ids))
+        for tid, found in by_id.items()
     ]
     if read_rows:
         frames.append(pd.DataFrame(read_rows))
-    out = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(read_rows)
-    return out, problems
+    if not frames:
+        return pd.DataFrame(columns=["trajectory_id", "label", "valid", "problem"]), problems
+    out = pd.concat(frames, ignore_index=True) if len(frames) > 1 else frames[0]
+    return out.reset_index(drop=True), problems
+
+
+def _check_output(output: str | None) -> None:
+    """Refuse an ``--output`` that cannot be written before any work is done."""
+    if output is None:
+        return
+    path = Path(output)
+    if path.is_dir():
+        raise DataError(
+            f"--output {output}: is a folder; give a file name ending in .csv, .parquet or .json"
+        )
+    if not path.parent.is_dir():
+        raise DataError(f"--output {output}: the folder {path.parent} does not exist")
 
 
 def _write(frame: Any, output: str | None) -> None:
@@ -247,6 +339,34 @@ def _write(frame: Any, output: str | None) -> None:
         frame.to_csv(path, index=False)
 
 
+def _from_onnxruntime(exc: BaseException) -> bool:
+    """Whether ``exc`` is onnxruntime's (its type, or raised inside its Python layer)."""
+    import traceback
+
+    if type(exc).__module__.startswith("onnxruntime"):
+        return True
+    frames = traceback.extract_tb(exc.__traceback__)
+    return bool(frames) and f"{os.sep}onnxruntime{os.sep}" in frames[-1].filename
+
+
+@contextlib.contextmanager
+def _model_errors(model: str) -> Iterator[None]:
+    """onnxruntime's own errors (a damaged or swapped graph that passed the manifest's checks)
+    as one :class:`ModelError` naming the model."""
+    try:
+        yield
+    except ALDMPError:
+        raise
+    except Exception as exc:
+        if not _from_onnxruntime(exc):
+            raise
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ModelError(
+            f"model {model}: onnxruntime cannot run it ({first}); the export is damaged or its "
+            "files do not belong together: export the model again"
+        ) from None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Console script ``aldmp-predict``; exit 0 when something was classified, 1 when nothing
     could be, 2 on errors (bad model, missing columns, unreadable file)."""
@@ -255,21 +375,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = predict_parser()
     args = parser.parse_args(argv)
     try:
-        predictor = load_predictor(
-            args.model, tracking_uri=args.tracking_uri, model_name=args.model_name
-        )
-        frame, problems = predict_file(
-            predictor,
-            args.data,
-            fmt=args.format,
-            coords=args.coords,
-            markers=args.markers,
-            units=args.units or predictor.units,
-        )
+        _check_output(args.output)
+        with _model_errors(args.model):
+            predictor = load_predictor(
+                args.model, tracking_uri=args.tracking_uri, model_name=args.model_name
+            )
+            frame, problems = predict_file(
+                predictor,
+                args.data,
+                fmt=args.format,
+                coords=args.coords,
+                markers=args.markers,
+                units=args.units or predictor.units,
+            )
+        try:
+            _write(frame, args.output)
+        except OSError as exc:
+            raise DataError(f"--output {args.output}: cannot be written ({exc})") from None
     except ALDMPError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {str(exc).strip()}", file=sys.stderr)
         return 2
-    _write(frame, args.output)
     for p in problems:
         print(f"not classified: {p.describe()}", file=sys.stderr)
     n_ok = int(np.asarray(frame["valid"], dtype=bool).sum()) if len(frame) else 0
