@@ -166,7 +166,9 @@ class _TrajectoryFeatures(TransformerMixin, BaseEstimator):
                 f"allowed: {self._extras}"
             )
         if self.smoothing < 0:
-            raise ConfigError("smoothing (Gaussian sigma in samples) must be >= 0")
+            raise ConfigError(
+                "smoothing (Gaussian sigma in percent of the path length) must be >= 0"
+            )
 
     def fit(self, X, y=None):
         """Validate the parameters and record the input dimension; returns ``self``."""
@@ -334,7 +336,8 @@ class ALDMPFeatures(_TrajectoryFeatures):
         Descriptors appended after the weights (one name or several): ``"speed"`` (v, M values), ``"length"`` (L),
         ``"duration"`` (T), ``"start"`` (y0), ``"goal"`` (g), ``"displacement"`` (g - y0).
     smoothing : float
-        Gaussian smoothing of the input along time, sigma in samples (0: none).
+        Gaussian smoothing of the input along arc length, sigma in percent of the path length
+        (0: none); speed invariant (see :func:`~aldmp_torch.primitives.gaussian_smooth`).
     dt : float
         Sampling step of inputs without timestamps.
     dtype : {"float32", "float64"}

@@ -20,7 +20,7 @@ aldmp:
   min_samples: 3            # trajectories with fewer moving samples are reported as invalid
   normalize: none           # none | translation | length | translation+length
   extra: []                 # appended descriptors: speed, length, duration, start, goal, displacement
-  smoothing: 0.0            # Gaussian smoothing of the input, sigma in samples
+  smoothing: 0.0            # Gaussian smoothing of the input along arc length, sigma in % of L
   dtype: float32            # float32 | float64
   device: cpu               # cpu | cuda
   backend: auto             # auto (fused numba kernel on CPUs, torch elsewhere) | torch | numba
