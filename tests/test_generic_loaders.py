@@ -381,3 +381,9 @@ def test_rows_interleaved_sample_by_sample_are_one_trajectory(tmp_path):
     rows = [r for pair in zip(a, b, strict=True) for r in pair]  # sorted by time
     ts = load_long(write_csv(tmp_path / "by_time.csv", rows))
     assert ts.ids.tolist() == ["a", "b"] and ts.lengths.tolist() == [4, 4]
+
+
+def test_skip_warning_points_at_the_line_that_called_the_loader(bad_csv):
+    with pytest.warns(SkippedTrajectoriesWarning) as record:
+        load_long(bad_csv, on_error="skip")
+    assert record[0].filename == __file__

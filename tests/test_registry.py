@@ -108,7 +108,7 @@ def test_pyfunc_has_a_signature_and_no_pickle(store, test_set):
     out = model.predict(frame)
     assert list(out["trajectory_id"]) == list(test_set.ids)
     assert not out.set_index("trajectory_id").loc[bad_id, "valid"]
-    assert "non-finite" in out.set_index("trajectory_id").loc[bad_id, "problem"]
+    assert "NaN or Inf in positions" in out.set_index("trajectory_id").loc[bad_id, "problem"]
     ref = store["models"][0].predict_trajectories(test_set)
     keep = out["valid"].to_numpy()
     np.testing.assert_array_equal(out["label"][keep], ref.labels[keep])

@@ -63,6 +63,7 @@ def apply_policy(
     *,
     n_good: int,
     max_listed: int = 10,
+    stacklevel: int = 3,
 ) -> list[TrajectoryProblem]:
     """Raise or warn about ``problems``; return them for ``metadata["skipped"]``.
 
@@ -76,6 +77,8 @@ def apply_policy(
     n_good : int
         Number of trajectories that will load. With ``"skip"`` and nothing good left, a
         :class:`DataError` is raised anyway: an empty data set is never what the caller wants.
+    stacklevel : int
+        Of the warning: 3 names the caller of the function that calls this one.
 
     Returns
     -------
@@ -105,7 +108,7 @@ def apply_policy(
         f"trajector{'y' if n_good == 1 else 'ies'}); see metadata['skipped']:"
         + _listing(problems, max_listed),
         SkippedTrajectoriesWarning,
-        stacklevel=3,
+        stacklevel=stacklevel,
     )
     return problems
 
@@ -187,7 +190,8 @@ def build_set(
             )
         if not found:
             good.append(c)
-    skipped = apply_policy(dataset, problems, on_error, n_good=len(good))
+    # the warning names the caller of the loader (caller -> loader -> build_set -> apply_policy)
+    skipped = apply_policy(dataset, problems, on_error, n_good=len(good), stacklevel=4)
     if has_labels is None:
         has_labels = any(c.label is not None for c in candidates)
     if has_groups is None:
