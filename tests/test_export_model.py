@@ -220,6 +220,61 @@ def test_tampered_model_folders_are_refused(svm_model, tmp_path):
         load_model(folder)
 
 
+def test_classifier_files_outside_the_folder_or_unlisted_are_refused(svm_model, tmp_path):
+    """Issue 11: the manifest's classifier.file is opened only inside the folder and listed."""
+    outside = tmp_path / "stolen.skops"
+    base = save_model(svm_model, tmp_path / "base")
+    outside.write_bytes((base / "classifier.skops").read_bytes())
+    digest = sha256_file(outside)
+    cases = {
+        "absolute": (str(outside), "not inside the model folder"),
+        "dotdot": ("../stolen.skops", "not inside the model folder"),
+    }
+    for name, (target, message) in cases.items():
+        folder = save_model(svm_model, tmp_path / name)
+
+        def change(m, target=target):
+            m["classifier"]["file"] = target
+            m["files"][target] = digest
+
+        _rewrite(folder, change)
+        with pytest.raises(ModelError, match=message) as info:
+            load_model(folder)
+        assert "tampered" in str(info.value)
+    # listed nowhere: a file in the folder that the manifest does not vouch for
+    folder = save_model(svm_model, tmp_path / "unlisted")
+    (folder / "other.skops").write_bytes((folder / "classifier.skops").read_bytes())
+    _rewrite(folder, lambda m: m["classifier"].update(file="other.skops"))
+    with pytest.raises(ModelError, match="not listed with a checksum"):
+        load_model(folder)
+    # swapped: another model's classifier under the listed name
+    other = save_model(svm_model, tmp_path / "other")
+    folder = save_model(svm_model, tmp_path / "swapped")
+    data = (other / "classifier.skops").read_bytes()
+    (folder / "classifier.skops").write_bytes(data + b"\0")
+    with pytest.raises(ModelError, match="modified"):
+        load_model(folder)
+
+
+def test_mlflow_data_folder_must_be_inside(svm_model, tmp_path):
+    import yaml
+
+    save_model(svm_model, tmp_path / "outside_model")
+    mlflow_dir = tmp_path / "mlflow_model"
+    mlflow_dir.mkdir()
+    conf = {
+        "flavors": {
+            "python_function": {
+                "loader_module": "aldmp_torch.export.mlflow_model",
+                "data": "../outside_model",
+            }
+        }
+    }
+    (mlflow_dir / "MLmodel").write_text(yaml.safe_dump(conf))
+    with pytest.raises(ModelError, match="not inside the MLflow model"):
+        load_model(mlflow_dir)
+
+
 def test_skops_file_with_foreign_types_is_refused(svm_model, tmp_path):
     import skops.io as sio
     from sklearn.preprocessing import FunctionTransformer

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 import warnings
@@ -296,6 +297,81 @@ def test_tampered_manifest_is_rejected(small_export, tmp_path):
         load(folder)
 
 
+def _rewrite_manifest(folder, change):
+    manifest = json.loads((folder / MANIFEST).read_text())
+    change(manifest)
+    manifest.pop("content_sha256")
+    manifest["content_sha256"] = manifest_digest(manifest)
+    (folder / MANIFEST).write_text(json.dumps(manifest))
+
+
+def test_graphs_outside_the_folder_or_unlisted_are_refused(small_export, tmp_path):
+    """Issue 11: the manifest's feature.file / classifier.file are opened only when they are
+    inside the folder, listed, and the bytes used have the listed checksum."""
+    _, _, base = small_export
+    outside = tmp_path / "elsewhere.onnx"
+    outside.write_bytes((base / "exp" / "features.onnx").read_bytes())
+    cases = {
+        "absolute": (lambda m: m["feature"].update(file=str(outside)), "not inside"),
+        "dotdot": (lambda m: m["classifier"].update(file="../elsewhere.onnx"), "not inside"),
+        "unlisted": (
+            lambda m: (
+                m["feature"].update(file="aldmp_runtime.py") or m["files"].pop("aldmp_runtime.py")
+            ),
+            "not listed",
+        ),
+    }
+    for name, (change, message) in cases.items():
+        folder = shutil.copytree(base / "exp", tmp_path / name)
+        _rewrite_manifest(folder, change)
+        for verify in (True, False):
+            with pytest.raises(ModelError, match=message) as info:
+                load(folder, verify=verify)
+            assert "tampered" in str(info.value)
+    # a swapped file (another export's graph under the listed name) fails its checksum, also
+    # when the full verification is skipped
+    folder = shutil.copytree(base / "exp", tmp_path / "swapped")
+    (folder / "features.onnx").write_bytes(outside.read_bytes() + b"\0")
+    for verify in (True, False):
+        with pytest.raises(ModelError, match="checksum mismatch"):
+            load(folder, verify=verify)
+    # a link that leads out of the folder
+    folder = shutil.copytree(base / "exp", tmp_path / "linked")
+    (folder / "features.onnx").unlink()
+    (folder / "features.onnx").symlink_to(outside)
+    with pytest.raises(ModelError, match="outside"):
+        load(folder)
+
+
+def test_an_export_can_be_pinned_by_its_digest(small_export, tmp_path, test_set):
+    _, _, base = small_export
+    digest = json.loads((base / "exp" / MANIFEST).read_text())["content_sha256"]
+    load(base / "exp", expect_sha256=digest.upper())
+    # a forger who rewrites a file and every checksum gets a consistent export, but another
+    # digest: the pin refuses it
+    folder = shutil.copytree(base / "exp", tmp_path / "forged")
+    runtime_file = folder / "aldmp_runtime.py"
+    runtime_file.write_text(runtime_file.read_text() + "\n# changed\n")
+    from aldmp_torch.export.runtime import sha256_file
+
+    _rewrite_manifest(
+        folder, lambda m: m["files"].update({"aldmp_runtime.py": sha256_file(runtime_file)})
+    )
+    load(folder)  # the checksums cannot tell
+    with pytest.raises(ModelError, match="not the export you pinned"):
+        load(folder, expect_sha256=digest)
+    csv = tmp_path / "data.csv"
+    rows = ["trajectory_id,t,x,y"] + [
+        f"a,{t},{p[0]},{p[1]}"
+        for p, t in zip(test_set.positions[0], test_set.timestamps[0], strict=True)
+    ]
+    csv.write_text("\n".join(rows) + "\n")
+    from aldmp_torch.export.runtime import main as runtime_main
+
+    assert runtime_main([str(base / "exp"), str(csv), "--expect-sha256", digest]) == 0
+    assert runtime_main([str(folder), str(csv), "--expect-sha256", digest]) == 2
+
+
 def test_archive_loads_and_is_checked(small_export, test_set):
     model, archive, _ = small_export
     assert archive.suffix == ".zip" and zipfile.is_zipfile(archive)
@@ -350,7 +426,11 @@ def test_cli_exports_a_saved_model(small_export, tmp_path, test_set, capsys):
     model, _, _ = small_export
     folder = save_model(model, tmp_path / "saved")
     assert main([str(folder), str(tmp_path / "out")]) == 0
-    assert "exported to" in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert "exported to" in captured.out and "export verified" in captured.out
+    assert "VerifyOutputSizes" not in captured.err + captured.out
+    digest = json.loads((tmp_path / "out" / MANIFEST).read_text())["content_sha256"]
+    assert f"--expect-sha256 {digest}" in captured.out
     got = load(tmp_path / "out").predict(test_set.positions, test_set.timestamps)
     assert got.valid.all()
     assert main([str(tmp_path / "nothing"), str(tmp_path / "out2")]) == 2

@@ -24,6 +24,7 @@ The MLflow flavour (:mod:`aldmp_torch.export.mlflow_model`) stores this folder a
 from __future__ import annotations
 
 import copy
+import io
 import json
 import os
 import shutil
@@ -35,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from aldmp_torch.errors import ConfigError, ModelError
-from aldmp_torch.export.runtime import manifest_digest, sha256_file
+from aldmp_torch.export.runtime import manifest_digest, read_listed_file, sha256_file
 from aldmp_torch.recognition.trajectory_classifier import (
     ID_COLUMN,
     TIME_COLUMN,
@@ -227,13 +228,18 @@ def _jsonable(value: Any) -> Any:
     return str(value)
 
 
-def _decode_classifier(node: Mapping[str, Any], folder: Path, classes: np.ndarray) -> Any:
+def _decode_classifier(
+    node: Mapping[str, Any], folder: Path, classes: np.ndarray, files: Mapping[str, str]
+) -> Any:
+    """The classifier of a manifest node; ``files`` is the manifest's name -> sha256 listing,
+    through which every file is read (:func:`~aldmp_torch.export.runtime.read_listed_file`)."""
     kind = node.get("type")
     if kind == "sklearn":
         import skops.io as sio
 
-        path = folder / node["file"]
-        untrusted = sio.get_untrusted_types(file=path)
+        path = folder / str(node.get("file"))
+        data = read_listed_file(folder, dict(files), node.get("file"), what="classifier file")
+        untrusted = sio.get_untrusted_types(data=data)
         refused = sorted(set(untrusted) - set(TRUSTED_SKOPS_TYPES))
         if refused:
             raise ModelError(
@@ -241,7 +247,7 @@ def _decode_classifier(node: Mapping[str, Any], folder: Path, classes: np.ndarra
                 "scikit-learn classifiers are expected); the model was not saved by "
                 "aldmp_torch or was tampered with"
             )
-        return sio.load(path, trusted=list(untrusted))
+        return sio.loads(data, trusted=list(untrusted))
     if kind == "torch":
         from aldmp_torch.recognition import classifiers as clf_module
 
@@ -263,7 +269,8 @@ def _decode_classifier(node: Mapping[str, Any], folder: Path, classes: np.ndarra
                 f"the saved {node['class']} parameters do not fit this version of aldmp_torch "
                 f"({exc})"
             ) from None
-        with np.load(folder / node["file"], allow_pickle=False) as data:
+        raw = read_listed_file(folder, dict(files), node.get("file"), what="classifier file")
+        with np.load(io.BytesIO(raw), allow_pickle=False) as data:
             n = int(node["n_layers"])
             est.coefs_ = [np.array(data[f"coef_{i}"]) for i in range(n)]
             est.intercepts_ = [np.array(data[f"intercept_{i}"]) for i in range(n)]
@@ -280,7 +287,7 @@ def _decode_classifier(node: Mapping[str, Any], folder: Path, classes: np.ndarra
 
         from aldmp_torch.recognition.classifiers import SafeCalibratedClassifierCV
 
-        inner = _decode_classifier(node["inner"], folder, classes)
+        inner = _decode_classifier(node["inner"], folder, classes, files)
         wrapper = SafeCalibratedClassifierCV(clone(inner.estimator))
         wrapper.estimator_ = inner
         wrapper.full_estimator_ = inner.calibrated_classifiers_[0].estimator
@@ -293,7 +300,7 @@ def _decode_classifier(node: Mapping[str, Any], folder: Path, classes: np.ndarra
 
         from aldmp_torch.recognition.classifiers import SafeCalibratedClassifierCV
 
-        inner = _decode_classifier(node["inner"], folder, classes)
+        inner = _decode_classifier(node["inner"], folder, classes, files)
         wrapper = SafeCalibratedClassifierCV(clone(inner))
         wrapper.estimator_ = inner
         wrapper.calibrated_ = False
@@ -383,6 +390,11 @@ def _find_model_folder(path: Path) -> Path:
                 f"{pyfunc.get('loader_module')!r}); aldmp_torch loads only the models it logged"
             )
         data = path / str(pyfunc.get("data", ""))
+        if path.resolve() not in (data / MODEL_FILE).resolve().parents:
+            raise ModelError(
+                f"{mlmodel}: its data folder {pyfunc.get('data')!r} is not inside the MLflow "
+                "model; the model was tampered with"
+            )
         if (data / MODEL_FILE).is_file():
             return data
     raise ModelError(
@@ -410,13 +422,18 @@ def _read_manifest(folder: Path) -> dict[str, Any]:
             f"{path}: the manifest was modified after the model was saved (content checksum "
             "mismatch); use the model as saved"
         )
-    for name, expected in (manifest.get("files") or {}).items():
-        file = folder / name
-        if not file.is_file() or sha256_file(file) != expected:
+    files = manifest.get("files")
+    if not isinstance(files, dict):
+        raise ModelError(f"{path}: the manifest lists no files; the model folder is damaged")
+    for name, expected in files.items():
+        file = folder / str(name)
+        inside = not Path(str(name)).is_absolute() and ".." not in Path(str(name)).parts
+        if inside and (not file.is_file() or sha256_file(file) != expected):
             raise ModelError(
                 f"{file}: missing or modified (sha256 does not match the manifest); the model "
                 "folder was tampered with or corrupted"
             )
+        read_listed_file(folder, files, name)  # also refuses names outside the folder
     return manifest
 
 
@@ -432,7 +449,7 @@ def _load_folder(folder: Path, *, device: str | None = None) -> TrajectoryClassi
     features = build_features(spec, device=device)
     features.n_dims_ = int(manifest["input"]["n_dims"])
     classes = _classes_from(manifest["classes"])
-    classifier = _decode_classifier(manifest["classifier"], folder, classes)
+    classifier = _decode_classifier(manifest["classifier"], folder, classes, manifest["files"])
     model = TrajectoryClassifier.from_fitted(
         features,
         classifier,

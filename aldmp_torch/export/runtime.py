@@ -25,9 +25,17 @@ Folder layout: ``manifest.json`` (classes, feature parameters, input dimensions 
 package versions, sha256 of every other file and of its own content), ``features.onnx`` (the
 feature extractor: positions ``(B, K, d)``, timestamps ``(B, K)``, lengths ``(B,)`` ->
 features ``(B, F)``, status ``(B,)``), ``classifier.onnx`` (features -> label, scores) and this
-file. :func:`load` refuses a folder whose files or manifest do not match their checksums; the
-checksums detect corruption and casual edits, they do not authenticate the sender (sign the
-archive for that).
+file.
+
+What the checksums protect against
+-----------------------------------
+:func:`load` refuses a folder whose manifest does not match its ``content_sha256`` or whose
+files do not match the sha256 the manifest lists, and every file it opens must be inside the
+folder and listed. That detects accidental damage (truncated copies, bit rot, a file replaced
+by another export's) and edits of one file. It does not authenticate the export: whoever can
+rewrite the files can also rewrite the manifest and its checksums. For authenticity pin the
+export by its digest (``load(path, expect_sha256=...)``, ``--expect-sha256``; ``aldmp-export``
+prints it), obtained over a channel you trust, or sign the archive.
 """
 
 from __future__ import annotations
@@ -61,6 +69,8 @@ __all__ = [
     "Prediction",
     "load",
     "verify_export",
+    "read_listed_file",
+    "check_pinned_digest",
     "manifest_digest",
     "sha256_file",
     "per_class_scores",
@@ -144,19 +154,78 @@ def verify_export(folder: str | os.PathLike) -> dict:
     files = manifest.get("files")
     if not isinstance(files, dict) or not files:
         raise ModelError(f"{path}: the manifest lists no files")
-    for name, expected in files.items():
-        target = (folder / name).resolve()
-        if folder.resolve() not in target.parents:
+    for name in files:
+        target = (folder / str(name)).resolve()
+        if Path(str(name)).is_absolute() or folder.resolve() not in target.parents:
             raise ModelError(f"{path}: file name {name!r} points outside the export folder")
         if not target.is_file():
             raise ModelError(f"{folder}: file {name!r} listed in the manifest is missing")
-        actual = sha256_file(target)
-        if actual != expected:
-            raise ModelError(
-                f"{folder / name}: checksum mismatch (sha256 {actual[:16]}..., manifest says "
-                f"{str(expected)[:16]}...): the file was modified or corrupted; re-export it"
-            )
+        read_listed_file(folder, files, name)
     return manifest
+
+
+def read_listed_file(folder: str | os.PathLike, files: dict, name, *, what: str = "file") -> bytes:
+    """The bytes of ``name``, a file of a model folder, after checking that it may be used.
+
+    Every file a model opens goes through here: ``name`` must be a relative path inside
+    ``folder`` (no absolute path, no ``..``, no link that leads out), listed in ``files``
+    (name -> sha256) and its bytes must have that sha256. The bytes that were checked are the
+    bytes returned, so the file cannot be swapped between the check and the use.
+
+    Raises
+    ------
+    ModelError
+        Naming the file and what is wrong with it.
+    """
+    folder = Path(folder)
+    if not isinstance(name, str) or not name:
+        raise ModelError(f"{folder}: the manifest names the {what} {name!r}, not a file name")
+    pure = Path(name)
+    if pure.is_absolute() or ".." in pure.parts or name.startswith(("/", "\\")):
+        raise ModelError(
+            f"{folder}: the manifest names the {what} {name!r}, which is not inside the model "
+            "folder; the manifest was tampered with"
+        )
+    target = (folder / pure).resolve()
+    if folder.resolve() not in target.parents:
+        raise ModelError(
+            f"{folder}: the {what} {name!r} leads outside the model folder (a link?); the "
+            "folder was tampered with"
+        )
+    if not isinstance(files, dict) or name not in files:
+        raise ModelError(
+            f"{folder}: the {what} {name!r} is not listed with a checksum in the manifest; "
+            "the manifest was tampered with"
+        )
+    try:
+        data = target.read_bytes()
+    except OSError as exc:
+        raise ModelError(f"{folder}: cannot read the {what} {name!r} ({exc})") from None
+    actual = hashlib.sha256(data).hexdigest()
+    if actual != files[name]:
+        raise ModelError(
+            f"{folder / name}: checksum mismatch (sha256 {actual[:16]}..., manifest says "
+            f"{str(files[name])[:16]}...): the file was modified, swapped or corrupted; "
+            "re-export it"
+        )
+    return data
+
+
+def check_pinned_digest(manifest: dict, expect_sha256: str | None, where) -> None:
+    """Refuse a manifest whose ``content_sha256`` is not the pinned digest (when one is given).
+
+    The digest covers the whole manifest, which lists the sha256 of every file, so pinning it
+    pins every file of the export.
+    """
+    if expect_sha256 is None:
+        return
+    want = str(expect_sha256).strip().lower()
+    got = str(manifest.get(_DIGEST_KEY, ""))
+    if not want or got != want:
+        raise ModelError(
+            f"{where}: the export's digest (content_sha256 {got}) is not the expected "
+            f"{want}: this is not the export you pinned"
+        )
 
 
 def _safe_extract(archive: Path, dest: Path) -> Path:
@@ -357,12 +426,15 @@ class ExportedClassifier:
         The export folder or a zip archive of it.
     verify : bool
         Check the manifest and every file's checksum before loading (default; turn off only for
-        folders you just verified).
+        folders you just verified). The two graphs are checked in any case: they must be inside
+        the folder and listed, and the bytes given to onnxruntime must have the listed sha256.
     providers : list of str, optional
         onnxruntime execution providers (default: CPU).
+    expect_sha256 : str, optional
+        Pin the export: refuse it unless its ``manifest["content_sha256"]`` is this digest.
     """
 
-    def __init__(self, path, *, verify: bool = True, providers=None):
+    def __init__(self, path, *, verify: bool = True, providers=None, expect_sha256=None):
         import onnxruntime as ort
 
         path = Path(path)
@@ -373,6 +445,14 @@ class ExportedClassifier:
         self.folder = path
         self.manifest = verify_export(path) if verify else json.loads((path / MANIFEST).read_text())
         m = self.manifest
+        check_pinned_digest(m, expect_sha256, path)
+        # the graphs are read through the listing (inside the folder, checksum of the very
+        # bytes used), also with verify=False, which skips only the other files
+        files = m.get("files") or {}
+        feature_bytes = read_listed_file(path, files, m["feature"]["file"], what="feature graph")
+        classifier_bytes = read_listed_file(
+            path, files, m["classifier"]["file"], what="classifier graph"
+        )
         self.classes = list(m["classes"]["values"])
         self.n_dims = int(m["input"]["n_dims"])
         self.coord_names = list(m["input"]["coord_names"])
@@ -381,12 +461,8 @@ class ExportedClassifier:
         options = ort.SessionOptions()
         options.log_severity_level = 3
         providers = providers or ["CPUExecutionProvider"]
-        self._features = ort.InferenceSession(
-            str(path / m["feature"]["file"]), options, providers=providers
-        )
-        self._classifier = ort.InferenceSession(
-            str(path / m["classifier"]["file"]), options, providers=providers
-        )
+        self._features = ort.InferenceSession(feature_bytes, options, providers=providers)
+        self._classifier = ort.InferenceSession(classifier_bytes, options, providers=providers)
         self._status = {int(k): v for k, v in m["feature"]["status_codes"].items()}
         self._problems = dict(m["feature"].get("problems", {}))  # name -> {code, template}
 
@@ -526,9 +602,13 @@ class ExportedClassifier:
         return Prediction(ids, labels, scores, self.score_kind, self.classes, valid, problems)
 
 
-def load(path, *, verify: bool = True, providers=None) -> ExportedClassifier:
-    """Load an export folder (or zip); see :class:`ExportedClassifier`."""
-    return ExportedClassifier(path, verify=verify, providers=providers)
+def load(path, *, verify: bool = True, providers=None, expect_sha256=None) -> ExportedClassifier:
+    """Load an export folder (or zip); see :class:`ExportedClassifier`.
+
+    ``expect_sha256``: the export's digest (``manifest["content_sha256"]``, printed by
+    ``aldmp-export``); a folder with any other content is refused.
+    """
+    return ExportedClassifier(path, verify=verify, providers=providers, expect_sha256=expect_sha256)
 
 
 # --------------------------------------------------------------------------------------------
@@ -593,9 +673,15 @@ def main(argv=None) -> int:
     parser.add_argument("export", help="export folder (or .zip)")
     parser.add_argument("data", help="CSV: trajectory_id, t (optional), coordinate columns")
     parser.add_argument("--output", help="write the predictions to this CSV instead of stdout")
+    parser.add_argument(
+        "--expect-sha256",
+        metavar="DIGEST",
+        help="refuse the export unless its digest (manifest content_sha256, printed by "
+        "aldmp-export) is DIGEST: pins every file of it",
+    )
     args = parser.parse_args(argv)
     try:
-        model = load(args.export)
+        model = load(args.export, expect_sha256=args.expect_sha256)
         ids, positions, times, read_problems = read_long_csv(args.data, model.coord_names)
         result = model.predict(positions, times, ids)
     except (ModelError, ValueError, OSError) as exc:

@@ -328,7 +328,7 @@ class FeatureGraph(torch.nn.Module):
         bad = status > 0
         # bad trajectories become a harmless straight line over all K samples
         ramp = ar[0].to(pos.dtype)
-        line = ramp / ramp.amax().clamp_min(1.0)  # linspace(0, 1, K) with K from the input
+        line = ramp / ramp.amax(dim=0).clamp_min(1.0)  # linspace(0, 1, K) with K from the input
         dummy = line.view(1, -1, 1) + torch.arange(d, dtype=pos.dtype).view(1, 1, -1)
         pos = torch.where(bad.view(-1, 1, 1), dummy.expand_as(pos), pos)
         t = torch.where(bad.view(-1, 1), ar.to(t.dtype).expand_as(t), t)
@@ -840,7 +840,9 @@ def export_classifier_onnx(
             "label_output": "label",
             "score_postprocess": post,
         }
-    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    options = ort.SessionOptions()
+    options.log_severity_level = 3  # as the runtime's sessions: errors only
+    session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
     outputs = dict(
         zip(
             [o.name for o in session.get_outputs()],
@@ -1106,5 +1108,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ALDMPError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    folder = path if path.is_dir() else Path(args.output)
+    manifest = json.loads((folder / MANIFEST).read_text())
+    parity = manifest.get("parity", {})
     print(f"exported to {path}")
+    print(
+        f"export verified: {parity.get('n_classified', '?')} example trajectories give the "
+        "same labels as the model in this process; pin this export with --expect-sha256 "
+        f"{manifest['content_sha256']}"
+    )
     return 0
