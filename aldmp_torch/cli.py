@@ -358,8 +358,12 @@ def _prepare(argv: Sequence[str], config_name: str, *, check_groups: bool = True
         if check_groups:
             check_overrides(args.overrides, config_dir)
         check_keys(args.overrides, args.config_name or config_name, config_dir)
-        if not args.multirun:
-            plain = _precompose(args.overrides, args.config_name or config_name, config_dir)
+        name = args.config_name or config_name
+        # a multirun: the shared settings, then each swept value with them (every job's
+        # configuration is checked before the sweep's parent run exists)
+        variants = [list(args.overrides)] if not args.multirun else _sweep_variants(args.overrides)
+        for overrides in variants:
+            plain = _precompose(overrides, name, config_dir)
             if check_groups:  # aldmp-run: the task's own checks, before Hydra creates anything
                 check_run_settings(plain)
                 check = getattr(
@@ -367,21 +371,25 @@ def _prepare(argv: Sequence[str], config_name: str, *, check_groups: bool = True
                 )
                 if check is not None:
                     check(plain)
-        else:  # the settings every job shares (the swept ones are checked per job)
-            plain = _precompose(
-                _fixed_overrides(args.overrides), args.config_name or config_name, config_dir
-            )
         _check_tracking(plain.get("tracking"))
     except ALDMPError as exc:
         _fail(str(exc))
 
 
-def _fixed_overrides(overrides: Sequence[str]) -> list[str]:
-    """The overrides of a multirun that are not sweeps (``a=1,2`` and ``a=range(..)`` dropped)."""
+def _sweep_variants(overrides: Sequence[str]) -> list[list[str]]:
+    """Override lists to check a multirun with: the fixed overrides alone, then with each value
+    of each sweep (``a=1,2`` gives ``a=1`` and ``a=2``; not the full product of the sweeps)."""
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
     parser = OverridesParser.create()
-    return [o for o in overrides if not parser.parse_override(o).is_sweep_override()]
+    parsed = [(o, parser.parse_override(o)) for o in overrides]
+    fixed = [text for text, o in parsed if not o.is_sweep_override()]
+    variants = [fixed]
+    for _, o in parsed:
+        if o.is_sweep_override():
+            key = o.get_key_element()
+            variants.extend([*fixed, f"{key}={value}"] for value in o.sweep_string_iterator())
+    return variants
 
 
 def _check_tracking(tracking: Any) -> None:

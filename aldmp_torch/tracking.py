@@ -690,6 +690,8 @@ class MlflowMultirunCallback(Callback):
 
     def on_multirun_start(self, config: Any, **kwargs: Any) -> None:
         tracking = _plain(config.tracking) if "tracking" in config else {}
+        if not tracking.get("enabled", True):  # tracking=none: no parent run either
+            return
         name = str(config.get("name", "default"))
         sweep_dir = Path(str(config.hydra.sweep.dir))
         sweep_id = time.strftime("%Y%m%d-%H%M%S") + "-" + uuid.uuid4().hex[:6]

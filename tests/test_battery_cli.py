@@ -110,6 +110,25 @@ def test_run_bad_override_is_one_error_line_and_no_run(
 
 
 @pytest.mark.parametrize(
+    "sweep,expected",
+    [
+        ("features.aldmp.n_basis=5,abc", "features.aldmp.n_basis='abc' is not a number"),
+        ("classifier.linear_svm.params.C=1,-1", "classifier.linear_svm: invalid parameter"),
+        ("seed=0,abc", "seed='abc' is not an integer"),
+    ],
+)
+def test_run_multirun_bad_swept_value_is_refused_before_the_sweep(
+    capsys, monkeypatch, tmp_path, sweep, expected
+):
+    monkeypatch.chdir(tmp_path)
+    code, err = _run(capsys, ["-m", "dataset=tiny", "features=[aldmp]", sweep])
+    assert code == 2
+    assert expected in _one_error_line(err)
+    assert not (tmp_path / "mlflow.db").exists()  # no parent run, no FAILED job
+    assert not (tmp_path / "outputs").exists()
+
+
+@pytest.mark.parametrize(
     "override",
     ["features.aldmp.device=cuda", "classifier=[mlp_torch]", "classifier=[logreg_torch]"],
 )
