@@ -20,7 +20,7 @@ and prints trajectories per second, the ratio of each time to the floor and to t
 limit, and the target of issue 13 (as a multiple of the floor). Every row is measured with the
 process's thread count and with one thread, in the same run (``scaling`` = time on one thread /
 time on all of them); the repeats go round the rows, so that a burst of load from elsewhere hits
-every row alike. Machines here are noisy: compare ratios, not absolute times. ``--million``
+every row alike, and the two thread settings of a row run back to back. Machines here are noisy: compare ratios, not absolute times. ``--million``
 also streams 10^6 trajectories through ``ALDMPFeatures`` in chunks and reports the peak resident
 memory.
 
@@ -190,10 +190,10 @@ def main(argv=None) -> None:
     settings = [threads] if threads == 1 or args.no_scaling else [threads, 1]
     every = [(name, fn) for name, fn in limits] + [(name, fn) for name, _, fn in cases]
     best: dict[tuple[str, int], float] = {}
-    for th in settings:
-        torch.set_num_threads(th)
-        for _ in range(args.repeat):
-            for name, fn in every:
+    for _ in range(args.repeat):
+        for name, fn in every:
+            for th in settings:  # back to back, so that both settings see the same load
+                torch.set_num_threads(th)
                 scale = b / max(1, b // 10) if "B/10" in name else 1.0  # per B trajectories
                 t = timed(fn, 1, sync) * scale
                 best[(name, th)] = min(best.get((name, th), float("inf")), t)

@@ -42,11 +42,14 @@ def threads_for(elements: int, device: torch.device | str = "cpu") -> int | None
     return 1
 
 
-def run_in_threads(work, n: int, min_per_thread: int = 256) -> None:
-    """Call ``work(lo, hi)`` on contiguous ranges of ``range(n)``, one per torch intra-op thread.
+def run_in_threads(work, n: int, min_per_thread: int = 256, blocks_per_thread: int = 8) -> None:
+    """Call ``work(lo, hi)`` on contiguous ranges covering ``range(n)``, on the intra-op threads.
 
     The numba kernels release the GIL, so plain threads run them in parallel; the thread count
-    follows ``torch.get_num_threads()`` so that one setting governs every backend.
+    follows ``torch.get_num_threads()`` so that one setting governs every backend. The range is
+    cut into about ``blocks_per_thread`` blocks per thread that the threads take in turn: when
+    another process holds a core, the other threads take over its share instead of waiting for
+    it (the results do not depend on the split: every trajectory is fitted on its own).
     """
     threads = max(1, min(torch.get_num_threads(), n // min_per_thread))
     if threads == 1:
@@ -55,7 +58,8 @@ def run_in_threads(work, n: int, min_per_thread: int = 256) -> None:
     work(0, 0)  # compiles (or loads from the cache) once, before the threads share it
     from concurrent.futures import ThreadPoolExecutor
 
-    bounds = [n * i // threads for i in range(threads + 1)]
+    n_blocks = min(threads * blocks_per_thread, max(threads, n // min_per_thread))
+    bounds = [n * i // n_blocks for i in range(n_blocks + 1)]
     with ThreadPoolExecutor(threads) as pool:
         futures = [
             pool.submit(work, lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)
