@@ -23,6 +23,7 @@ from hypothesis import strategies as st
 
 from aldmp_torch.errors import ConfigError, InvalidTrajectoryError
 from aldmp_torch.primitives import ALDMPConfig, ALDMPParams, fit_aldmp
+from aldmp_torch.primitives._params import default_chunk_size
 from aldmp_torch.primitives._uniform_kernel import HAVE_NUMBA
 from aldmp_torch.primitives.aldmp import KERNEL_CHUNK_SIZE, aldmp_chunk_size
 
@@ -156,8 +157,8 @@ def test_thread_count_does_not_change_the_results():
 def test_auto_backend_and_its_limits(demo_2d):
     pos, t = demo_2d.batch()
     assert aldmp_chunk_size(pos) == KERNEL_CHUNK_SIZE
-    assert aldmp_chunk_size(pos, backend="torch") < KERNEL_CHUNK_SIZE
-    assert aldmp_chunk_size(pos, ALDMPConfig(method="adaptive")) < KERNEL_CHUNK_SIZE
+    assert aldmp_chunk_size(pos, backend="torch") == default_chunk_size(pos.device)
+    assert aldmp_chunk_size(pos, ALDMPConfig(method="adaptive")) == default_chunk_size(pos.device)
     # Gradients need the torch code: "auto" takes it, "numba" says why it cannot run.
     pos = pos.clone().requires_grad_(True)
     fit_aldmp(pos, t).weights.sum().backward()

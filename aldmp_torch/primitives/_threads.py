@@ -14,6 +14,13 @@ from contextlib import contextmanager
 
 import torch
 
+#: Trajectories per chunk on the numba kernels. They keep no temporaries of the size of the
+#: input, so the chunk only sets the size of their output buffers (B, d, n_resample): at 8192
+#: these stay under glibc's 32 MiB mmap threshold (also in float64) and are reused from the heap
+#: chunk after chunk, instead of being mapped afresh and page-faulted in (at 65536 that cost
+#: 40,000-80,000 page faults per 131,072 trajectories).
+KERNEL_CHUNK_SIZE = 8192
+
 #: Elements per operation below which one thread is used (torch's own grain size is 32768).
 SMALL_OP_ELEMENTS = 65536
 

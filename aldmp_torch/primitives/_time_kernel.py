@@ -22,9 +22,10 @@ import math
 
 import numpy as np
 
+from ._threads import KERNEL_CHUNK_SIZE
 from ._uniform_kernel import HAVE_NUMBA, STATUS_DEFER, STATUS_OK, _jit
 
-__all__ = ["HAVE_NUMBA", "STATUS_OK", "time_targets"]
+__all__ = ["HAVE_NUMBA", "KERNEL_CHUNK_SIZE", "STATUS_OK", "dmp_targets", "time_targets"]
 
 #: What the kernel writes per resampled point.
 VALUES = 0  # y (B-spline)
@@ -242,9 +243,6 @@ def run_time_kernel(positions, timestamps, lengths, *, dt, min_samples, n_out, w
 
 
 BACKENDS = ("auto", "torch", "numba")
-#: Trajectories per chunk on the kernels: they keep no temporaries of the size of the input, so
-#: large chunks only amortise the per-chunk work (the projection, thread start-up).
-KERNEL_CHUNK_SIZE = 65536
 
 
 def use_time_kernel(backend: str, positions) -> bool:

@@ -63,6 +63,7 @@ from ._batch import (
 )
 from ._params import TensorParams, default_chunk_size, nan_invalid, run_chunked
 from ._spline import bessel_tangents, spline_tangents
+from ._threads import KERNEL_CHUNK_SIZE
 from .basis import basis_centers, basis_widths, normalized_basis, ridge_projection
 
 __all__ = ["ALDMPConfig", "ALDMPParams", "IllConditionedWarning", "fit_aldmp", "SCALINGS"]
@@ -478,7 +479,7 @@ def fit_aldmp(
         trajectory, the costliest part of the fit). When False, ``speed_weights`` is NaN.
     chunk_size : int, optional
         Trajectories processed at once (default 8192 on CPU, where large temporaries are slow
-        to allocate, 65536 for the fused CPU kernel and 131072 on GPUs); results do not
+        to allocate, also on the fused kernels, and 131072 on GPUs); results do not
         depend on it.
     backend : {"auto", "torch", "numba"}
         How the uniform method runs. ``"torch"``: batched tensor operations (any device,
@@ -514,9 +515,6 @@ def fit_aldmp(
 
 
 BACKENDS = ("auto", "torch", "numba")
-#: Chunk of the fused kernel: it keeps no temporaries of the size of the input, so large chunks
-#: only amortise the per-chunk work (the projection, thread start-up).
-KERNEL_CHUNK_SIZE = 65536
 
 
 def aldmp_chunk_size(positions, config: ALDMPConfig | None = None, backend: str = "auto") -> int:

@@ -147,8 +147,8 @@ def fit_dmp(
         As in :func:`fit_aldmp`.
     chunk_size : int, optional
         Trajectories processed at once (default 8192 on CPU, where large temporaries are slow
-        to allocate, 65536 for the fused CPU kernel and 131072 on GPUs); results do not depend
-        on it.
+        to allocate, also on the fused kernels, and 131072 on GPUs); results do not depend on
+        it.
     backend : {"auto", "torch", "numba"}
         ``"torch"``: batched tensor operations (any device, differentiable). ``"numba"``: the
         fused CPU kernel of ``_time_kernel.py`` (validation, the spline over normalised time and
