@@ -171,3 +171,16 @@ def test_collate_gives_integer_labels_as_a_tensor():
     assert batch["labels"].tolist() == [1, 0] and batch["index"].tolist() == [1, 0]
     assert batch["positions"].dtype == torch.float64
     np.testing.assert_allclose(batch["timestamps"][1, :3].numpy(), [0.0, 0.1, 0.2])
+
+
+def test_train_test_split_of_a_trajectory_set_keeps_its_parts_together():
+    from sklearn.model_selection import train_test_split
+
+    ts = two_class_set()
+    train, test, y_train, y_test = train_test_split(
+        ts, ts.labels, test_size=0.25, stratify=ts.labels, random_state=0
+    )
+    assert isinstance(train, TrajectorySet) and len(train) + len(test) == len(ts)
+    assert train.labels.tolist() == list(y_train) and test.labels.tolist() == list(y_test)
+    assert set(train.ids) | set(test.ids) == set(ts.ids)
+    np.testing.assert_array_equal(train[0][1], ts.timestamps[ts.index_of(train.ids[0])])

@@ -584,7 +584,10 @@ def warp_set(
     Parameters
     ----------
     ts : TrajectorySet
-        Timestamps in seconds (the warps' parameters are in the set's time unit).
+        Timestamps in seconds (the warps' parameters are in the set's time unit). A set without
+        timestamps is warped from ``k * ts.dt`` (``k`` in samples when it has no ``dt``); the
+        result has timestamps. Build such a set with ``dt=...`` when durations or speeds of the
+        warped and unwarped sets are compared.
     warp : {"paper", "random", "speed_up", "pause"} or callable
         A name of :data:`WARPS` or a function ``(positions, timestamps, **params) ->
         (positions, timestamps)``.
