@@ -387,3 +387,12 @@ def test_skip_warning_points_at_the_line_that_called_the_loader(bad_csv):
     with pytest.warns(SkippedTrajectoriesWarning) as record:
         load_long(bad_csv, on_error="skip")
     assert record[0].filename == __file__
+
+
+def test_skipped_problems_survive_the_parquet_round_trip_as_objects(bad_csv, tmp_path):
+    with pytest.warns(SkippedTrajectoriesWarning):
+        ts = load_long(bad_csv, on_error="skip")
+    back = TrajectorySet.from_parquet(ts.to_parquet(tmp_path / "skipped.parquet"))
+    assert back.equals(ts)
+    codes = {p.trajectory_id: p.code for p in back.metadata["skipped"]}
+    assert codes["back"] is Problem.NOT_INCREASING and codes["relabel"] is None

@@ -22,6 +22,7 @@ import numpy as np
 
 from aldmp_torch.datasets._values import group_rows, kind_dtype, value_kind
 from aldmp_torch.errors import DataError, TrajectoryProblem
+from aldmp_torch.problems import Problem
 
 __all__ = [
     "long_columns",
@@ -49,7 +50,9 @@ _PROBLEM_TAG = "__trajectory_problem__"
 def _to_json(value: Any) -> Any:
     """Metadata with :class:`TrajectoryProblem` objects as tagged JSON records."""
     if isinstance(value, TrajectoryProblem):
-        return {_PROBLEM_TAG: dataclasses.asdict(value)}
+        record = dataclasses.asdict(value)
+        record["code"] = None if value.code is None else int(value.code)
+        return {_PROBLEM_TAG: record}
     if isinstance(value, dict):
         return {k: _to_json(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
@@ -61,7 +64,10 @@ def _from_json(value: Any) -> Any:
     """Inverse of :func:`_to_json`."""
     if isinstance(value, dict):
         if set(value) == {_PROBLEM_TAG}:
-            return TrajectoryProblem(**value[_PROBLEM_TAG])
+            fields = dict(value[_PROBLEM_TAG])
+            if fields.get("code") is not None:
+                fields["code"] = Problem(fields["code"])
+            return TrajectoryProblem(**fields)
         return {k: _from_json(v) for k, v in value.items()}
     if isinstance(value, list):
         return [_from_json(v) for v in value]
