@@ -69,12 +69,76 @@ def roughness_matrix(n_intervals: int, dtype=torch.float64, device=None) -> Tens
     return (d2.T @ d2) * (0.5 / n_intervals)
 
 
+def _band(dense: Tensor) -> Tensor:
+    """Upper band ``(n, 4)`` of a symmetric matrix with bandwidth 3: ``band[i, o] = A[i, i + o]``."""
+    n = dense.shape[-1]
+    out = dense.new_zeros(n, 4)
+    for o in range(4):
+        out[: n - o, o] = torch.diagonal(dense, offset=o)
+    return out
+
+
+def banded_cholesky_solve(band: Tensor, rhs: Tensor) -> Tensor:
+    """Solve ``A x = rhs`` for symmetric positive definite ``A`` of bandwidth 3, batched.
+
+    ``band`` (B, n, 4) holds ``A[i, i + o]``; ``rhs`` (B, n, d). A loop over the n rows with
+    vector operations over the batch: O(B n) work instead of the O(B n^3) of a dense solve.
+    """
+    b, n, _ = band.shape
+    # lower[i][o] = L[i, i - o] for o = 0..3 (L the Cholesky factor, A = L L^T)
+    lower: list[list[Tensor]] = []
+    for i in range(n):
+        row = []
+        for o in range(3, 0, -1):  # L[i, j] for j = i - 3 .. i - 1
+            j = i - o
+            if j < 0:
+                row.append(None)
+                continue
+            acc = band[:, j, o]  # A[i, j] = A[j, i]
+            for k in range(max(0, i - 3), j):  # minus sum_k L[i, k] L[j, k]
+                acc = acc - _entry(lower, row, i, k) * _entry(lower, None, j, k)
+            row.append(acc / lower[j][0])
+        diag = band[:, i, 0]
+        for k in range(max(0, i - 3), i):
+            diag = diag - _entry(lower, row, i, k) ** 2
+        full = [None] * 4
+        full[0] = diag.clamp_min(torch.finfo(diag.dtype).tiny).sqrt()
+        for idx, o in enumerate(range(3, 0, -1)):
+            full[o] = row[idx]
+        lower.append(full)
+    # forward: L z = rhs, then back: L^T x = z
+    z: list[Tensor] = []
+    for i in range(n):
+        acc = rhs[:, i]
+        for o in range(1, 4):
+            if i - o >= 0:
+                acc = acc - lower[i][o].unsqueeze(-1) * z[i - o]
+        z.append(acc / lower[i][0].unsqueeze(-1))
+    x: list[Tensor] = [None] * n  # type: ignore[list-item]
+    for i in range(n - 1, -1, -1):
+        acc = z[i]
+        for o in range(1, 4):
+            if i + o < n:
+                acc = acc - lower[i + o][o].unsqueeze(-1) * x[i + o]
+        x[i] = acc / lower[i][0].unsqueeze(-1)
+    return torch.stack(x, 1)
+
+
+def _entry(lower, row, i: int, k: int) -> Tensor:
+    """``L[i, k]`` while row ``i`` is being built (``row``) or from the finished rows."""
+    o = i - k
+    if row is not None:
+        return row[3 - o]
+    return lower[i][o]
+
+
 def fit_penalized_spline(
     values: Tensor, p: Tensor, weights: Tensor, n_intervals: int, penalty: float
 ) -> Tensor:
     """Coefficients (B, M + 3, d) of the penalised least-squares spline (module docstring).
 
-    ``weights`` (B, K) are normalised here (padding must carry weight 0); the solve is in float64.
+    ``weights`` (B, K) are normalised here (padding must carry weight 0); the solve is in float64
+    (banded Cholesky: the normal matrix of cubic B-splines has bandwidth 3).
     """
     b, k, d = values.shape
     f64 = torch.float64
@@ -83,23 +147,22 @@ def fit_penalized_spline(
     w = w / w.sum(1, keepdim=True).clamp_min(torch.finfo(f64).tiny)
     j, t = _span(p.to(f64), n_intervals)
     basis, _, _ = _local_basis(t)  # (B, K, 4)
-    cols = j.unsqueeze(-1) + torch.arange(4, device=p.device)  # (B, K, 4)
     wb = basis * w.unsqueeze(-1)
-    # Normal matrix: the 4 x 4 outer products of every sample, scattered into (B, n_coef^2).
-    flat = (cols.unsqueeze(-1) * n_coef + cols.unsqueeze(-2)).reshape(b, -1)
-    outer = (wb.unsqueeze(-1) * basis.unsqueeze(-2)).reshape(b, -1)
-    gram = torch.zeros(b, n_coef * n_coef, dtype=f64, device=p.device)
-    gram = gram.scatter_add(1, flat, outer).reshape(b, n_coef, n_coef)
+    # Upper band of the normal matrix: sample k adds wb_a b_c at (j + a, offset c - a), c >= a.
+    pairs = [(a, c) for a in range(4) for c in range(a, 4)]
+    flat = torch.stack([(j + a) * 4 + (c - a) for a, c in pairs], -1).reshape(b, -1)
+    vals = torch.stack([wb[..., a] * basis[..., c] for a, c in pairs], -1).reshape(b, -1)
+    band = torch.zeros(b, n_coef * 4, dtype=f64, device=p.device)
+    band = band.scatter_add(1, flat, vals).reshape(b, n_coef, 4)
     # Fitted relative to the first sample, so that the tiny ridge below does not break the
     # translation invariance (the B-splines sum to 1: adding y_0 to every coefficient adds it
     # to the curve).
     origin = values[:, :1].to(f64)
+    cols = j.unsqueeze(-1) + torch.arange(4, device=p.device)  # (B, K, 4)
     rhs_vals = wb.unsqueeze(-1) * (values.to(f64) - origin).unsqueeze(-2)  # (B, K, 4, d)
     rhs = torch.zeros(b, n_coef, d, dtype=f64, device=p.device)
     idx = cols.reshape(b, -1, 1).expand(-1, -1, d)
     rhs = rhs.scatter_add(1, idx, rhs_vals.reshape(b, -1, d))
-    rough = roughness_matrix(n_intervals, f64, p.device)
-    # A tiny ridge keeps spans without samples (and a zero penalty) well posed.
-    ridge = 1e-12 * torch.eye(n_coef, dtype=f64, device=p.device)
-    chol = torch.linalg.cholesky(gram + penalty * rough + ridge)
-    return torch.cholesky_solve(rhs, chol) + origin
+    band = band + penalty * _band(roughness_matrix(n_intervals, f64, p.device))
+    band[:, :, 0] += 1e-12  # keeps spans without samples (and a zero penalty) well posed
+    return banded_cholesky_solve(band, rhs) + origin

@@ -60,38 +60,50 @@ def gaussian_smooth(positions: Tensor, sigma: float, lengths: Tensor | None = No
     r = (sigma / 100.0) * L
     moves = r > 0
     r_safe = torch.where(moves, r, torch.ones_like(r)).unsqueeze(1)
+    # The window edges s -+ r are the same in every pass: locate them once.
+    edges = [_locate(s, chords, L, s + sign * r_safe) for sign in (1.0, -1.0)]
     out = y
     for _ in range(3):
-        upper = _path_integral(out, s, chords, L, s + r_safe)
-        lower = _path_integral(out, s, chords, L, s - r_safe)
+        seg = 0.5 * (out[:, 1:] + out[:, :-1]) * chords.unsqueeze(-1)
+        cum = torch.cat([torch.zeros_like(out[:, :1]), torch.cumsum(seg, 1)], 1)
+        upper, lower = (_integral(out, cum, *e) for e in edges)
         out = (upper - lower) / (2 * r_safe.unsqueeze(-1))
     out = torch.where((valid & moves.unsqueeze(1)).unsqueeze(-1), out, positions.to(out.dtype))
     return out.to(positions.dtype)
 
 
-def _path_integral(y: Tensor, s: Tensor, h: Tensor, L: Tensor, q: Tensor) -> Tensor:
-    """``int_0^q y(s') ds'`` of the piecewise-linear ``y(s)``, point-reflected beyond the ends.
+def _locate(s: Tensor, h: Tensor, L: Tensor, q: Tensor):
+    """Where the queries ``q`` (B, J) in ``[-L, 2 L]`` fall on the path, for :func:`_integral`.
 
-    ``y`` (B, K, d) at the non-decreasing ``s`` (B, K) with steps ``h`` (B, K-1); ``q`` (B, J)
-    within ``[-L, 2 L]``. Beyond the ends ``y(-s) = 2 y_0 - y(s)`` and
+    Beyond the ends the path is point-reflected, ``y(-s) = 2 y_0 - y(s)`` and
     ``y(L + s) = 2 g - y(L - s)``: a straight end stays straight and the end samples are fixed
-    points of the smoothing.
+    points of the smoothing. Returns the segment index and the weights of the samples in the integral.
     """
     Lc = L.unsqueeze(1)
     below, above = q < 0, q > Lc
     inner = torch.where(below, -q, torch.where(above, 2 * Lc - q, q)).clamp(min=0)
     inner = torch.minimum(inner, Lc)
-    k = s.shape[1]
-    seg = 0.5 * (y[:, 1:] + y[:, :-1]) * h.unsqueeze(-1)
-    cum = torch.cat([torch.zeros_like(y[:, :1]), torch.cumsum(seg, 1)], 1)  # (B, K, d)
     j = torch.searchsorted(s.contiguous(), inner.contiguous(), right=True) - 1
-    j = j.clamp(0, k - 2)
-    gj = j.unsqueeze(-1).expand(-1, -1, y.shape[-1])
-    y0, y1, c0 = y.gather(1, gj), y.gather(1, gj + 1), cum.gather(1, gj)
+    j = j.clamp(0, s.shape[1] - 2)
     hj = h.gather(1, j)
     tau = torch.minimum((inner - s.gather(1, j)).clamp(min=0), hj)
-    slope = torch.where(hj > 0, 1.0 / torch.where(hj > 0, hj, torch.ones_like(hj)), 0.0)
-    c = c0 + y0 * tau.unsqueeze(-1) + 0.5 * (y1 - y0) * (slope * tau * tau).unsqueeze(-1)
-    first, final = y[:, :1], y[:, -1:]
-    c = torch.where(below.unsqueeze(-1), 2 * first * q.unsqueeze(-1) + c, c)
-    return torch.where(above.unsqueeze(-1), 2 * final * (q - Lc).unsqueeze(-1) + c, c)
+    quad = torch.where(hj > 0, tau * tau / torch.where(hj > 0, hj, torch.ones_like(hj)), 0.0)
+    q_off = 2 * (q - torch.where(above, Lc, torch.zeros_like(Lc)))
+    zero = torch.zeros_like(q)
+    # weights of y_j, y_{j+1}, y_0 and g in the integral (see _integral)
+    return (
+        j.unsqueeze(-1),
+        (tau - 0.5 * quad).unsqueeze(-1),
+        (0.5 * quad).unsqueeze(-1),
+        torch.where(below, q_off, zero).unsqueeze(-1),
+        torch.where(above, q_off, zero).unsqueeze(-1),
+    )
+
+
+def _integral(y: Tensor, cum: Tensor, j, a0, a1, a_first, a_last) -> Tensor:
+    """``int_0^q y(s') ds'`` of the piecewise-linear ``y(s)`` (``cum`` its values at the samples)
+    at queries located by :func:`_locate`: ``cum_j + a0 y_j + a1 y_{j+1}`` plus the reflected
+    parts beyond the ends."""
+    gj = j.expand(-1, -1, y.shape[-1])
+    c = cum.gather(1, gj) + a0 * y.gather(1, gj) + a1 * y.gather(1, gj + 1)
+    return c + a_first * y[:, :1] + a_last * y[:, -1:]
