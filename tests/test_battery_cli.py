@@ -394,3 +394,12 @@ def test_predict_every_trajectory_bad_is_exit_1_one_row_each(predict_model, tmp_
     assert "0 of 12 trajectories classified" in err
     pred = pd.read_csv(out)
     assert pred["trajectory_id"].is_unique and len(pred) == 12
+
+
+@pytest.mark.parametrize("key", ["bandwidth_factor", "rank_tol", "min_speed", "max_speed"])
+def test_run_skills_setting_that_is_not_a_number(capsys, monkeypatch, tmp_path, key):
+    monkeypatch.chdir(tmp_path)
+    code, err = _run(capsys, ["experiment=skill_sim", f"skill.{key}=abc"])
+    assert code == 2
+    assert f"skill.{key}='abc' is not a number" in _one_error_line(err)
+    assert not (tmp_path / "mlflow.db").exists()

@@ -153,6 +153,10 @@ def check_config(cfg: Mapping[str, Any]) -> None:
         not isinstance(skill["bandwidth_k"], int) or skill["bandwidth_k"] < 1
     ):
         raise ConfigError(f"skill.bandwidth_k must be null or >= 1, got {skill['bandwidth_k']!r}")
+    for key in ("bandwidth_factor", "rank_tol", "min_speed", "max_speed"):
+        value = skill[key]
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"skill.{key}={value!r} is not a number")
     if not float(skill["bandwidth_factor"]) > 1:
         raise ConfigError(f"skill.bandwidth_factor must be > 1, got {skill['bandwidth_factor']}")
     choices = {
