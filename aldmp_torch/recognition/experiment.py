@@ -981,6 +981,17 @@ def _log_models(
 
     units = (getattr(ts, "metadata", None) or {}).get("units")
     exported = [m for m in models if not m.is_peer]  # peers on raw data are not exported
+    for model in models:
+        if model.is_peer:  # said in the run rather than skipped silently
+            logger.set_tags(
+                {
+                    f"aldmp.model_not_logged.{model.classifier}": (
+                        "a recognizer on raw trajectories (DTW, MiniRocket, arc-length views): "
+                        "the pickle-free model format stores feature transformers and feature "
+                        "classifiers only"
+                    )
+                }
+            )
     for i, model in enumerate(exported):
         log.info(
             "model %d of %d: refitting %s-%s on all %d trajectories and logging it ...",
