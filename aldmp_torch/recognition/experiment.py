@@ -861,6 +861,7 @@ class _Evaluation:
     confusion_rows: list[dict[str, Any]] = field(default_factory=list)
     confusions: dict[tuple[str, str, str, str], np.ndarray] = field(default_factory=dict)
     fit_warnings: dict[str, int] = field(default_factory=dict)
+    selected_views: dict[str, str] = field(default_factory=dict)
 
 
 def _fit_and_evaluate(
@@ -896,6 +897,10 @@ def _fit_and_evaluate(
             kwargs = _fit_kwargs(estimator, split_cfg, train_groups)
             estimator.fit(X[model.feature, ORIGINAL][train], labels_all[train], **kwargs)
     fit_time = time.perf_counter() - start
+    if hasattr(estimator, "selected_"):  # an ensemble: which views its inner folds chose
+        out.selected_views[f"{model.classifier}/{split_name}/s{seed}"] = ",".join(
+            estimator.selected_
+        )
     for w in caught:  # reported once per run at the end, not once per fit
         text = f"{w.category.__name__}: {w.message}"
         if not any(m in text for m in _SMALL_CLASS_WARNINGS):
@@ -1170,6 +1175,8 @@ def run(cfg: Mapping[str, Any], logger: RunLogger | None = None) -> dict[str, fl
         for text, count in out.fit_warnings.items():
             log.warning("warning (%d fits): %s", count, text)
 
+    if out.selected_views:
+        logger.set_tags({f"aldmp.selected_views.{k}": v for k, v in out.selected_views.items()})
     _log_models(cfg, models, features, X, ts, used, labels, seeds[0], logger)
 
     # 5. aggregates --------------------------------------------------------------------------
