@@ -329,3 +329,26 @@ def _expected_failed(estimator):
 )
 def test_sklearn_compatible(estimator, check):
     check(estimator)
+
+
+@pytest.mark.parametrize("offset", [1e4, 1e5, 1.7e9])
+def test_float32_features_do_not_depend_on_a_clock_offset_of_the_timestamps(offset):
+    # issue 11: the float32 transformers cast the timestamps before the fits made them relative
+    from aldmp_torch.datasets import TrajectorySet
+    from aldmp_torch.features import ALDMPFeatures, DMPFeatures
+
+    rng = np.random.default_rng(0)
+    u = np.linspace(0.0, 1.0, 60)
+    pos = [
+        np.stack([np.sin(3 * u), np.cos(2 * u) + 0.1 * i], 1) + 1e-3 * rng.normal(size=(60, 2))
+        for i in range(3)
+    ]
+    times = [u * 2.0 + 0.01 * i for i in range(3)]
+    for cls in (ALDMPFeatures, DMPFeatures):
+        ref = cls(n_basis=6, extra="speed" if cls is ALDMPFeatures else "duration")
+        ref_f = ref.fit_transform(TrajectorySet(pos, timestamps=times))
+        got = cls(**ref.get_params()).fit_transform(
+            TrajectorySet(pos, timestamps=[t + offset for t in times])
+        )
+        tol = 1e-3 if offset > 1e6 else 1e-5  # float64 itself rounds 1.7e9 s to 2e-7 s
+        np.testing.assert_allclose(got, ref_f, rtol=tol, atol=tol * np.abs(ref_f).max())

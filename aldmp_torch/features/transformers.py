@@ -215,7 +215,10 @@ class _TrajectoryFeatures(TransformerMixin, BaseEstimator):
         self._check_common()
         dtype = _DTYPES[self.dtype]
         X = as_trajectories(X)
-        pos, t, lengths = _as_batch(X, dtype, self.device)
+        # Timestamps stay float64: the fits make them relative to each trajectory's start before
+        # the positions' dtype applies (float32 clock times of 1e4-1e9 s lose their steps).
+        pos, t, lengths = _as_batch(X, torch.float64, self.device)
+        pos = pos.to(dtype)
         if hasattr(self, "n_dims_") and pos.shape[-1] != self.n_dims_:
             raise ShapeError(
                 f"{type(self).__name__} was fitted on {self.n_dims_}-dimensional trajectories, "
