@@ -362,8 +362,10 @@ def _prepare(argv: Sequence[str], config_name: str, *, check_groups: bool = True
         # a multirun: the shared settings, then each swept value with them (every job's
         # configuration is checked before the sweep's parent run exists)
         variants = [list(args.overrides)] if not args.multirun else _sweep_variants(args.overrides)
-        for overrides in variants:
+        for i, overrides in enumerate(variants):
             plain = _precompose(overrides, name, config_dir)
+            if i == 0:  # first the tracking server (seconds), then the rest
+                _check_tracking(plain.get("tracking"))
             if check_groups:  # aldmp-run: the task's own checks, before Hydra creates anything
                 check_run_settings(plain)
                 check = getattr(
@@ -371,7 +373,6 @@ def _prepare(argv: Sequence[str], config_name: str, *, check_groups: bool = True
                 )
                 if check is not None:
                     check(plain)
-        _check_tracking(plain.get("tracking"))
     except ALDMPError as exc:
         _fail(str(exc))
 
@@ -538,10 +539,15 @@ def _objective(cfg: dict[str, Any], metrics: dict[str, float]) -> Any:
 
 
 def _guarded(function: Any, *args: Any) -> Any:
+    from aldmp_torch.tracking import RunTerminated
+
     try:
         return function(*args)
     except ALDMPError as exc:  # ConfigError, DataError, InvalidTrajectoryError, ...
         _fail(str(exc))
+    except RunTerminated as exc:  # SIGTERM during a tracked run: it was ended KILLED
+        print("error: terminated by SIGTERM; the MLflow run was ended as KILLED", file=sys.stderr)
+        sys.exit(exc.code)
 
 
 @hydra.main(config_path=CONFIG_DIR, config_name="train", version_base="1.3")

@@ -246,8 +246,9 @@ def check_server(uri: str, timeout: float = SERVER_TIMEOUT_S) -> None:
         reason = getattr(exc, "reason", exc)
         raise ConfigError(
             f"no MLflow tracking server answers at {uri} ({reason}); start one (mlflow server "
-            "--backend-store-uri sqlite:///mlflow.db --host 127.0.0.1 --port 5000), point "
-            "tracking.uri / $MLFLOW_TRACKING_URI at a running one, or use tracking=sqlite"
+            "--backend-store-uri sqlite:///mlflow.db --host 127.0.0.1 --port 5000) or point the "
+            "tracking URI (tracking.uri=, --tracking-uri, $MLFLOW_TRACKING_URI) at a running one; "
+            "aldmp-run tracking=sqlite logs to a local file instead"
         ) from None
 
 
@@ -564,15 +565,23 @@ def mlflow_run(
     tags: Mapping[str, str] | None = None,
 ) -> Iterator[MlflowRunLogger]:
     """Context manager around :func:`start_run`: the run ends FINISHED, FAILED (exception) or
-    KILLED (Ctrl-C / SystemExit with an error code); the exception propagates."""
+    KILLED (Ctrl-C, SIGTERM); the exception propagates.
+
+    SIGTERM (a job scheduler's stop, ``kill``) is turned into :class:`RunTerminated` in the main
+    thread while the run is open, so the run is ended KILLED instead of staying RUNNING. Only
+    SIGKILL and power loss leave a RUNNING run behind (see :func:`find_abandoned_runs`).
+    """
     logger = start_run(
         tracking, experiment, run_name=run_name, parent_run_id=parent_run_id, tags=tags
     )
     status = "FINISHED"
+    previous = _catch_sigterm()
     try:
         yield logger
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, RunTerminated) as exc:
         status = "KILLED"
+        if isinstance(exc, RunTerminated):
+            logger.set_tags({"aldmp.error": "terminated by SIGTERM"})
         raise
     except SystemExit as exc:
         status = "FINISHED" if exc.code in (0, None) else "FAILED"
@@ -582,7 +591,39 @@ def mlflow_run(
         logger.set_tags({"aldmp.error": f"{type(exc).__name__}: {exc}"})
         raise
     finally:
+        _restore_sigterm(previous)
         logger.client.set_terminated(logger.run_id, status)
+
+
+class RunTerminated(BaseException):
+    """SIGTERM arrived while a tracked run was open (the process exits with code 143)."""
+
+    def __init__(self) -> None:
+        super().__init__("terminated by SIGTERM")
+        self.code = 128 + 15
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise RunTerminated()
+
+
+def _catch_sigterm() -> Any:
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    try:
+        return signal.signal(signal.SIGTERM, _on_sigterm)
+    except (ValueError, OSError):  # pragma: no cover - no signals here
+        return None
+
+
+def _restore_sigterm(previous: Any) -> None:
+    import signal
+
+    if previous is not None:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def describe_run(client: Any, run_id: str) -> dict[str, Any]:

@@ -64,6 +64,16 @@ def test_run_multirun_tracking_server_not_there_fails_at_once(capsys, monkeypatc
     assert uri in _one_error_line(err)
 
 
+def test_predict_tracking_server_not_there_is_one_error_line(capsys, tmp_path):
+    from aldmp_torch.export.predict import main
+
+    uri = f"http://127.0.0.1:{_free_port()}"
+    (tmp_path / "data.csv").write_text("trajectory_id,t,x,y\na,0,0,0\n")
+    code = main([str(tmp_path / "data.csv"), "--model", "runs:/0123/model", "--tracking-uri", uri])
+    assert code == 2
+    assert f"no MLflow tracking server answers at {uri}" in _one_error_line(capsys.readouterr().err)
+
+
 def test_check_server_not_there_names_the_uri():
     uri = f"http://127.0.0.1:{_free_port()}/mlflow"
     with pytest.raises(ConfigError, match=f"no MLflow tracking server answers at {uri}"):

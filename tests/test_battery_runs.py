@@ -174,3 +174,34 @@ def test_two_runs_started_at_once_without_a_store_both_finish(tmp_path):
     folders = {r.data.tags["aldmp.output_dir"] for r in runs}
     assert len(folders) == 2
     assert all(Path(f).is_dir() for f in folders)
+
+
+_TERMINATED_RUN = textwrap.dedent(
+    """
+    import sys, time
+    from aldmp_torch import tracking as trk
+    with trk.mlflow_run({"uri": sys.argv[1]}, "battery", run_name="terminated") as logger:
+        print(logger.run_id, flush=True)
+        time.sleep(600)
+    """
+)
+
+
+@pytest.mark.slow
+def test_run_stopped_with_sigterm_is_ended_killed(killed_run):
+    store = killed_run[0]
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _TERMINATED_RUN, store],
+        stdout=subprocess.PIPE,
+        text=True,
+        env=_env(),
+    )
+    try:
+        run_id = proc.stdout.readline().strip()
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=120)
+        proc.stdout.close()
+    run = trk.make_client(store).get_run(run_id)
+    assert run.info.status == "KILLED"
+    assert run.data.tags["aldmp.error"] == "terminated by SIGTERM"

@@ -376,6 +376,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         _check_output(args.output)
+        uri = args.tracking_uri or os.environ.get("MLFLOW_TRACKING_URI") or ""
+        if not Path(args.model).exists() and uri.split(":", 1)[0].lower() in ("http", "https"):
+            from aldmp_torch.tracking import check_server
+
+            check_server(uri)  # in seconds, before the model code and MLflow are imported
         with _model_errors(args.model):
             predictor = load_predictor(
                 args.model, tracking_uri=args.tracking_uri, model_name=args.model_name
