@@ -491,12 +491,15 @@ def run_task(cfg: DictConfig | dict[str, Any], context: dict[str, Any] | None = 
     tags.update(trk.code_version())
     if "git_commit" in tags:
         tags["mlflow.source.git.commit"] = tags["git_commit"]
+    from aldmp_torch.export.mlflow_model import log_trajectory_classifier
+
     with trk.mlflow_run(
         tracking,
         name,
         run_name=run_name[:250],
         parent_run_id=parent["parent_run_id"] if parent else None,
         tags=tags,
+        model_logger=log_trajectory_classifier,
     ) as logger:
         params = {k: v for k, v in plain.items() if k != "tracking"}
         logger.log_params(params)

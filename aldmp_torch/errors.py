@@ -11,10 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    from .problems import Problem
+from enum import IntEnum
 
 __all__ = [
     "ALDMPError",
@@ -65,7 +62,7 @@ class TrajectoryProblem:
     trajectory_id: str | None = None
     source: str | None = None
     row: int | None = None
-    code: Problem | None = None
+    code: IntEnum | None = None  # a Problem (problems.py builds on this module, not the reverse)
 
     def describe(self) -> str:
         """One line that names the trajectory, the place and the problem."""

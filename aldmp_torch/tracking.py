@@ -1,7 +1,10 @@
 """MLflow tracking: the :class:`~aldmp_torch.runlog.RunLogger` protocol on an MLflow store.
 
-This module (with :mod:`aldmp_torch.cli`) is the only one importing MLflow, and it imports it
-lazily (``import mlflow`` costs seconds). Conventions:
+This module holds what touches MLflow runs and the store; the MLflow flavour of a model
+(:mod:`aldmp_torch.export.mlflow_model`), the model registry (:mod:`aldmp_torch.export.registry`)
+and :mod:`aldmp_torch.cli` are the only other modules importing MLflow, all lazily (``import
+mlflow`` costs seconds). This module does not import them: an experiment's models reach MLflow
+through :meth:`MlflowRunLogger.log_model`, whose ``model_logger`` the CLI passes in. Conventions:
 
 - The tracking URI comes from the ``tracking`` config group (``configs/tracking/*.yaml``), whose
   default falls back to ``$MLFLOW_TRACKING_URI`` and then to MLflow 3's embedded default, a SQLite
@@ -380,11 +383,17 @@ class MlflowRunLogger:
     ----------
     client : mlflow.tracking.MlflowClient
     run_id : str
+    model_logger : callable, optional
+        ``model_logger(model, name, logger=self, tags=tags)`` logs a fitted model for
+        :meth:`log_model`; the CLI passes
+        :func:`aldmp_torch.export.mlflow_model.log_trajectory_classifier` (this module stays
+        below the MLflow flavour, which uses its store helpers).
     """
 
-    def __init__(self, client: Any, run_id: str) -> None:
+    def __init__(self, client: Any, run_id: str, model_logger: Any = None) -> None:
         self.client = client
         self.run_id = run_id
+        self.model_logger = model_logger
 
     @property
     def tracking_uri(self) -> str:
@@ -472,9 +481,12 @@ class MlflowRunLogger:
         self, model: Any, name: str, tags: Mapping[str, str] | None = None
     ) -> dict[str, str]:
         """Log a fitted ``TrajectoryClassifier`` as an MLflow model of this run."""
-        from aldmp_torch.export.mlflow_model import log_trajectory_classifier
-
-        return log_trajectory_classifier(model, name, logger=self, tags=tags)
+        if self.model_logger is None:
+            raise ConfigError(
+                "this MLflow run logger cannot log models: create it with model_logger="
+                "aldmp_torch.export.mlflow_model.log_trajectory_classifier (as aldmp-run does)"
+            )
+        return self.model_logger(model, name, logger=self, tags=tags)
 
     def set_tags(self, tags: Mapping[str, str]) -> None:
         from mlflow.entities import RunTag
@@ -491,6 +503,7 @@ def start_run(
     run_name: str | None = None,
     parent_run_id: str | None = None,
     tags: Mapping[str, str] | None = None,
+    model_logger: Any = None,
 ) -> MlflowRunLogger:
     """Create an MLflow run and return its logger (end it with ``set_terminated``).
 
@@ -505,6 +518,8 @@ def start_run(
         children live in their parent's experiment.
     run_name, parent_run_id, tags
         Name shown in the UI, the parent run of a multirun job, extra tags.
+    model_logger : callable, optional
+        What :meth:`MlflowRunLogger.log_model` calls (see :class:`MlflowRunLogger`).
     """
     tracking = dict(tracking or {})
     client = make_client(tracking.get("uri"), telemetry=bool(tracking.get("telemetry", False)))
@@ -534,7 +549,7 @@ def start_run(
         experiment,
         client.tracking_uri,
     )
-    return MlflowRunLogger(client, run.info.run_id)
+    return MlflowRunLogger(client, run.info.run_id, model_logger=model_logger)
 
 
 def _source_tags() -> dict[str, str]:
@@ -563,6 +578,7 @@ def mlflow_run(
     run_name: str | None = None,
     parent_run_id: str | None = None,
     tags: Mapping[str, str] | None = None,
+    model_logger: Any = None,
 ) -> Iterator[MlflowRunLogger]:
     """Context manager around :func:`start_run`: the run ends FINISHED, FAILED (exception) or
     KILLED (Ctrl-C, SIGTERM); the exception propagates.
@@ -572,7 +588,12 @@ def mlflow_run(
     SIGKILL and power loss leave a RUNNING run behind (see :func:`find_abandoned_runs`).
     """
     logger = start_run(
-        tracking, experiment, run_name=run_name, parent_run_id=parent_run_id, tags=tags
+        tracking,
+        experiment,
+        run_name=run_name,
+        parent_run_id=parent_run_id,
+        tags=tags,
+        model_logger=model_logger,
     )
     status = "FINISHED"
     previous = _catch_sigterm()

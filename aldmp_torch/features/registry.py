@@ -66,11 +66,10 @@ def _discover() -> None:
     global _discovered
     if _discovered:
         return
-    from .. import features
-
-    for info in pkgutil.iter_modules(features.__path__):
+    package = importlib.import_module(__package__)  # aldmp_torch.features, by name
+    for info in pkgutil.iter_modules(package.__path__):
         if not info.name.startswith("_"):
-            importlib.import_module(f"{features.__name__}.{info.name}")
+            importlib.import_module(f"{__package__}.{info.name}")
     _discovered = True
 
 

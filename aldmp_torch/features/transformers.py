@@ -34,13 +34,13 @@ from ..primitives import (
     ALDMPConfig,
     BSplineConfig,
     DMPConfig,
+    chord_arc_length,
+    default_chunk_size,
     fit_aldmp,
     fit_bspline,
     fit_dmp,
     gaussian_smooth,
 )
-from ..primitives._batch import chord_arc_length
-from ..primitives._params import default_chunk_size
 from ..primitives.aldmp import aldmp_chunk_size
 from ..problems import Problem
 from ._convert import as_trajectories, to_padded_batch
@@ -371,6 +371,13 @@ class ALDMPFeatures(_TrajectoryFeatures):
     def _chunk_size(self, pos: torch.Tensor) -> int:
         return self.chunk_size or aldmp_chunk_size(pos, self._config(), self.backend)
 
+    def _graph_core(self):
+        """The traceable fit of the feature graph (:class:`~aldmp_torch.features.graph.FeatureGraph`)."""
+        from ..primitives.traceable import TraceableALDMP
+
+        want_speed = "speed" in tuple(self.extra or ())
+        return TraceableALDMP(self._config(), _DTYPES[self.dtype], want_speed=want_speed)
+
     def _features(self, pos, t, lengths):
         params = fit_aldmp(
             pos,
@@ -412,6 +419,12 @@ class DMPFeatures(_TrajectoryFeatures):
     _weight_prefix = "w"
     _translates = False
 
+    def _graph_core(self):
+        """The traceable fit of the feature graph (:class:`~aldmp_torch.features.graph.FeatureGraph`)."""
+        from ..primitives.traceable import TraceableDMP
+
+        return TraceableDMP(self._config(), _DTYPES[self.dtype])
+
     def _features(self, pos, t, lengths):
         params = fit_dmp(
             pos, t, lengths, self._config(), dt=self.dt, on_error="skip", chunk_size=pos.shape[0]
@@ -442,6 +455,12 @@ class BSplineFeatures(_TrajectoryFeatures):
     _extras = ("duration", "length")
     _weight_prefix = "c"
     _translates = True
+
+    def _graph_core(self):
+        """The traceable fit of the feature graph (:class:`~aldmp_torch.features.graph.FeatureGraph`)."""
+        from ..primitives.traceable import TraceableBSpline
+
+        return TraceableBSpline(self._config(), _DTYPES[self.dtype])
 
     def _features(self, pos, t, lengths):
         params = fit_bspline(

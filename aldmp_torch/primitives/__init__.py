@@ -6,6 +6,8 @@ with optional ``timestamps (B, K)`` and ``lengths (B,)`` for ragged batches; out
 dtype and device of ``positions``.
 """
 
+from ._batch import chord_arc_length
+from ._params import default_chunk_size
 from .aldmp import ALDMPConfig, ALDMPParams, IllConditionedWarning, amplitude_of, fit_aldmp
 from .arclength import arc_length, sample_speed
 from .basis import (
@@ -36,6 +38,8 @@ __all__ = [
     "basis_centers",
     "basis_widths",
     "bspline_basis",
+    "chord_arc_length",
+    "default_chunk_size",
     "evaluate_bspline",
     "fit_aldmp",
     "fit_bspline",
