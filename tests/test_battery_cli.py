@@ -413,3 +413,32 @@ def test_run_skills_setting_that_is_not_a_number(capsys, monkeypatch, tmp_path, 
     assert code == 2
     assert f"skill.{key}='abc' is not a number" in _one_error_line(err)
     assert not (tmp_path / "mlflow.db").exists()
+
+
+def test_predict_garbage_c3d_file(predict_model, tmp_path, capsys):
+    (tmp_path / "garbage.c3d").write_bytes(bytes(range(256)) * 8)
+    line = _predict_error(capsys, tmp_path / "garbage.c3d", predict_model["export"])
+    assert "garbage.c3d" in line and "cannot read C3D file" in line
+
+
+@pytest.mark.parametrize("given,wrong", [("csv", "parquet"), ("parquet", "csv")])
+def test_predict_wrong_format_option(predict_model, capsys, given, wrong):
+    line = _predict_error(capsys, predict_model[given], predict_model["export"], "--format", wrong)
+    assert str(predict_model[given]) in line
+    assert ("not a readable Parquet file" if wrong == "parquet" else "not UTF-8 text") in line
+
+
+def test_predict_folder_with_one_unreadable_file_classifies_the_rest(
+    predict_model, tmp_path, capsys
+):
+    folder = tmp_path / "recordings"
+    folder.mkdir()
+    (folder / "a.csv").write_bytes(predict_model["csv"].read_bytes())
+    (folder / "b.csv").write_bytes(bytes(range(128, 256)) * 20)
+    out = tmp_path / "pred.csv"
+    code, _, err = _predict(capsys, [folder, "--model", predict_model["export"], "--output", out])
+    assert code == 0
+    assert "Traceback" not in err
+    assert f"not classified: file {folder / 'b.csv'}" in err
+    assert "12 of 12 trajectories classified" in err
+    assert len(pd.read_csv(out)) == 12

@@ -273,8 +273,14 @@ def predict_file(
     import pandas as pd
 
     ts, problems = read_trajectories(path, predictor.coord_names, **read_options)
-    if (ts is None or not len(ts)) and not any(p.trajectory_id is not None for p in problems):
-        # nothing read and no trajectory to report: the file itself is the problem
+    nothing = ts is None or not len(ts)
+    unreadable = all(str(p.reason).startswith("cannot read") for p in problems)
+    if nothing and (
+        not any(p.trajectory_id is not None for p in problems)
+        or (Path(path).is_file() and problems and unreadable)
+    ):
+        # nothing read and no trajectory to report (or one file that cannot be read at all,
+        # such as a damaged C3D file): the file itself is the problem
         raise DataError(
             "; ".join(p.describe() for p in problems) or f"{path}: no trajectories in the file"
         )
