@@ -352,3 +352,15 @@ def test_float32_features_do_not_depend_on_a_clock_offset_of_the_timestamps(offs
         )
         tol = 1e-3 if offset > 1e6 else 1e-5  # float64 itself rounds 1.7e9 s to 2e-7 s
         np.testing.assert_allclose(got, ref_f, rtol=tol, atol=tol * np.abs(ref_f).max())
+
+
+def test_float32_dmp_features_of_a_long_recording_match_float64():
+    # issue 11: float32 rounding of 2e4 samples, amplified by the 1 / h^2 of the second
+    # derivatives, moved float32 DMP features by 37 %; the fit gets the float64 data
+    from aldmp_torch.features import DMPFeatures
+
+    u = np.linspace(0.0, 1.0, 20_000)
+    pos = [np.stack([np.sin(3 * u) + 2.0, np.cos(2 * u)], 1)]
+    f32 = DMPFeatures(n_basis=10).fit_transform(pos)
+    f64 = DMPFeatures(n_basis=10, dtype="float64").fit_transform(pos)
+    assert np.abs(f32 - f64).max() <= 1e-6 * np.abs(f64).max()

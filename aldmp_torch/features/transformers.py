@@ -218,7 +218,7 @@ class _TrajectoryFeatures(TransformerMixin, BaseEstimator):
         # Timestamps stay float64: the fits make them relative to each trajectory's start before
         # the positions' dtype applies (float32 clock times of 1e4-1e9 s lose their steps).
         pos, t, lengths = _as_batch(X, torch.float64, self.device)
-        pos = pos.to(dtype)
+        pos = pos.to(self._input_dtype(dtype))
         if hasattr(self, "n_dims_") and pos.shape[-1] != self.n_dims_:
             raise ShapeError(
                 f"{type(self).__name__} was fitted on {self.n_dims_}-dimensional trajectories, "
@@ -249,6 +249,10 @@ class _TrajectoryFeatures(TransformerMixin, BaseEstimator):
                     )
                 )
         return np.concatenate(rows), np.concatenate(valids), problems
+
+    def _input_dtype(self, dtype: torch.dtype) -> torch.dtype:
+        """The dtype the positions are handed to the fit in (``dtype`` unless overridden)."""
+        return dtype
 
     def _chunk_size(self, pos: torch.Tensor) -> int:
         return self.chunk_size or default_chunk_size(pos.device)
@@ -425,6 +429,12 @@ class DMPFeatures(_TrajectoryFeatures):
 
         return TraceableDMP(self._config(), _DTYPES[self.dtype])
 
+    def _input_dtype(self, dtype: torch.dtype) -> torch.dtype:
+        # fit_dmp computes in float64 whatever the input: handing it the float64 data avoids the
+        # float32 rounding of the positions, which its second derivatives amplify by 1 / h^2
+        # (float32 DMP features of 2e4 samples were 37 % off)
+        return torch.float64
+
     def _features(self, pos, t, lengths):
         params = fit_dmp(
             pos, t, lengths, self._config(), dt=self.dt, on_error="skip", chunk_size=pos.shape[0]
@@ -437,7 +447,8 @@ class DMPFeatures(_TrajectoryFeatures):
             "goal": params.goal,
             "displacement": params.goal - params.start,
         }
-        return self._assemble(w, blocks), params.valid, params.problems
+        feats = self._assemble(w, blocks).to(_DTYPES[self.dtype])
+        return feats, params.valid, params.problems
 
 
 @register_feature
