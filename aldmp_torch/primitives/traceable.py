@@ -265,8 +265,8 @@ class TraceableALDMP(torch.nn.Module):
         cfg = config.check()
         if getattr(cfg, "interpolation", None) == "penalized":
             raise ConfigError(
-                "no feature graph for ALDMPFeatures(interpolation='penalized') (its batched "
-                "Cholesky solve has no ONNX operator); export a model with interpolation='spline'"
+                "no feature graph for ALDMPFeatures(interpolation='penalized') (the graph "
+                "implements the interpolants only); export a model with interpolation='spline'"
             )
         self.config, self.dtype, self.want_speed = cfg, dtype, bool(want_speed)
         u = torch.linspace(0.0, 1.0, cfg.resample_size, dtype=dtype)
