@@ -232,6 +232,7 @@ def check_server(uri: str, timeout: float = SERVER_TIMEOUT_S) -> None:
     ConfigError
         Naming the URI, when nothing answers there (or the answer is not an MLflow server).
     """
+    import ssl
     import urllib.error
     import urllib.request
 
@@ -239,7 +240,13 @@ def check_server(uri: str, timeout: float = SERVER_TIMEOUT_S) -> None:
     try:
         with urllib.request.urlopen(url, timeout=timeout) as response:  # noqa: S310
             response.read(64)
-    except urllib.error.HTTPError as exc:  # it answers; not with /health (old server, proxy)
+    except urllib.error.HTTPError as exc:  # it answers (401/403: behind authentication)
+        if exc.code == 404:
+            raise ConfigError(
+                f"the server at {uri} is not an MLflow tracking server (GET {url}: HTTP 404); "
+                "check the address and port of tracking.uri / --tracking-uri / "
+                "$MLFLOW_TRACKING_URI"
+            ) from None
         if exc.code >= 500:
             raise ConfigError(
                 f"the MLflow tracking server at {uri} answers with HTTP {exc.code}; check "
@@ -247,6 +254,8 @@ def check_server(uri: str, timeout: float = SERVER_TIMEOUT_S) -> None:
             ) from None
     except (urllib.error.URLError, OSError, ValueError) as exc:
         reason = getattr(exc, "reason", exc)
+        if isinstance(reason, ssl.SSLError):  # something answers TLS there; MLflow has its
+            return  # own certificate settings (MLFLOW_TRACKING_INSECURE_TLS, ...)
         raise ConfigError(
             f"no MLflow tracking server answers at {uri} ({reason}); start one (mlflow server "
             "--backend-store-uri sqlite:///mlflow.db --host 127.0.0.1 --port 5000) or point the "

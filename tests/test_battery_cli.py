@@ -442,3 +442,21 @@ def test_predict_folder_with_one_unreadable_file_classifies_the_rest(
     assert f"not classified: file {folder / 'b.csv'}" in err
     assert "12 of 12 trajectories classified" in err
     assert len(pd.read_csv(out)) == 12
+
+
+def test_check_server_that_is_not_mlflow_names_the_uri(tmp_path):
+    import functools
+    import http.server
+    import threading
+
+    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(tmp_path))
+    server = http.server.HTTPServer(("127.0.0.1", 0), handler)  # no /health there: 404
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        uri = f"http://127.0.0.1:{server.server_port}"
+        with pytest.raises(ConfigError, match=f"the server at {uri} is not an MLflow tracking"):
+            trk.check_server(uri, timeout=5.0)
+    finally:
+        server.shutdown()
+        server.server_close()
