@@ -5,7 +5,7 @@ defaults:
 run:
   dir: outputs/${name}/${now:%Y-%m-%d_%H-%M-%S}_${aldmp.unique:}  # unique per process
 sweep:
-  dir: outputs/multirun/${name}/${now:%Y-%m-%d_%H-%M-%S}
+  dir: outputs/multirun/${name}/${now:%Y-%m-%d_%H-%M-%S}_${aldmp.unique:}
   subdir: ${hydra.job.num}
 job:
   chdir: false  # relative paths (data, sqlite:///mlflow.db) stay relative to where you run
