@@ -373,8 +373,31 @@ def _prepare(argv: Sequence[str], config_name: str, *, check_groups: bool = True
                 )
                 if check is not None:
                     check(plain)
+        if args.multirun and check_groups:
+            _check_sweep_store(args.overrides, name, config_dir)
     except ALDMPError as exc:
         _fail(str(exc))
+
+
+def _check_sweep_store(overrides: Sequence[str], config_name: str, config_dir: str) -> None:
+    """Before a multirun: a tracking store the chosen launcher's jobs cannot share is refused
+    (:func:`aldmp_torch.tracking.check_sweep_store`), with one message."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+
+    from aldmp_torch import tracking as trk
+
+    try:
+        parsed = OverridesParser.create().parse_overrides(list(overrides))
+        fixed = [o.input_line for o in parsed if not o.is_sweep_override()]
+        with initialize_config_dir(config_dir=config_dir, version_base="1.3"):
+            cfg = compose(config_name, overrides=fixed, return_hydra_config=True)
+        launcher = OmegaConf.select(cfg, "hydra.launcher._target_")
+        tracking = OmegaConf.to_container(cfg.tracking, resolve=True) if "tracking" in cfg else {}
+    except (HydraException, OmegaConfBaseException):
+        return  # composition errors are reported by Hydra itself, with the sweep values
+    trk.check_sweep_store(tracking, launcher)  # type: ignore[arg-type]
 
 
 def _sweep_variants(overrides: Sequence[str]) -> list[list[str]]:
@@ -478,8 +501,12 @@ def run_task(cfg: DictConfig | dict[str, Any], context: dict[str, Any] | None = 
     from aldmp_torch import tracking as trk
 
     parent = None
-    if context.get("multirun"):
-        parent = trk.read_parent_context(context.get("sweep_dir"))
+    if context.get("multirun") or tracking.get(trk.PARENT_KEY):
+        parent = trk.read_parent_context(context.get("sweep_dir"), tracking)
+    if parent and tracking.get(trk.URI_KEY):
+        tracking["uri"] = tracking[trk.URI_KEY]  # the parent's store, as an absolute URI
+    for key in (trk.PARENT_KEY, trk.SWEEP_KEY, trk.URI_KEY):
+        tracking.pop(key, None)
     name = str(plain.get("name") or "default")
     run_name = name
     if context.get("multirun"):

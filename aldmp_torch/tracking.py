@@ -25,6 +25,7 @@ plain pandas DataFrames.
 
 from __future__ import annotations
 
+import atexit
 import json
 import logging
 import math
@@ -47,6 +48,10 @@ __all__ = [
     "PARENT_RUN_ENV",
     "SWEEP_ID_ENV",
     "PARENT_RUN_FILE",
+    "PARENT_KEY",
+    "SWEEP_KEY",
+    "URI_KEY",
+    "check_sweep_store",
     "TAG_EXPERIMENT",
     "TAG_SWEEP",
     "TAG_ROLE",
@@ -80,6 +85,12 @@ log = logging.getLogger(__name__)
 PARENT_RUN_ENV = "ALDMP_MLFLOW_PARENT_RUN_ID"
 #: Environment variable carrying the sweep id of a multirun to its jobs.
 SWEEP_ID_ENV = "ALDMP_SWEEP_ID"
+#: Keys of the ``tracking`` group that carry the parent run and sweep id to multirun jobs.
+PARENT_KEY = "parent_run_id"
+SWEEP_KEY = "sweep_id"
+#: ... and the absolute tracking URI of the parent (the job's own ``tracking.uri`` may be relative).
+URI_KEY = "sweep_uri"
+
 #: File in the sweep directory with ``{"parent_run_id", "sweep_id", "tracking_uri"}``.
 PARENT_RUN_FILE = "mlflow_parent_run.json"
 
@@ -712,18 +723,24 @@ def format_run_summary(info: Mapping[str, Any]) -> str:
 # --------------------------------------------------------------------------------------------
 
 
-def read_parent_context(sweep_dir: str | Path | None = None) -> dict[str, str] | None:
+def read_parent_context(
+    sweep_dir: str | Path | None = None, tracking: Mapping[str, Any] | None = None
+) -> dict[str, str] | None:
     """The parent run of the current multirun job, or None outside a multirun.
 
-    Looks at :data:`PARENT_RUN_ENV` / :data:`SWEEP_ID_ENV` first, then at
-    ``<sweep_dir>/`` :data:`PARENT_RUN_FILE` (jobs started on other machines or by launchers that
-    do not pass the environment on).
+    Looks at the job's own config first (``tracking.parent_run_id`` / ``tracking.sweep_id``,
+    which :class:`MlflowMultirunCallback` adds to every job's overrides, so that they reach jobs
+    on any launcher and machine), then at :data:`PARENT_RUN_ENV` / :data:`SWEEP_ID_ENV`, then
+    at ``<sweep_dir>/`` :data:`PARENT_RUN_FILE`.
 
     Returns
     -------
     dict or None
         ``{"parent_run_id": ..., "sweep_id": ...}``.
     """
+    explicit = (tracking or {}).get(PARENT_KEY)
+    if explicit:
+        return {"parent_run_id": str(explicit), "sweep_id": str(tracking.get(SWEEP_KEY) or "")}
     parent = os.environ.get(PARENT_RUN_ENV)
     if parent:
         return {"parent_run_id": parent, "sweep_id": os.environ.get(SWEEP_ID_ENV, "")}
@@ -733,6 +750,54 @@ def read_parent_context(sweep_dir: str | Path | None = None) -> dict[str, str] |
             data = json.loads(path.read_text())
             return {"parent_run_id": data["parent_run_id"], "sweep_id": data.get("sweep_id", "")}
     return None
+
+
+def _is_relative_sqlite(uri: str) -> bool:
+    return uri.startswith("sqlite:///") and not uri.startswith("sqlite:////")
+
+
+def check_sweep_store(tracking: Mapping[str, Any] | None, launcher: str | None) -> None:
+    """Refuse a tracking store the jobs of ``launcher`` cannot share.
+
+    A relative SQLite path (the default ``sqlite:///mlflow.db``) names a file in each worker's
+    own folder: jobs of the Ray launcher (other processes, other folders, other machines) would
+    each create a second store. The basic and joblib launchers run on this machine and get the
+    absolute path.
+
+    Raises
+    ------
+    ConfigError
+        Pointing to ``tracking=server``.
+    """
+    tracking = dict(tracking or {})
+    if not tracking.get("enabled", True) or "ray" not in str(launcher or "").lower():
+        return
+    uri = str(tracking.get("uri") or os.environ.get("MLFLOW_TRACKING_URI") or "")
+    if not uri or _is_relative_sqlite(uri):
+        raise ConfigError(
+            f"tracking.uri={uri or '(MLflow default)'!r} is a relative SQLite path that the jobs "
+            "of the Ray launcher cannot share (each worker would write a store of its own): "
+            "start an MLflow server and use tracking=server (tracking.uri=http://HOST:PORT), "
+            "or give an absolute sqlite:////shared/path/mlflow.db on a file system every "
+            "worker sees"
+        )
+
+
+def _planned_jobs(config: Any) -> int | None:
+    """Number of jobs of the basic sweeper's cartesian product (None for other sweepers)."""
+    from omegaconf import OmegaConf
+
+    if "basic_sweeper" not in str(OmegaConf.select(config, "hydra.sweeper._target_") or ""):
+        return None
+    try:
+        from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+        from hydra.core.override_parser.overrides_parser import OverridesParser
+
+        parsed = OverridesParser.create().parse_overrides(list(config.hydra.overrides.task))
+        batches = BasicSweeper.split_arguments(parsed, None)
+        return sum(len(b) for b in batches)
+    except Exception:  # a Hydra version without this helper: the count is only a tag
+        return None
 
 
 def _plain(config: Any) -> dict[str, Any]:
@@ -758,11 +823,16 @@ class MlflowMultirunCallback(Callback):
 
     def __init__(self) -> None:
         self._logger: MlflowRunLogger | None = None
+        self._planned: int | None = None
 
     def on_multirun_start(self, config: Any, **kwargs: Any) -> None:
         tracking = _plain(config.tracking) if "tracking" in config else {}
         if not tracking.get("enabled", True):  # tracking=none: no parent run either
             return
+        from omegaconf import OmegaConf, read_write
+
+        check_sweep_store(tracking, OmegaConf.select(config, "hydra.launcher._target_"))
+        self._name = str(config.get("name", "default"))
         name = str(config.get("name", "default"))
         sweep_dir = Path(str(config.hydra.sweep.dir))
         sweep_id = time.strftime("%Y%m%d-%H%M%S") + "-" + uuid.uuid4().hex[:6]
@@ -775,8 +845,24 @@ class MlflowMultirunCallback(Callback):
         )
         self._logger.log_params({"sweep.overrides": " ".join(overrides), "sweep.dir": sweep_dir})
         self._logger.set_tags(code_version())
+        planned = _planned_jobs(config)
+        if planned is not None:
+            self._logger.set_tags({"aldmp.n_jobs_planned": str(planned)})
+        self._planned = planned
         os.environ[PARENT_RUN_ENV] = self._logger.run_id
         os.environ[SWEEP_ID_ENV] = sweep_id
+        # explicitly to every job, whatever process or machine runs it: the parent, the sweep
+        # and the absolute tracking URI become overrides of each job's config
+        explicit = [
+            f"++tracking.{URI_KEY}='{self._logger.tracking_uri}'",
+            f"++tracking.{PARENT_KEY}={self._logger.run_id}",
+            f"++tracking.{SWEEP_KEY}={sweep_id}",
+        ]
+        with read_write(config.hydra.overrides):
+            if OmegaConf.select(config, "hydra.overrides.hydra") is None:
+                config.hydra.overrides.hydra = []
+            config.hydra.overrides.hydra.extend(explicit)
+        atexit.register(self._abandoned)
         sweep_dir.mkdir(parents=True, exist_ok=True)
         (sweep_dir / PARENT_RUN_FILE).write_text(
             json.dumps(
@@ -789,24 +875,44 @@ class MlflowMultirunCallback(Callback):
             )
         )
 
+    def _abandoned(self) -> None:
+        """At exit without ``on_multirun_end`` (the launcher or sweeper raised): FAILED."""
+        if self._logger is None:
+            return
+        logger, self._logger = self._logger, None
+        try:
+            logger.set_tags({"aldmp.error": "the launcher failed before the sweep ended"})
+            self._finish(logger, launcher_failed=True)
+        except Exception:  # exiting anyway; the run shows RUNNING in the worst case
+            pass
+
     def on_multirun_end(self, config: Any, **kwargs: Any) -> None:
         if self._logger is None:
             return
         logger, self._logger = self._logger, None
+        atexit.unregister(self._abandoned)
+        self._finish(logger, launcher_failed=False)
+
+    def _finish(self, logger: MlflowRunLogger, *, launcher_failed: bool) -> None:
+        """Count the children, tag ``aldmp.n_jobs`` / ``aldmp.n_failed``, end the parent:
+        FAILED when the launcher failed, a child failed or fewer children than planned."""
         experiment_id = logger.client.get_run(logger.run_id).info.experiment_id
         children = logger.client.search_runs(
             [experiment_id], filter_string=f"tags.`{_TAG_PARENT}` = '{logger.run_id}'"
         )
         failed = [c.info.run_id for c in children if c.info.status != "FINISHED"]
         logger.set_tags({"aldmp.n_jobs": str(len(children)), "aldmp.n_failed": str(len(failed))})
-        logger.client.set_terminated(logger.run_id, "FAILED" if failed else "FINISHED")
+        planned = getattr(self, "_planned", None)
+        missing = planned is not None and len(children) < planned
+        bad = launcher_failed or bool(failed) or missing
+        logger.client.set_terminated(logger.run_id, "FAILED" if bad else "FINISHED")
         sweep_id = os.environ.get(SWEEP_ID_ENV, "")
         for var in (PARENT_RUN_ENV, SWEEP_ID_ENV):
             os.environ.pop(var, None)
         print(
             f"MLflow sweep: {sweep_id}, parent run {logger.run_id}: {len(children)} jobs"
             + (f", {len(failed)} failed" if failed else "")
-            + f"\n  experiment: {config.get('name', 'default')} (id {experiment_id})"
+            + f"\n  experiment: {getattr(self, '_name', 'default')} (id {experiment_id})"
             + f"\n  tracking URI: {logger.tracking_uri}"
             + f"\n  compare: aldmp-compare sweep={sweep_id}"
             + f"\n  browse: {_ui_hint(logger.tracking_uri, experiment_id, logger.run_id)}",

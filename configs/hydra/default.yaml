@@ -13,7 +13,8 @@ job:
     override_dirname:
       kv_sep: "="
       item_sep: ","
-      exclude_keys: [experiment]
+      # the parent run, sweep id and store reach each job as overrides (tracking.py): not in names
+      exclude_keys: [experiment, tracking.parent_run_id, tracking.sweep_id, tracking.sweep_uri]
 
 # One MLflow parent run per multirun; its jobs become child runs.
 callbacks:
