@@ -75,6 +75,7 @@ __all__ = [
     "find_abandoned_runs",
     "mark_abandoned",
     "describe_run",
+    "require_store",
     "format_run_summary",
     "EXPERIMENT_KIND_TAG",
 ]
@@ -184,8 +185,35 @@ def resolve_tracking_uri(uri: str | None = None) -> str:
     return uri
 
 
-def make_client(uri: str | None = None, *, telemetry: bool = False) -> Any:
+def require_store(uri: str | None = None) -> str:
+    """The resolved tracking URI, refusing a SQLite store whose file does not exist.
+
+    For commands that only read (``aldmp-predict``, ``aldmp-register``, ``aldmp-export``,
+    ``aldmp-compare``): opening a missing SQLite file would create an empty ``mlflow.db`` in
+    the current folder and then report that the run or model is not in it.
+
+    Raises
+    ------
+    ConfigError
+        Naming the file and how to point at the right store.
+    """
+    uri = resolve_tracking_uri(uri)
+    if uri.startswith("sqlite:///"):
+        path = uri[len("sqlite:///") :]
+        if path and path != ":memory:" and not Path(path).is_file():
+            raise ConfigError(
+                f"no MLflow store at {path} (tracking URI {uri}): run the command in the folder "
+                "where aldmp-run ran, or give the store with --tracking-uri / tracking.uri= or "
+                "$MLFLOW_TRACKING_URI"
+            )
+    return uri
+
+
+def make_client(uri: str | None = None, *, telemetry: bool = False, existing: bool = False) -> Any:
     """An ``mlflow.tracking.MlflowClient`` on :func:`resolve_tracking_uri` ``(uri)``.
+
+    ``existing=True`` (readers): a SQLite store must exist already (:func:`require_store`),
+    none is created.
 
     The store is opened before the client is returned: a SQLite file is created (and its schema
     migrated) under a file lock, so that processes starting at once do not race; a tracking
@@ -194,7 +222,7 @@ def make_client(uri: str | None = None, *, telemetry: bool = False) -> Any:
     import_mlflow(telemetry)
     from mlflow.tracking import MlflowClient
 
-    uri = resolve_tracking_uri(uri)
+    uri = require_store(uri) if existing else resolve_tracking_uri(uri)
     if uri.split(":", 1)[0].lower() in ("http", "https"):
         check_server(uri)
     path = uri[len("sqlite:///") :] if uri.startswith("sqlite:///") else ""
@@ -958,7 +986,7 @@ def load_runs(
     """
     import pandas as pd
 
-    client = make_client(tracking_uri)
+    client = make_client(tracking_uri, existing=True)
     if isinstance(experiments, str):
         experiments = [experiments]
     if experiments:
@@ -1104,7 +1132,7 @@ def find_abandoned_runs(
     """
     import socket
 
-    client = make_client(tracking_uri)
+    client = make_client(tracking_uri, existing=True)
     if isinstance(experiments, str):
         experiments = [experiments]
     found = {e.experiment_id: e.name for e in client.search_experiments()}
@@ -1152,7 +1180,7 @@ def mark_abandoned(tracking_uri: str | None, run_ids: Sequence[str]) -> int:
 
     Returns the number of runs marked.
     """
-    client = make_client(tracking_uri)
+    client = make_client(tracking_uri, existing=True)
     n = 0
     for run_id in run_ids:
         run = client.get_run(run_id)

@@ -209,6 +209,7 @@ def test_missing_data_path_is_one_message(tmp_path):
     )
     assert proc.returncode == 2, proc.stderr
     assert "error: " in proc.stderr and "nowhere" in proc.stderr
+    assert "dataset.loader.path=" in proc.stderr  # the override a CLI user types
     assert "Traceback" not in proc.stderr
 
 

@@ -126,3 +126,43 @@ def test_c3d_files(tmp_path, capsys):
     assert set(pred.index) == {"trial0", "trial5", "trial10"}
     assert not pred.loc["trial5", "valid"] and "RFIN" in pred.loc["trial5", "problem"]
     assert pred.loc["trial0", "label"] == model.predict(ts.subset([0]))[0]
+
+
+def test_whole_number_labels_print_as_integers(tmp_path, capsys):
+    from aldmp_torch.export.predict import _integral_labels
+
+    assert _integral_labels(np.array([0.0, 2.0])) == [0, 2]
+    assert _integral_labels(np.array([0.5, 2.0])) == [0.5, 2.0]
+    assert _integral_labels(np.array(["a", "b"])) == ["a", "b"]
+    ts = tiny_set(n_per_class=4, seed=4)
+    numeric = TrajectorySet(
+        ts.positions,
+        ts.timestamps,
+        labels=[float(CLASSES.index(c)) for c in ts.labels],
+        ids=ts.ids,
+        coord_names=ts.coord_names,
+    )
+    model = TrajectoryClassifier(ALDMPFeatures(n_basis=6), make_classifier("linear_svm")).fit(
+        TrajectorySet(
+            numeric.positions,
+            numeric.timestamps,
+            labels=np.asarray(numeric.labels, dtype=np.int64),
+            ids=numeric.ids,
+            coord_names=numeric.coord_names,
+        )
+    )
+    folder = save_model(model, tmp_path / "saved")
+    data = write_file(tmp_path / "d.csv", numeric)
+    assert main([str(data), "--model", str(folder)]) == 0
+    rows = [line.split(",") for line in capsys.readouterr().out.strip().splitlines()[1:]]
+    assert all("." not in row[1] and "." not in row[2] for row in rows)  # 0 next to 0, not 0.0
+
+
+def test_a_missing_store_is_reported_and_not_created(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    data = write_file(tmp_path / "d.csv", tiny_set(n_per_class=2, seed=5))
+    assert main([str(data), "--model", "0123456789abcdef0123456789abcdef"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: no MLflow store at") and "--tracking-uri" in err
+    assert not (tmp_path / "mlflow.db").exists()

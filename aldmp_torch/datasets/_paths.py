@@ -72,7 +72,7 @@ def resolve_data_path(
             return p
         raise DatasetNotFoundError(
             f"{dataset} not found at {p} (the path you gave does not exist). Get it from "
-            f"{source} and pass its location as path=..."
+            f"{source} and pass its location as path=... (aldmp-run: dataset.loader.path=...)"
         )
     tried = []
     for root in default_data_roots():
@@ -87,5 +87,6 @@ def resolve_data_path(
     )
     raise DatasetNotFoundError(
         f"{dataset} not found; looked in: {', '.join(tried)} ({how}). Get it from {source}, "
-        f"put it in a folder named {folder!r}, or pass path=... to the loader."
+        f"put it in a folder named {folder!r}, or pass path=... to the loader "
+        "(aldmp-run: dataset.loader.path=...)."
     )

@@ -247,7 +247,7 @@ def find_logged_model(run_id: str, name: str = "model", *, tracking_uri: str | N
     """
     from aldmp_torch.tracking import make_client
 
-    client = make_client(tracking_uri)
+    client = make_client(tracking_uri, existing=True)
     try:
         run = client.get_run(run_id)
     except Exception as exc:  # noqa: BLE001 - MlflowException for unknown ids
@@ -287,10 +287,10 @@ def resolve_model_uri(source: str, *, tracking_uri: str | None = None, name: str
 
 
 def _download(uri: str, dst: str, tracking_uri: str | None) -> str:
-    from aldmp_torch.tracking import import_mlflow, resolve_tracking_uri, use_tracking_uri
+    from aldmp_torch.tracking import import_mlflow, require_store, use_tracking_uri
 
     mlflow = import_mlflow()
-    store = resolve_tracking_uri(tracking_uri)
+    store = require_store(tracking_uri)  # a reader: never creates an empty store
     quiet = os.environ.get("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR")
     os.environ["MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR"] = "false"
     try:

@@ -256,6 +256,19 @@ def read_trajectories(
     return ts, problems
 
 
+def _integral_labels(labels: Any) -> list[Any]:
+    """Labels as read from a file, with whole-number floats as integers (a numeric label column
+    read as float would print ``0.0`` next to a predicted ``0``)."""
+    values = np.asarray(labels)
+    if (
+        values.dtype.kind == "f"
+        and np.isfinite(values).all()
+        and (values == np.round(values)).all()
+    ):
+        return values.astype(np.int64).tolist()
+    return list(labels)
+
+
 def predict_file(
     predictor: Any, path: str | Path, **read_options: Any
 ) -> tuple[Any, list[TrajectoryProblem]]:
@@ -289,7 +302,7 @@ def predict_file(
     if ts is not None and len(ts):
         frame = predictor.predict_frame(ts)
         if ts.labels is not None:
-            frame.insert(1, "true_label", list(ts.labels))
+            frame.insert(1, "true_label", _integral_labels(ts.labels))
         frame = frame.drop_duplicates("trajectory_id", keep="first")
         frames.append(frame)
         done = set(map(str, frame["trajectory_id"]))

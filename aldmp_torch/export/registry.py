@@ -34,7 +34,7 @@ __all__ = [
 def _client(tracking_uri: str | None) -> Any:
     from aldmp_torch.tracking import make_client
 
-    return make_client(tracking_uri)
+    return make_client(tracking_uri, existing=True)
 
 
 def register_model(
