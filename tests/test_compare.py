@@ -91,12 +91,28 @@ def test_figures():
     # 4 groups (feature x classifier) x 2 test sets (strength sweeps are not in Fig. 9)
     assert len(fig9.axes[0].patches) == 8
     fig10 = rc.plot_accuracy_vs_ratio(summary, "sim")
-    assert len(fig10.axes[0].get_lines()) == 4
+    lines = fig10.axes[0].get_lines()
+    assert len(lines) == 4
+    # every series differs in more than colour, and the legend is outside the axes
+    looks = {(ln.get_color(), ln.get_marker(), ln.get_linestyle()) for ln in lines}
+    assert len(looks) == 4 and len({(m, s) for _, m, s in looks}) == 2
+    fig10.canvas.draw()
+    legend = fig10.axes[0].get_legend().get_window_extent()
+    assert legend.x0 >= fig10.axes[0].get_window_extent().x1
     sweep = rc.plot_accuracy_vs_strength(summary, "msr", "r0.3")
     line = sweep.axes[0].get_lines()[0]
     assert list(line.get_xdata()) == [0.0, 0.5, 1.0]
     with pytest.raises(DataError):
         rc.plot_accuracy_vs_ratio(summary, "nope")
+
+
+def test_series_styles_tell_eight_series_apart_without_colour():
+    pairs = [(f, c) for f in ("aldmp", "dmp", "bspline") for c in ("linear_svm", "rbf_svm")]
+    pairs += [("raw", "dtw_1nn"), ("raw", "minirocket")]
+    styles = rc.series_styles(pairs)
+    assert len({(s["marker"], s["linestyle"], s["color"]) for s in styles.values()}) == 8
+    assert styles["aldmp", "linear_svm"]["color"] == styles["aldmp", "rbf_svm"]["color"]
+    assert styles["raw", "dtw_1nn"]["marker"] != styles["raw", "minirocket"]["marker"]
 
 
 def test_write_report(tmp_path):

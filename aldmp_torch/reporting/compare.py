@@ -47,6 +47,7 @@ __all__ = [
     "timing_table",
     "plot_original_vs_warped",
     "plot_accuracy_vs_ratio",
+    "series_styles",
     "plot_accuracy_vs_strength",
     "write_report",
     "compare",
@@ -440,6 +441,35 @@ def plot_original_vs_warped(
     return fig
 
 
+_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
+_LINESTYLES = ("-", "--", ":", "-.")
+
+
+def series_styles(pairs: Sequence[tuple[str, str]]) -> dict[tuple[str, str], dict[str, Any]]:
+    """Line style of each (feature, classifier) series in the line figures.
+
+    The colour names the feature type, the marker and the line style the classifier, so that
+    every series differs in more than colour (readable in grey scale and for colour-blind
+    readers) and one feature type keeps its colour across classifiers.
+    """
+    features = list(dict.fromkeys(f for f, _ in pairs))
+    classifiers = list(dict.fromkeys(c for _, c in pairs))
+    styles = {}
+    for feature, classifier in pairs:
+        i, j = features.index(feature), classifiers.index(classifier)
+        styles[feature, classifier] = {
+            "color": f"C{i % 10}",
+            "marker": _MARKERS[j % len(_MARKERS)],
+            "linestyle": _LINESTYLES[j % len(_LINESTYLES)],
+        }
+    return styles
+
+
+def _legend_outside(ax: Any) -> None:
+    """The legend right of the axes, where it hides no curve."""
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
+
+
 def plot_accuracy_vs_ratio(
     summary: pd.DataFrame, dataset: str, testset: str = _ORIGINAL, metric: str = "accuracy"
 ) -> Figure:
@@ -452,20 +482,22 @@ def plot_accuracy_vs_ratio(
     ]
     if part.empty:
         raise DataError(f"no ratio results for data set {dataset!r}, test set {testset!r}")
-    fig, ax = _figure(6.0, 4.2)
-    for (feature, classifier), line in part.groupby(["feature", "classifier"], sort=False):
+    fig, ax = _figure(8.0, 4.2)
+    groups = part.groupby(["feature", "classifier"], sort=False)
+    styles = series_styles([key for key, _ in groups])
+    for (feature, classifier), line in groups:
         line = line.sort_values("ratio")
         r = 100 * line["ratio"].to_numpy(float)
         m = 100 * line["mean"].to_numpy(float)
         s = 100 * line["std"].to_numpy(float)
-        style = "--" if feature == "raw" else "-"
-        (handle,) = ax.plot(r, m, style, marker="o", label=f"{feature} / {classifier}")
-        ax.fill_between(r, m - s, m + s, color=handle.get_color(), alpha=0.15)
+        style = styles[feature, classifier]
+        ax.plot(r, m, **style, label=f"{feature} / {classifier}")
+        ax.fill_between(r, m - s, m + s, color=style["color"], alpha=0.12)
     ax.set_xlabel("training set (% of each class)")
     ax.set_ylabel(_label(metric))
     ax.set_title(f"{dataset}: {metric.replace('_', ' ')} vs training-set size ({testset})")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    _legend_outside(ax)
     return fig
 
 
@@ -487,16 +519,18 @@ def plot_accuracy_vs_strength(
     part = part[np.isfinite(part["strength"].astype(float))]
     if part["testset"].nunique() < 2:
         raise DataError(f"no warp-strength results for data set {dataset!r}, split {split!r}")
-    fig, ax = _figure(6.0, 4.2)
-    for (feature, classifier), line in part.groupby(["feature", "classifier"], sort=False):
+    fig, ax = _figure(8.0, 4.2)
+    groups = part.groupby(["feature", "classifier"], sort=False)
+    styles = series_styles([key for key, _ in groups])
+    for (feature, classifier), line in groups:
         line = line.groupby("strength", as_index=False)[["mean", "std"]].first()
         line = line.sort_values("strength")
         s = line["strength"].to_numpy(float)
         m = 100 * line["mean"].to_numpy(float)
         e = 100 * line["std"].to_numpy(float)
-        style = "--" if feature == "raw" else "-"
-        (handle,) = ax.plot(s, m, style, marker="o", label=f"{feature} / {classifier}")
-        ax.fill_between(s, m - e, m + e, color=handle.get_color(), alpha=0.15)
+        style = styles[feature, classifier]
+        ax.plot(s, m, **style, label=f"{feature} / {classifier}")
+        ax.fill_between(s, m - e, m + e, color=style["color"], alpha=0.12)
     ax.set_xlabel(
         "warp strength (0: original timing"
         + (", resampled like the warps)" if reference == "resampled" else ")")
@@ -504,7 +538,7 @@ def plot_accuracy_vs_strength(
     ax.set_ylabel(_label(metric))
     ax.set_title(f"{dataset}, {split}: robustness to random time warps")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    _legend_outside(ax)
     return fig
 
 
