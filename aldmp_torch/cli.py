@@ -536,8 +536,35 @@ def run_task(cfg: DictConfig | dict[str, Any], context: dict[str, Any] | None = 
         if context.get("output_dir"):
             logger.set_tags({"aldmp.output_dir": context["output_dir"]})
         metrics = module.run(plain, logger)
-    print(trk.format_run_summary(trk.describe_run(logger.client, logger.run_id)), flush=True)
+        info = trk.describe_run(logger.client, logger.run_id)
+        _link_model_metrics(module, logger, info["models"], metrics)
+    info["status"] = logger.client.get_run(logger.run_id).info.status
+    print(trk.format_run_summary(info), flush=True)
     return _objective(plain, metrics)
+
+
+def _link_model_metrics(
+    module: Any, logger: Any, models: dict[str, str], metrics: dict[str, float]
+) -> None:
+    """Log each model's final metrics (mean over seeds) as metrics of the logged model too.
+
+    A recognition model ``<feature>-<classifier>`` gets the final metrics of its feature x
+    classifier pair (every split and test set); tasks without ``parse_result_key`` link none.
+    """
+    parse = getattr(module, "parse_result_key", None)
+    if parse is None or not models:
+        return
+    by_model: dict[str, dict[str, float]] = {}
+    for key, value in metrics.items():
+        parsed = parse(key)
+        if not parsed or parsed.get("stat") != "mean" or "feature" not in parsed:
+            continue
+        name = f"{parsed['feature']}-{parsed['classifier']}"
+        if name in models:
+            by_model.setdefault(name, {})[key] = value
+    for name, values in by_model.items():
+        log.debug("linking %d metrics to the logged model %s", len(values), name)
+        logger.log_model_metrics(models[name].removeprefix("models:/"), values)
 
 
 def _apply_verbosity(plain: dict[str, Any], context: dict[str, Any]) -> None:

@@ -154,6 +154,11 @@ def _dispatch(parser: argparse.ArgumentParser, module: str, argv: Sequence[str] 
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)  # --help and argument errors: before any heavy import
     configure_logging(quiet=args.quiet, verbose=args.verbose)
+    import logging
+
+    logging.getLogger("aldmp_torch.commands").info(
+        "%s: loading torch, scikit-learn and MLflow ...", parser.prog
+    )
     return int(importlib.import_module(module).main(argv) or 0)
 
 

@@ -442,6 +442,8 @@ class MlflowRunLogger:
         self.client = client
         self.run_id = run_id
         self.model_logger = model_logger
+        #: ``(name, digest)`` of the last training data set logged (:meth:`log_dataset`).
+        self.training_dataset: tuple[str, str] | None = None
 
     @property
     def tracking_uri(self) -> str:
@@ -520,6 +522,32 @@ class MlflowRunLogger:
         )
         tags = [InputTag("mlflow.data.context", context)]
         self.client.log_inputs(self.run_id, datasets=[DatasetInput(dataset, tags)])
+        if context == "training":
+            self.training_dataset = (dataset.name, dataset.digest)
+
+    def log_model_metrics(self, model_id: str, metrics: Mapping[str, float]) -> None:
+        """Record ``metrics`` as metrics of the logged model ``model_id`` (and of the run),
+        evaluated on the training data set of :meth:`log_dataset` when there is one: MLflow 3
+        shows them on the model's page and compares models by them."""
+        from mlflow.entities import Metric
+
+        now = int(time.time() * 1000)
+        name, digest = self.training_dataset or (None, None)
+        items = [
+            Metric(
+                str(k),
+                float(v),
+                now,
+                0,
+                model_id=model_id,
+                dataset_name=name,
+                dataset_digest=digest,
+            )
+            for k, v in metrics.items()
+            if math.isfinite(float(v))
+        ]
+        for chunk in _chunks(items, _MAX_METRICS_PER_BATCH):
+            self.client.log_batch(self.run_id, metrics=list(chunk))
 
     def log_text(self, text: str, name: str) -> None:
         """Record ``text`` as the artifact file ``name`` (e.g. ``"config/resolved.yaml"``)."""

@@ -284,6 +284,13 @@ def test_end_to_end_run_is_tracked(tmp_path, capsys):
     assert {t.key: t.value for t in dataset_input.tags}["mlflow.data.context"] == "training"
     assert run.data.tags["mlflow.user"] and run.data.tags["mlflow.source.type"] == "LOCAL"
     assert experiment.tags[trk.EXPERIMENT_KIND_TAG] == "custom_model_development"
+    # the logged models carry their metrics (evaluated on the training data set)
+    model_id = run.data.tags["aldmp.model.aldmp-linear_svm"].removeprefix("models:/")
+    model_metrics = {m.key: m for m in client.get_logged_model(model_id).metrics}
+    key = "accuracy/aldmp/linear_svm/r0.3/mean"
+    assert model_metrics[key].value == pytest.approx(run.data.metrics[key])
+    assert model_metrics[key].dataset_name == "tiny"
+    assert not any("/dmp/" in k for k in model_metrics)
     params, metrics, tags = run.data.params, run.data.metrics, run.data.tags
     assert params["features.aldmp.n_basis"] == "8"
     assert json.loads(params["split.ratios"]) == [0.3, 0.5]

@@ -166,3 +166,15 @@ def test_a_missing_store_is_reported_and_not_created(tmp_path, capsys, monkeypat
     err = capsys.readouterr().err
     assert err.startswith("error: no MLflow store at") and "--tracking-uri" in err
     assert not (tmp_path / "mlflow.db").exists()
+
+
+def test_progress_messages(sources, tmp_path, capsys, caplog):
+    import logging
+
+    caplog.set_level(logging.INFO, logger="aldmp_torch")
+    data = write_file(tmp_path / "d.csv", tiny_set(n_per_class=2, seed=6))
+    assert main([str(data), "--model", str(sources["saved"])]) == 0
+    messages = [r.getMessage() for r in caplog.records]
+    assert any(m.startswith("loading the model") for m in messages)
+    assert any(m.startswith("reading ") for m in messages)
+    assert "classifying 6 trajectories ..." in messages

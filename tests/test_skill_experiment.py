@@ -271,3 +271,13 @@ def test_format_table_lists_datasets_and_subsets():
     assert len(lines) == 3 and "mse_median/aldmp" in lines[0]
     assert "roag/p01" in text and "38" in text and "kuka/all" in text
     assert format_table({}) == "(no results)"
+
+
+def test_loading_shows_the_loaders_progress_bar(capsys):
+    from aldmp_torch.skills.experiment import _load
+
+    spec = {"loader": {"_target_": "aldmp_torch.datasets.simulated.make_skill_set", "n": 4}}
+    assert len(_load("sim", spec, progress=True)) == 4
+    assert "IK arm_4dof" in capsys.readouterr().err  # the simulated set's IK (tens of seconds)
+    _load("sim", spec, progress=False)
+    assert "IK" not in capsys.readouterr().err

@@ -167,7 +167,7 @@ def _sweep_config(store: str, sweep_dir: Path):
     )
 
 
-def test_multirun_callback_creates_parent_and_children(store, tmp_path):
+def test_multirun_callback_creates_parent_and_children(store, tmp_path, capsys):
     callback = trk.MlflowMultirunCallback()
     config = _sweep_config(store, tmp_path / "sweep")
     callback.on_multirun_start(config)
@@ -190,6 +190,10 @@ def test_multirun_callback_creates_parent_and_children(store, tmp_path):
             children.append(logger.run_id)
     callback.on_multirun_end(config)
     assert trk.PARENT_RUN_ENV not in os.environ
+    # the sweep says where its results are
+    printed = capsys.readouterr().out
+    assert f"MLflow sweep: {sweep_id}, parent run {parent_id}: 2 jobs" in printed
+    assert f"aldmp-compare sweep={sweep_id}" in printed and "tracking URI: sqlite:" in printed
 
     client = trk.make_client(store)
     parent = client.get_run(parent_id)

@@ -16,6 +16,7 @@ are reported by id on stderr and in the ``problem`` column; the rest are still c
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import sys
 import warnings
@@ -28,6 +29,8 @@ import numpy as np
 from aldmp_torch.errors import ALDMPError, ConfigError, DataError, ModelError, TrajectoryProblem
 
 __all__ = ["load_predictor", "read_trajectories", "predict_file", "main"]
+
+log = logging.getLogger(__name__)
 
 
 class _ExportPredictor:
@@ -285,6 +288,7 @@ def predict_file(
     """
     import pandas as pd
 
+    log.info("reading %s ...", path)
     ts, problems = read_trajectories(path, predictor.coord_names, **read_options)
     nothing = ts is None or not len(ts)
     unreadable = all(str(p.reason).startswith("cannot read") for p in problems)
@@ -300,6 +304,7 @@ def predict_file(
     frames = []
     done: set[str] = set()
     if ts is not None and len(ts):
+        log.info("classifying %d trajectories ...", len(ts))
         frame = predictor.predict_frame(ts)
         if ts.labels is not None:
             frame.insert(1, "true_label", _integral_labels(ts.labels))
@@ -400,6 +405,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             from aldmp_torch.tracking import check_server
 
             check_server(uri)  # in seconds, before the model code and MLflow are imported
+        log.info("loading the model %s ...", args.model)
         with _model_errors(args.model):
             predictor = load_predictor(
                 args.model, tracking_uri=args.tracking_uri, model_name=args.model_name

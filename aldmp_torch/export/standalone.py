@@ -23,6 +23,7 @@ every export: the manifest's ``parity``).
 from __future__ import annotations
 
 import json
+import logging
 import shutil
 import sys
 import time
@@ -52,6 +53,8 @@ from aldmp_torch.primitives.traceable import (
 )
 from aldmp_torch.problems import status_table
 from aldmp_torch.recognition.trajectory_classifier import TrajectoryClassifier
+
+log = logging.getLogger(__name__)
 
 __all__ = [
     "SCAN_STEPS",
@@ -279,7 +282,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = export_parser()
     args = parser.parse_args(argv)
     try:
+        log.info("loading the model %s ...", args.model)
         model = _load_source(args.model, args.tracking_uri, args.model_name)
+        log.info("exporting: ONNX graphs of the features and the classifier, parity check ...")
         example = None
         if args.example:
             from aldmp_torch.datasets import load_long

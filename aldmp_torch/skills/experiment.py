@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from aldmp_torch._specs import build
+from aldmp_torch._specs import build, import_target
 from aldmp_torch.errors import ConfigError, DataError
 from aldmp_torch.runlog import NullLogger, RunLogger
 
@@ -229,8 +229,12 @@ def parse_result_key(key: str) -> dict[str, str] | None:
 # --------------------------------------------------------------------------------------------
 
 
-def _load(name: str, ds: Mapping[str, Any]) -> Any:
-    ts = build(ds["loader"], where=f"skill.datasets.{name}.loader")
+def _load(name: str, ds: Mapping[str, Any], progress: bool = False) -> Any:
+    loader = dict(ds["loader"])
+    extra = {}
+    if progress and "progress" not in loader and _takes_progress(loader.get("_target_")):
+        extra["progress"] = True  # e.g. the IK bar of the simulated sets (tens of seconds)
+    ts = build(loader, where=f"skill.datasets.{name}.loader", **extra)
     if not hasattr(ts, "positions") or not hasattr(ts, "subset"):
         raise ConfigError(f"the loader of data set {name!r} returned {type(ts).__name__}")
     if ts.queries is None:
@@ -241,6 +245,15 @@ def _load(name: str, ds: Mapping[str, Any]) -> Any:
     if len(ts) < 3:
         raise DataError(f"data set {name!r} has {len(ts)} trajectories; need at least 3")
     return ts
+
+
+def _takes_progress(target: Any) -> bool:
+    import inspect
+
+    try:
+        return "progress" in inspect.signature(import_target(str(target), "loader")).parameters
+    except (ConfigError, TypeError, ValueError):
+        return False
 
 
 def _subsets(ts: Any, mode: str) -> list[tuple[str, np.ndarray]]:
@@ -625,7 +638,7 @@ def run(cfg: Mapping[str, Any], logger: RunLogger | None = None) -> dict[str, fl
     for ds_name, ds_cfg in _dataset_configs(cfg, skill).items():
         t0 = time.perf_counter()
         log.info("loading the data set %s ...", ds_name)
-        ts = _load(ds_name, ds_cfg)
+        ts = _load(ds_name, ds_cfg, progress=show)
         log.info("loaded %d demonstrations in %.1f s", len(ts), time.perf_counter() - t0)
         logger.set_tags({f"aldmp.fingerprint.{ds_name}": ts.fingerprint()})
         logger.log_dataset(
