@@ -14,7 +14,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
+import sys
 from collections.abc import Sequence
+from typing import Any
 
 __all__ = [
     "predict_parser",
@@ -24,6 +27,7 @@ __all__ = [
     "register_main",
     "export_main",
     "configure_logging",
+    "StderrHandler",
 ]
 
 _TRACKING_HELP = "MLflow store (default $MLFLOW_TRACKING_URI, else sqlite:///mlflow.db)"
@@ -128,6 +132,27 @@ def export_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class StderrHandler(logging.StreamHandler):
+    """A stream handler writing to whatever ``sys.stderr`` is when a record is emitted.
+
+    ``logging.StreamHandler()`` keeps the stream it was created with; when a command runs
+    several times in one process (tests, notebooks) with ``sys.stderr`` replaced in between,
+    that stream may be closed. Used by the console handlers of ``configs/hydra/job_logging``
+    and :func:`configure_logging`.
+    """
+
+    def __init__(self, stream: Any = None) -> None:  # noqa: ARG002 - dictConfig passes it
+        logging.Handler.__init__(self)
+
+    @property
+    def stream(self) -> Any:  # type: ignore[override]
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value: Any) -> None:
+        pass
+
+
 def configure_logging(quiet: bool = False, verbose: bool = False) -> None:
     """Send the library's log records (logger ``aldmp_torch``) to stderr: INFO and up by
     default, WARNING and up with ``quiet``, DEBUG with ``verbose``.
@@ -136,26 +161,20 @@ def configure_logging(quiet: bool = False, verbose: bool = False) -> None:
     other libraries' loggers are left alone (their warnings reach stderr through Python's
     last-resort handler).
     """
-    import logging
-
     level = logging.DEBUG if verbose else logging.WARNING if quiet else logging.INFO
     logger = logging.getLogger("aldmp_torch")
     logger.setLevel(level)
     if not any(getattr(h, "_aldmp_console", False) for h in logger.handlers):
-        handler = logging.StreamHandler()
+        handler = StderrHandler()
         handler.setFormatter(logging.Formatter("%(message)s"))
         handler._aldmp_console = True  # type: ignore[attr-defined]
         logger.addHandler(handler)
 
 
 def _dispatch(parser: argparse.ArgumentParser, module: str, argv: Sequence[str] | None) -> int:
-    import sys
-
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)  # --help and argument errors: before any heavy import
     configure_logging(quiet=args.quiet, verbose=args.verbose)
-    import logging
-
     logging.getLogger("aldmp_torch.commands").info(
         "%s: loading torch, scikit-learn and MLflow ...", parser.prog
     )

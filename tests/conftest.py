@@ -11,6 +11,7 @@ speed is the old speed multiplied by ``sigma'(t')``.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -321,3 +322,25 @@ def demo_3d() -> Demo:
 def demo_bounded_2d() -> Demo:
     """Curved planar path whose speed stays in [0.5, 1.5] x its mean, 200 samples over 1 s."""
     return make_demo("curved_2d", "bounded_speed")
+
+
+@pytest.fixture(autouse=True)
+def _isolated_logging():
+    """Every test starts with the logging configuration of a fresh process.
+
+    The command-line tools configure logging when they run (Hydra's job logging, console
+    handlers on stderr); a test that runs one in this process must not leave its handlers and
+    levels to the next test, whose messages would then appear on its captured stderr.
+    """
+    root, package = logging.getLogger(), logging.getLogger("aldmp_torch")
+    saved = (root.level, list(root.handlers), package.level, list(package.handlers))
+    yield
+    for handler in list(root.handlers):
+        if handler not in saved[1] and not type(handler).__module__.startswith("_pytest"):
+            root.removeHandler(handler)
+            handler.close()
+    root.setLevel(saved[0])
+    package.setLevel(saved[2])
+    for handler in list(package.handlers):
+        if handler not in saved[3]:
+            package.removeHandler(handler)

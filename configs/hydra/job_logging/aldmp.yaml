@@ -11,9 +11,8 @@ formatters:
     format: "[%(asctime)s][%(name)s][%(levelname)s] - %(message)s"
 handlers:
   console:
-    class: logging.StreamHandler
+    class: aldmp_torch.commands.StderrHandler  # stderr (the current sys.stderr at each message)
     formatter: console
-    stream: ext://sys.stderr
   file:
     class: logging.FileHandler
     formatter: file

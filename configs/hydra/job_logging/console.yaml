@@ -6,9 +6,8 @@ formatters:
     format: "%(message)s"
 handlers:
   console:
-    class: logging.StreamHandler
+    class: aldmp_torch.commands.StderrHandler  # stderr (the current sys.stderr at each message)
     formatter: console
-    stream: ext://sys.stderr
 root:
   level: WARNING
   handlers: [console]
