@@ -118,7 +118,11 @@ def test_pyfunc_has_a_signature_and_no_pickle(store, test_set):
     mlmodel = (local / "MLmodel").read_text()
     assert "loader_module: aldmp_torch.export.mlflow_model" in mlmodel
     requirements = (local / "requirements.txt").read_text()
-    assert "aldmp_torch==" in requirements and "skops==" in requirements
+    # the code is bundled (no index has aldmp_torch); the other pins are installable
+    assert "aldmp_torch==" not in requirements and "skops==" in requirements
+    assert "+cpu" not in requirements
+    assert (local / "code" / "aldmp_torch" / "export" / "mlflow_model.py").is_file()
+    assert "input_example" in mlmodel
 
 
 def test_registry_alias_flow(store, test_set):

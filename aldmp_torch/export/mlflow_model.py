@@ -57,6 +57,9 @@ __all__ = [
     "save_model",
     "load_model",
     "model_signature",
+    "serving_requirements",
+    "bundled_code",
+    "input_example",
     "pip_requirements",
     "model_tags",
     "log_trajectory_classifier",
@@ -90,6 +93,51 @@ def model_signature(model: TrajectoryClassifier) -> Any:
     ]
     outputs += [ColSpec("double", f"{model.score_kind_}.{c}") for c in model.classes_]
     return ModelSignature(inputs=Schema(inputs), outputs=Schema(outputs))
+
+
+#: Packages that importing the bundled ``aldmp_torch`` needs besides :func:`pip_requirements`.
+_IMPORT_REQUIREMENTS = ("tqdm", "matplotlib", "pyarrow")
+
+
+def serving_requirements() -> list[str]:
+    """Requirements of a logged model that an index can satisfy.
+
+    ``aldmp_torch`` itself is bundled as code (:func:`bundled_code`), so it is not pinned
+    (no index has it); the other pins drop their local version label (``torch==2.13.0+cpu``
+    -> ``torch==2.13.0``), which PyPI does not serve.
+    """
+    from importlib.metadata import PackageNotFoundError, version
+
+    pins = [r for r in pip_requirements() if not r.startswith("aldmp_torch==")]
+    for name in _IMPORT_REQUIREMENTS:
+        try:
+            pins.append(f"{name}=={version(name)}")
+        except PackageNotFoundError:
+            continue
+    return [r.split("+", 1)[0] for r in pins]
+
+
+def bundled_code(folder: Path) -> Path:
+    """A copy of the installed ``aldmp_torch`` package under ``folder`` (no caches), for the
+    model's ``code_paths``: the logged model carries the code that reads it."""
+    import shutil
+
+    source = Path(__file__).resolve().parents[1]
+    dest = folder / "code" / "aldmp_torch"
+    shutil.copytree(source, dest, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    return dest
+
+
+def input_example(model: TrajectoryClassifier) -> Any:
+    """A one-trajectory long-format input (20 samples of a curved path over the model's
+    coordinates) that the model predicts: MLflow stores it and checks it at logging."""
+    import pandas as pd
+
+    u = np.linspace(0.0, 1.0, 20)
+    frame = {"trajectory_id": ["example"] * u.size, "t": u}
+    for j, name in enumerate(model.coord_names_):
+        frame[str(name)] = (1.0 + j) * u + 0.1 * np.sin(np.pi * (j + 1) * u)
+    return pd.DataFrame(frame)
 
 
 def log_trajectory_classifier(
@@ -154,8 +202,6 @@ def log_trajectory_classifier(
         with tempfile.TemporaryDirectory(prefix="aldmp_log_") as tmp:
             folder = save_model(model, Path(tmp) / MODEL_DIR, metadata=metadata)
             with use_tracking_uri(mlflow, uri), warnings.catch_warnings():
-                # the signature documents the input; an example would cost a test prediction
-                warnings.filterwarnings("ignore", message=".*input example was not provided")
                 Model.log(
                     None,
                     name=name,
@@ -164,7 +210,9 @@ def log_trajectory_classifier(
                     loader_module=__name__,
                     data_path=str(folder),
                     signature=model_signature(model),
-                    pip_requirements=pip_requirements(),
+                    input_example=input_example(model),
+                    code_paths=[str(bundled_code(Path(tmp)))],
+                    pip_requirements=serving_requirements(),
                     metadata={
                         "aldmp_torch": {
                             "input": INPUT_DESCRIPTION,
