@@ -205,3 +205,14 @@ def test_run_stopped_with_sigterm_is_ended_killed(killed_run):
     run = trk.make_client(store).get_run(run_id)
     assert run.info.status == "KILLED"
     assert run.data.tags["aldmp.error"] == "terminated by SIGTERM"
+
+
+def test_running_run_of_a_live_process_is_not_abandoned_unless_older_than(tmp_path, capsys):
+    store = f"sqlite:///{tmp_path}/mlflow.db"
+    logger = trk.start_run({"uri": store}, "battery", run_name="alive")  # this process: alive
+    assert trk.find_abandoned_runs(store) == []
+    (found,) = trk.find_abandoned_runs(store, older_than_hours=0.0)
+    assert found["run_id"] == logger.run_id and "running for" in found["reason"]
+    assert cli.runs_main(["--tracking-uri", store, "--older-than", "0", "--mark-abandoned"]) == 0
+    assert "1 run marked KILLED" in capsys.readouterr().err
+    assert logger.client.get_run(logger.run_id).info.status == "KILLED"
