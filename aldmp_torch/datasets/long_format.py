@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from aldmp_torch.datasets._files import list_files, suffix
-from aldmp_torch.datasets._paths import repo_root
+from aldmp_torch.datasets._paths import package_resource
 from aldmp_torch.datasets._report import Candidate, build_set
 from aldmp_torch.datasets._samples import runs
 from aldmp_torch.datasets._values import group_rows
@@ -490,7 +490,7 @@ def load_long(
     """
     check_on_error(on_error)
     if path is None:
-        path = repo_root() / EXAMPLE_FILE
+        path = package_resource(EXAMPLE_FILE)
     if name:
         dataset = name
     elif is_frame(path):
