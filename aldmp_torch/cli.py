@@ -571,8 +571,15 @@ def _apply_verbosity(plain: dict[str, Any], context: dict[str, Any]) -> None:
     """``quiet=true``: no progress bars, only warnings and errors on the console (the job's
     log file keeps INFO); ``hydra.verbose=true``: the project's DEBUG messages too."""
     package = logging.getLogger("aldmp_torch")
-    if logging.getLogger().getEffectiveLevel() <= logging.DEBUG:
+    debug = logging.getLogger().getEffectiveLevel() <= logging.DEBUG
+    if debug:
         package.setLevel(logging.DEBUG)  # hydra.verbose=true sets only the root logger
+    # MLflow logs through a stderr handler of its own at INFO ("Validating input example ..."),
+    # past the job's handlers: hold it to WARNING like every other library (DEBUG with
+    # hydra.verbose=true). It reads MLFLOW_LOGGING_LEVEL when imported (a user's value wins).
+    os.environ.setdefault("MLFLOW_LOGGING_LEVEL", "DEBUG" if debug else "WARNING")
+    if "mlflow" in sys.modules:
+        logging.getLogger("mlflow").setLevel(os.environ["MLFLOW_LOGGING_LEVEL"].upper())
     if not plain.get("quiet", False):
         return
     plain["progress"] = False

@@ -295,6 +295,16 @@ def test_quiet_keeps_the_console_to_warnings_and_the_results(capsys, monkeypatch
     assert "loading the data set tiny" in (tmp_path / "run" / "cli.log").read_text()
 
 
+@pytest.mark.slow
+def test_quiet_tracked_run_with_model_logging_prints_no_mlflow_info(tmp_path):
+    # MLflow logs through a stderr handler of its own, at INFO unless told otherwise
+    job = [a for a in _tiny_job(tmp_path, "quiet=true") if a != "tracking=none"]
+    proc = _run_cli_app("run", [*job, f"tracking.uri=sqlite:///{tmp_path}/mlflow.db"])
+    assert proc.returncode == 0, proc.stderr
+    assert "MLflow run:" in proc.stdout and "models: aldmp-" in proc.stdout
+    assert "INFO" not in proc.stderr, proc.stderr
+
+
 def test_hydra_verbose_shows_the_projects_debug_messages(capsys, monkeypatch, tmp_path):
     monkeypatch.chdir(tmp_path)
     cli.run_main(_tiny_job(tmp_path, "progress=false", "hydra.verbose=true"))
