@@ -465,6 +465,7 @@ def compute_features(spec: Mapping[str, Any], ts: Any, *, where: str = "features
         X, seconds = _FEATURE_CACHE[key]
         return X, seconds, True
     transformer = build(spec, where=where)
+    _warm_up(transformer, ts)
     start = time.perf_counter()
     X = np.asarray(transformer.fit_transform(ts), dtype=np.float64)
     seconds = time.perf_counter() - start
@@ -475,6 +476,20 @@ def compute_features(spec: Mapping[str, Any], ts: Any, *, where: str = "features
         )
     _remember(_FEATURE_CACHE, key, (X, seconds))
     return X, seconds, False
+
+
+def _warm_up(transformer: Any, ts: Any) -> None:
+    """Run a copy of ``transformer`` on two trajectories of ``ts``, so that one-off costs
+    (numba compiling or loading its cached kernels, lazy imports) stay out of the timed
+    extraction. Whatever goes wrong here is left to the timed call, which reports it."""
+    from sklearn.base import clone
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            clone(transformer).fit_transform(ts.subset(np.arange(min(2, len(ts)))))
+    except Exception:  # the real extraction right after raises it properly
+        log.debug("warm-up of %s failed; timing includes one-off costs", type(transformer))
 
 
 def make_splits(
