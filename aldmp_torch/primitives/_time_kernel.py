@@ -221,13 +221,7 @@ def run_time_kernel(positions, timestamps, lengths, *, dt, min_samples, n_out, w
     out = torch.empty(b, d, n_out, dtype=pos.dtype)
     arc = torch.empty(b, dtype=torch.float64)
     status = torch.empty(b, dtype=torch.int8)
-    args = (
-        pos.numpy(),
-        (t if t is not None else pos.new_zeros(1, 1)).numpy(),
-        t is not None,
-        float(dt),
-        lengths.contiguous().numpy(),
-    )
+    args = _input_arrays(pos, t, dt, lengths)
     options = (
         int(min_samples),
         int(what),
@@ -243,6 +237,18 @@ def run_time_kernel(positions, timestamps, lengths, *, dt, min_samples, n_out, w
 
 
 BACKENDS = ("auto", "torch", "numba")
+
+
+def _input_arrays(pos, t, dt: float, lengths) -> tuple:
+    """The input arguments both kernels take: positions, timestamps (a 1 x 1 dummy and a flag
+    when absent), the step ``dt`` and the lengths, as numpy views."""
+    return (
+        pos.numpy(),
+        (t if t is not None else pos.new_zeros(1, 1)).numpy(),
+        t is not None,
+        float(dt),
+        lengths.contiguous().numpy(),
+    )
 
 
 def use_time_kernel(backend: str, positions) -> bool:
@@ -470,13 +476,7 @@ def fit_dmp_kernel(positions, timestamps, lengths, cfg, dt: float, on_error: str
     L, tau = torch.empty(b, dtype=f64), torch.empty(b, dtype=f64)
     z0 = torch.empty(b, d, dtype=f64)
     status = torch.empty(b, dtype=torch.int8)
-    args = (
-        pos.numpy(),
-        (t if t is not None else pos.new_zeros(1, 1)).numpy(),
-        t is not None,
-        float(dt),
-        lengths.contiguous().numpy(),
-    )
+    args = _input_arrays(pos, t, dt, lengths)
     options = (
         int(cfg.min_samples),
         grid.numpy(),
