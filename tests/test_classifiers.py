@@ -397,3 +397,16 @@ def test_inner_folds_are_grouped_by_subject_when_groups_are_given():
     calibrated = make_classifier("linear_svm", with_proba=True, cv=3)
     calibrated.fit(X, y, groups=groups)
     assert calibrated.calibrated_ and calibrated.n_splits_ == 3
+
+
+def test_groups_reach_the_grid_search_inside_the_calibration():
+    # issue 12: with a grid and with_proba, the subjects reached the calibration folds but not
+    # the inner grid search, which then used stratified folds that ignore subjects
+    X, y = _features(n_per_class=12)
+    groups = np.arange(len(y)) % 4
+    model = make_classifier("linear_svm", grid={"C": [0.1, 1.0]}, with_proba=True, cv=3)
+    model.fit(X, y, groups=groups)
+    assert model.calibrated_ and model.n_splits_ == 3
+    full = model.full_estimator_  # the grid search fitted on all data
+    assert isinstance(full, SafeGridSearchCV)
+    assert full.grouped_ and full.n_splits_ == 3  # 4 subjects, cv=3 -> 3 grouped folds

@@ -8,6 +8,7 @@ protocols a setting is judged on subjects it was not fitted on.
 
 from __future__ import annotations
 
+import inspect
 import warnings
 from collections.abc import Callable
 from typing import Any
@@ -31,6 +32,18 @@ __all__ = ["SafeCalibratedClassifierCV", "SafeGridSearchCV"]
 def _min_class_count(y) -> int:
     _, counts = np.unique(np.asarray(y), return_counts=True)
     return int(counts.min()) if counts.size else 0
+
+
+def _group_kwargs(estimator: Any, groups: Any) -> dict[str, Any]:
+    """``{"groups": groups}`` when ``estimator.fit`` takes groups (an inner grid search), else
+    ``{}``: the subjects then reach every fit inside a meta-estimator, not only its own folds."""
+    if groups is None:
+        return {}
+    try:
+        accepts = "groups" in inspect.signature(estimator.fit).parameters
+    except (TypeError, ValueError):
+        accepts = False
+    return {"groups": np.asarray(groups)} if accepts else {}
 
 
 def _delegate_has(method: str) -> Callable[[Any], bool]:
@@ -183,7 +196,9 @@ class SafeCalibratedClassifierCV(_DelegatingClassifier):
     :class:`~sklearn.calibration.CalibratedClassifierCV` with ``ensemble=False`` (the
     replacement of SVC's deprecated ``probability=True``): out-of-fold decision scores of
     ``min(cv, smallest class count)`` folds (grouped by subject when ``fit`` gets ``groups``)
-    fit the calibrator of that one full-data estimator. When a class has a single training
+    fit the calibrator of that one full-data estimator. An ``estimator`` whose ``fit`` takes
+    ``groups`` (a :class:`SafeGridSearchCV`) gets them too, in every fold and in the full-data
+    fit, so that its inner folds are grouped by subject as well. When a class has a single training
     sample, calibration is impossible: ``predict_proba`` is the softmax of the decision function
     (uncalibrated scores), with a warning; ``calibrated_`` tells which happened.
 
@@ -236,6 +251,7 @@ class SafeCalibratedClassifierCV(_DelegatingClassifier):
                 "models instead of the model trained on all data; only ensemble=False is allowed"
             )
         folds = None
+        inner = _group_kwargs(self.estimator, groups)
         if groups is not None and np.unique(np.asarray(groups)).shape[0] >= 2:
             n_groups = np.unique(np.asarray(groups)).shape[0]
             folds = list(
@@ -252,7 +268,7 @@ class SafeCalibratedClassifierCV(_DelegatingClassifier):
                 UserWarning,
                 stacklevel=2,
             )
-            self.estimator_ = clone(self.estimator).fit(X, y)
+            self.estimator_ = clone(self.estimator).fit(X, y, **inner)
             self.full_estimator_ = self.estimator_
             self.calibrated_ = False
             self.n_splits_ = 0
@@ -265,7 +281,7 @@ class SafeCalibratedClassifierCV(_DelegatingClassifier):
                 cv=folds,
                 ensemble=False,
                 n_jobs=self.n_jobs,
-            ).fit(X, y)
+            ).fit(X, y, **inner)  # the groups reach the inner grid search of every fold
             self.full_estimator_ = self.estimator_.calibrated_classifiers_[0].estimator
             self.calibrated_ = True
             self.n_splits_ = n_splits
