@@ -18,7 +18,6 @@ ROOT = Path(aldmp_torch.__file__).parent
 #: Cycles still present, each owned by another area (remove an entry when it is fixed).
 KNOWN_CYCLES = {
     frozenset({"aldmp_torch.kinematics.arms", "aldmp_torch.kinematics.ik"}),
-    frozenset({"aldmp_torch.primitives._time_kernel", "aldmp_torch.primitives.dmp"}),
 }
 
 

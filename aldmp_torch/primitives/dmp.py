@@ -200,7 +200,7 @@ def _fit_dmp_chunk(
 
     cfg = (config or DMPConfig()).check()
     if backend != "torch":
-        from ._time_kernel import fit_dmp_kernel, use_time_kernel
+        from ._time_kernel import use_time_kernel
 
         # Shapes and dtypes checked; the timestamps stay in their own precision (the fit makes
         # them relative before any cast, as the reference does).
@@ -208,15 +208,7 @@ def _fit_dmp_chunk(
         if timestamps is not None and not torch.is_tensor(timestamps):
             timestamps = torch.as_tensor(timestamps)
         if use_time_kernel(backend, positions):
-            return fit_dmp_kernel(
-                positions,
-                timestamps,
-                lengths,
-                cfg,
-                dt,
-                on_error,
-                lambda *a, **kw: _fit_dmp_chunk(*a, cfg, dt=dt, **kw),
-            )
+            return _fit_dmp_kernel(positions, timestamps, lengths, cfg, dt, on_error)
     positions = coerce_inputs(positions, None, lengths, dt=dt)[0]  # dtype and shape checks
     out_dtype = positions.dtype
     f64 = torch.float64
@@ -274,3 +266,79 @@ def _fit_dmp_chunk(
     )
     raise_or_keep(problems, on_error)
     return DMPParams(**out, valid=valid, problems=problems, config=cfg)
+
+
+def _fit_dmp_kernel(positions, timestamps, lengths, cfg: DMPConfig, dt: float, on_error: str):
+    """One chunk by the fused CPU kernel (``_time_kernel.dmp_targets``); the trajectories it
+    defers are fitted by the torch code of :func:`_fit_dmp_chunk`.
+
+    ``positions``, ``timestamps``, ``lengths`` come from ``coerce_inputs`` (timestamps in their
+    own precision). Rows whose results the output dtype cannot represent are deferred as well,
+    so that the torch code words their problem.
+    """
+    from ._params import scatter_deferred
+    from ._threads import run_in_threads
+    from ._time_kernel import STATUS_OK, _input_arrays, dmp_targets
+    from .aldmp import _project_targets, amplitude_of
+
+    def reference(pos, t, n, on_error):
+        return _fit_dmp_chunk(pos, t, n, cfg, dt=dt, on_error=on_error)
+
+    raise_or_keep([], on_error)  # validates on_error before any work
+    b, k, d = positions.shape
+    if b == 0 or k < max(cfg.min_samples, 3):  # nothing the kernel could fit
+        return reference(positions, timestamps, lengths, on_error=on_error)
+    out_dtype, f64 = positions.dtype, torch.float64
+    pos = positions.detach().contiguous()
+    t = None
+    if timestamps is not None:
+        t = timestamps.detach()
+        t = (t if t.dtype in (torch.float32, torch.float64) else t.to(f64)).contiguous()
+    n_out = cfg.resample_size
+    grid = torch.linspace(0.0, 1.0, n_out, dtype=f64)
+    f = torch.empty(b, d, n_out, dtype=f64)
+    L, tau = torch.empty(b, dtype=f64), torch.empty(b, dtype=f64)
+    z0 = torch.empty(b, d, dtype=f64)
+    status = torch.empty(b, dtype=torch.int8)
+    args = _input_arrays(pos, t, dt, lengths)
+    options = (
+        int(cfg.min_samples),
+        grid.numpy(),
+        float(cfg.alpha_z),
+        float(cfg.beta),
+        cfg.scaling == "length",
+        cfg.scaling == "goal",
+        float(torch.finfo(out_dtype).eps),
+    )
+    outputs = (f.numpy(), L.numpy(), tau.numpy(), z0.numpy(), status.numpy())
+    run_in_threads(lambda lo, hi: dmp_targets(*args, lo, hi, *options, *outputs), b)
+    ok = status == STATUS_OK
+    start = pos[:, 0].to(f64, copy=True)  # a view of the input otherwise: rows are scattered in
+    goal = _gather_last(pos, lengths).to(f64)
+    amp = amplitude_of(cfg.scaling, start, goal, L)
+    w = _project_targets(f, goal, amp, cfg)
+    results = {
+        "weights": w,
+        "goal": goal,
+        "start": start,
+        "z0": z0,
+        "tau": tau,
+        "amplitude": amp,
+        "length": L,
+    }
+    results = {name: v.to(out_dtype) for name, v in results.items()}
+    for v in results.values():  # not representable in the output dtype: the reference says so
+        ok = ok & torch.isfinite(v.reshape(b, -1)).all(1)
+    results["valid"] = torch.ones(b, dtype=torch.bool)
+    problems = scatter_deferred(
+        results,
+        ok,
+        lambda idx: reference(
+            positions[idx],
+            None if timestamps is None else timestamps[idx],
+            lengths[idx],
+            on_error="skip",
+        ),
+    )
+    raise_or_keep(problems, on_error)
+    return DMPParams(**results, problems=problems, config=cfg)
