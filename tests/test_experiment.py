@@ -449,8 +449,8 @@ def test_reference_test_set_latency_and_recognizer_peer():
 
 
 def test_grid_search_folds_are_grouped_in_subject_protocols():
-    from aldmp_torch.recognition.experiment_models import _fit_kwargs as fit_kwargs
     from aldmp_torch.recognition.classifiers import make_classifier
+    from aldmp_torch.recognition.experiment_models import _fit_kwargs as fit_kwargs
 
     grid = make_classifier("linear_svm", grid={"C": [1.0]})
     groups = np.arange(4)
