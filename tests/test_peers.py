@@ -168,7 +168,7 @@ def test_bad_trajectories_raise_or_are_skipped(shapes):
 
 def test_missing_optional_dependency_is_named(shapes, monkeypatch):
     (X, y), _ = shapes
-    monkeypatch.setitem(sys.modules, "aeon.classification.convolution_based", None)
+    monkeypatch.setitem(sys.modules, "aeon.transformations.collection.convolution_based", None)
     with pytest.raises(ConfigError, match="optional dependency 'aeon'.*pip install aeon"):
         MiniRocketClassifier().fit(X, y)
     monkeypatch.setitem(sys.modules, "tslearn.neighbors", None)

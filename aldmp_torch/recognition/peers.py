@@ -426,7 +426,16 @@ class DTW1NNClassifier(_TrajectoryClassifier):
 
 
 class MiniRocketClassifier(_TrajectoryClassifier):
-    """MiniRocket features with a cross-validated ridge classifier (aeon), seeded.
+    """MiniRocket features with a cross-validated ridge classifier, seeded.
+
+    aeon draws and fits the kernels (:func:`~aldmp_torch.recognition.minirocket.
+    fit_minirocket_kernels`); the project's own transform applies them
+    (:func:`~aldmp_torch.recognition.minirocket.minirocket_transform`, checked against aeon's);
+    the head is aeon's MiniRocketClassifier's: features divided by their standard deviation
+    (no centring) and a :class:`~sklearn.linear_model.RidgeClassifierCV` over 10 penalties
+    ``logspace(-3, 3)``. The fitted model is arrays only (``kernels_``, ``scale_``, ``coef_``,
+    ``intercept_``), so it is saved and logged without pickling, and a reloaded model gives the
+    same scores to the last bit.
 
     Parameters
     ----------
@@ -442,6 +451,7 @@ class MiniRocketClassifier(_TrajectoryClassifier):
     random_state : int or None, default=None
         Seeds the kernels (aeon); a given seed gives the same model.
     n_jobs : int, default=1
+        Kept for configurations; the transform runs on one thread.
     on_error : {"raise", "skip"}, default="raise"
         As for :class:`DTW1NNClassifier`.
 
@@ -449,7 +459,13 @@ class MiniRocketClassifier(_TrajectoryClassifier):
     ----------
     classes_ : ndarray
     length_ : int
-    model_ : aeon MiniRocketClassifier
+    kernels_ : MiniRocketKernels
+    scale_ : ndarray of float32, shape (n_features,)
+        Standard deviation of each training feature (1 where it is 0).
+    coef_ : ndarray, shape (n_classes, n_features) (one row for two classes)
+    intercept_ : ndarray, shape (n_classes,) (one value for two classes)
+    alpha_ : float
+        The ridge penalty chosen by leave-one-out cross-validation.
     fit_time_, predict_time_ : float
         Seconds (the first fit in a process also compiles numba kernels).
     skipped_ : list of TrajectoryProblem
@@ -478,15 +494,23 @@ class MiniRocketClassifier(_TrajectoryClassifier):
         self.on_error = on_error
 
     def _panel(self, trajectories: list[np.ndarray]) -> np.ndarray:
-        # aeon wants (n_cases, n_channels, n_timepoints).
+        # MiniRocket takes (n_cases, n_channels, n_timepoints).
         return np.ascontiguousarray(
             to_fixed_length(trajectories, self.length_, self.ragged).transpose(0, 2, 1)
         )
 
     def fit(self, X, y) -> MiniRocketClassifier:
         """Fit MiniRocket + ridge on trajectories (list of (T_i, d)) and labels."""
-        conv = _import_optional(
-            "aeon.classification.convolution_based", "aeon", "MiniRocketClassifier"
+        from sklearn.linear_model import RidgeClassifierCV
+        from sklearn.preprocessing import StandardScaler
+
+        from aldmp_torch.recognition.minirocket import (
+            fit_minirocket_kernels,
+            minirocket_transform,
+        )
+
+        _import_optional(
+            "aeon.transformations.collection.convolution_based", "aeon", "MiniRocketClassifier"
         )
         if self.ragged not in ("resample", "pad"):
             raise ConfigError(f"ragged must be 'resample' or 'pad', got {self.ragged!r}")
@@ -495,30 +519,38 @@ class MiniRocketClassifier(_TrajectoryClassifier):
         trajectories, y_index = self._prepare_fit(X, y)
         median = int(round(float(np.median([x.shape[0] for x in trajectories]))))
         self.length_ = int(self.length) if self.length is not None else max(9, median)
-        self.model_ = conv.MiniRocketClassifier(
-            n_kernels=self.n_kernels,
-            max_dilations_per_kernel=self.max_dilations_per_kernel,
-            n_jobs=self.n_jobs,
-            random_state=self.random_state,
+        panel = self._panel(trajectories)
+        self.kernels_ = fit_minirocket_kernels(
+            panel, self.n_kernels, self.max_dilations_per_kernel, self.random_state
         )
-        self.model_.fit(self._panel(trajectories), y_index)
+        features = minirocket_transform(panel, self.kernels_)
+        scaler = StandardScaler(with_mean=False).fit(features)
+        ridge = RidgeClassifierCV(alphas=np.logspace(-3, 3, 10))
+        ridge.fit(scaler.transform(features), y_index)
+        self.scale_ = np.asarray(scaler.scale_, dtype=np.float32)
+        self.coef_ = np.atleast_2d(np.asarray(ridge.coef_))
+        self.intercept_ = np.atleast_1d(np.asarray(ridge.intercept_))
+        self.alpha_ = float(ridge.alpha_)
         self.fit_time_ = time.perf_counter() - start
         return self
+
+    def _scores(self, trajectories: list[np.ndarray]) -> np.ndarray:
+        from aldmp_torch.recognition.minirocket import minirocket_transform
+
+        features = minirocket_transform(self._panel(trajectories), self.kernels_)
+        return (features / self.scale_) @ self.coef_.T + self.intercept_
 
     def decision_function(self, X) -> np.ndarray:
         """Ridge scores of every class, shape (n, n_classes) (columns follow ``classes_``)."""
         trajectories = self._prepare_predict(X)
         start = time.perf_counter()
-        scores = np.asarray(self.model_.pipeline_.decision_function(self._panel(trajectories)))
+        scores = np.asarray(self._scores(trajectories), dtype=np.float64)
         self.predict_time_ = time.perf_counter() - start
-        if scores.ndim == 1:  # two classes: one score for the second
-            scores = np.stack([-scores, scores], axis=1)
+        if scores.shape[1] == 1:  # two classes: one score for the second
+            scores = np.concatenate([-scores, scores], axis=1)
         return scores
 
     def predict(self, X) -> np.ndarray:
         """Predicted labels, shape (n,)."""
-        trajectories = self._prepare_predict(X)
-        start = time.perf_counter()
-        index = np.asarray(self.model_.predict(self._panel(trajectories)), dtype=np.intp)
-        self.predict_time_ = time.perf_counter() - start
-        return self.classes_[index]
+        scores = self.decision_function(X)
+        return self.classes_[np.argmax(scores, axis=1)]

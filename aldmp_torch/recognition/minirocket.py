@@ -1,0 +1,271 @@
+"""MiniRocket's fitted kernels as plain arrays, and the project's own transform that applies them.
+
+MiniRocket (Dempster, Schmidt and Webb, KDD 2021) turns a panel ``(n, channels, length)`` into
+``84 * sum(n_features_per_dilation)`` features. Every feature is the proportion of positive
+values (PPV) of one convolution minus one bias. The 84 kernels have 9 taps spaced ``dilation``
+samples apart, weight ``-1`` on six taps and ``+2`` on the three taps of one of the 84 triples of
+``range(9)`` (:data:`KERNEL_TRIPLES`); a kernel is applied to the sum of a few channels (one
+random *combination* of channels per kernel and dilation), with zero padding at both ends, and
+every second (kernel, dilation) pair counts only the samples that do not need the padding.
+
+What fitting learns (:class:`MiniRocketKernels`) is five arrays: channels per combination, the
+channel indices, the dilations, the features per dilation and the biases. They are drawn and
+fitted by aeon's :class:`aeon.transformations.collection.convolution_based.MiniRocket` (its
+public ``parameters``, :func:`fit_minirocket_kernels`); :func:`minirocket_transform` applies them
+with this module's numba code, so a fitted model is data (five arrays) and is saved, logged and
+reloaded without pickling or aeon's private functions. ``tests/test_minirocket.py`` checks the
+transform against aeon's own on the same kernels.
+
+Arithmetic is float32, as in aeon. The convolution sums may round differently from aeon's
+(``fastmath``) order, which changes a feature only when a convolution value ties a bias to the
+last bit (a bias is a quantile of one training case's convolution values, so this happens on
+training cases only, and rarely).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from aldmp_torch.errors import ConfigError, ShapeError
+
+__all__ = [
+    "KERNEL_TRIPLES",
+    "MINIROCKET_MIN_LENGTH",
+    "MiniRocketKernels",
+    "fit_minirocket_kernels",
+    "minirocket_transform",
+]
+
+#: The taps with weight +2 of the 84 MiniRocket kernels (lexicographic triples of range(9)).
+KERNEL_TRIPLES = np.asarray(list(itertools.combinations(range(9), 3)), dtype=np.int32)
+
+#: Shortest series MiniRocket takes (the kernel spans 9 samples).
+MINIROCKET_MIN_LENGTH = 9
+
+_FIELDS = (
+    "n_channels_per_combination",
+    "channel_indices",
+    "dilations",
+    "n_features_per_dilation",
+    "biases",
+)
+
+
+@dataclass(frozen=True)
+class MiniRocketKernels:
+    """The fitted state of MiniRocket (int32 / float32 arrays).
+
+    Attributes
+    ----------
+    n_channels_per_combination : ndarray of int32, shape (84 * n_dilations,)
+        Channels summed by each (dilation, kernel) pair, in dilation-major order.
+    channel_indices : ndarray of int32, shape (sum of n_channels_per_combination,)
+        The channels of each pair, one after the other.
+    dilations : ndarray of int32, shape (n_dilations,)
+    n_features_per_dilation : ndarray of int32, shape (n_dilations,)
+        Biases (features) of each kernel at each dilation.
+    biases : ndarray of float32, shape (84 * sum(n_features_per_dilation),)
+    n_channels : int
+        Channels of the series the kernels were fitted on.
+    """
+
+    n_channels_per_combination: np.ndarray
+    channel_indices: np.ndarray
+    dilations: np.ndarray
+    n_features_per_dilation: np.ndarray
+    biases: np.ndarray
+    n_channels: int
+
+    @property
+    def n_features(self) -> int:
+        """Features of one series: ``84 * sum(n_features_per_dilation)``."""
+        return int(KERNEL_TRIPLES.shape[0] * int(self.n_features_per_dilation.sum()))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The five arrays by name (for a model file)."""
+        return {name: getattr(self, name) for name in _FIELDS}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray], n_channels: int) -> MiniRocketKernels:
+        """Kernels from :meth:`arrays` (checked for consistency; :class:`ConfigError` if not)."""
+        missing = [name for name in _FIELDS if name not in arrays]
+        if missing:
+            raise ConfigError(f"MiniRocket kernels lack the arrays {missing}")
+        ints = {n: np.ascontiguousarray(arrays[n], dtype=np.int32) for n in _FIELDS[:4]}
+        biases = np.ascontiguousarray(arrays["biases"], dtype=np.float32)
+        kernels = cls(**ints, biases=biases, n_channels=int(n_channels))
+        kernels.check()
+        return kernels
+
+    def check(self) -> None:
+        """Raise :class:`ConfigError` when the arrays do not fit together."""
+        n_dil = self.dilations.shape[0]
+        n_comb = KERNEL_TRIPLES.shape[0] * n_dil
+        ok = (
+            self.n_features_per_dilation.shape == (n_dil,)
+            and self.n_channels_per_combination.shape == (n_comb,)
+            and int(self.n_channels_per_combination.sum()) == self.channel_indices.shape[0]
+            and self.biases.shape == (self.n_features,)
+            and bool((self.dilations >= 1).all())
+            and bool((self.n_channels_per_combination >= 1).all())
+            and (
+                self.channel_indices.size == 0
+                or 0
+                <= int(self.channel_indices.min())
+                <= int(self.channel_indices.max())
+                < self.n_channels
+            )
+        )
+        if not ok:
+            raise ConfigError(
+                "MiniRocket kernels are inconsistent (array sizes or channel indices do not "
+                "fit together); the model was damaged or not written by aldmp_torch"
+            )
+
+
+def fit_minirocket_kernels(
+    panel: np.ndarray,
+    n_kernels: int = 10000,
+    max_dilations_per_kernel: int = 32,
+    random_state: int | None = None,
+) -> MiniRocketKernels:
+    """Draw and fit MiniRocket's kernels on a panel with aeon (seeded).
+
+    Parameters
+    ----------
+    panel : ndarray, shape (n, channels, length), length >= 9
+    n_kernels, max_dilations_per_kernel, random_state
+        Of aeon's ``MiniRocket``.
+
+    Returns
+    -------
+    MiniRocketKernels
+    """
+    from aeon.transformations.collection.convolution_based import MiniRocket
+
+    panel = np.asarray(panel)
+    if panel.ndim != 3 or panel.shape[2] < MINIROCKET_MIN_LENGTH:
+        raise ShapeError(
+            f"MiniRocket needs a panel (n, channels, length >= {MINIROCKET_MIN_LENGTH}), got "
+            f"shape {panel.shape}"
+        )
+    transformer = MiniRocket(
+        n_kernels=n_kernels,
+        max_dilations_per_kernel=max_dilations_per_kernel,
+        random_state=random_state,
+    ).fit(panel)
+    arrays = dict(zip(_FIELDS, transformer.parameters, strict=True))
+    return MiniRocketKernels.from_arrays(arrays, n_channels=int(panel.shape[1]))
+
+
+def minirocket_transform(panel: np.ndarray, kernels: MiniRocketKernels) -> np.ndarray:
+    """MiniRocket features of a panel (the project's implementation, float32).
+
+    Parameters
+    ----------
+    panel : ndarray, shape (n, channels, length)
+        ``channels`` must be ``kernels.n_channels``; any length >= 9 (usually the fitted one).
+    kernels : MiniRocketKernels
+
+    Returns
+    -------
+    ndarray of float32, shape (n, kernels.n_features)
+        PPV features, ordered dilation, kernel, bias (as aeon orders them).
+    """
+    x = np.ascontiguousarray(panel, dtype=np.float32)
+    if x.ndim != 3 or x.shape[1] != kernels.n_channels:
+        raise ShapeError(
+            f"MiniRocket kernels were fitted on {kernels.n_channels} channels, got a panel of "
+            f"shape {x.shape}"
+        )
+    if x.shape[2] < MINIROCKET_MIN_LENGTH:
+        raise ShapeError(
+            f"MiniRocket needs series of at least {MINIROCKET_MIN_LENGTH} samples, got {x.shape[2]}"
+        )
+    if x.shape[2] <= 8 * int(kernels.dilations.max()):
+        raise ShapeError(
+            f"series of {x.shape[2]} samples are too short for the kernels' largest dilation "
+            f"{int(kernels.dilations.max())} (fitted on longer series)"
+        )
+    out = np.empty((x.shape[0], kernels.n_features), dtype=np.float32)
+    _transform(
+        x,
+        kernels.n_channels_per_combination,
+        kernels.channel_indices,
+        kernels.dilations,
+        kernels.n_features_per_dilation,
+        kernels.biases,
+        KERNEL_TRIPLES,
+        out,
+    )
+    return out
+
+
+def _transform_py(x, n_channels_per_comb, channel_indices, dilations, n_feat, biases, triples, out):
+    """Fill ``out`` (n, F) with the PPV features of ``x`` (n, C, T); see the module docstring.
+
+    For dilation ``d`` the tap ``m`` (0..8) sees ``x[t + (m - 4) d]`` (zero outside the series).
+    A kernel with +2 taps ``(a, b, c)`` gives ``-sum_m tap_m + 3 (tap_a + tap_b + tap_c)`` on each
+    of its channels; the values of its channels are summed.
+    """
+    n, n_ch, length = x.shape
+    n_kernels = triples.shape[0]
+    taps = np.zeros((9, n_ch, length), dtype=np.float32)
+    base = np.zeros((n_ch, length), dtype=np.float32)
+    conv = np.zeros(length, dtype=np.float32)
+    for i in range(n):
+        feature = 0
+        combination = 0
+        channel_start = 0
+        for j in range(dilations.shape[0]):
+            d = dilations[j]
+            pad = 4 * d
+            for m in range(9):
+                shift = (m - 4) * d
+                for c in range(n_ch):
+                    for t in range(length):
+                        s = t + shift
+                        taps[m, c, t] = x[i, c, s] if 0 <= s < length else np.float32(0.0)
+            for c in range(n_ch):
+                for t in range(length):
+                    total = np.float32(0.0)
+                    for m in range(9):
+                        total += taps[m, c, t]
+                    base[c, t] = -total
+            for k in range(n_kernels):
+                a, b, cc = triples[k, 0], triples[k, 1], triples[k, 2]
+                n_used = n_channels_per_comb[combination]
+                for t in range(length):
+                    conv[t] = np.float32(0.0)
+                for u in range(n_used):
+                    c = channel_indices[channel_start + u]
+                    for t in range(length):
+                        conv[t] += base[c, t] + np.float32(3.0) * (
+                            taps[a, c, t] + taps[b, c, t] + taps[cc, c, t]
+                        )
+                # every second (dilation, kernel) pair counts only the unpadded samples
+                lo, hi = (0, length) if (j + k) % 2 == 0 else (pad, length - pad)
+                for f in range(n_feat[j]):
+                    bias = biases[feature + f]
+                    count = 0
+                    for t in range(lo, hi):
+                        if conv[t] > bias:
+                            count += 1
+                    out[i, feature + f] = np.float32(count / (hi - lo))
+                feature += n_feat[j]
+                combination += 1
+                channel_start += n_used
+
+
+try:  # numba is a dependency; without it the same code runs as (slow) Python
+    import numba
+
+    try:
+        _transform = numba.njit(nogil=True, cache=True)(_transform_py)
+    except RuntimeError:  # pragma: no cover - no writable cache location
+        _transform = numba.njit(nogil=True)(_transform_py)
+except ImportError:  # pragma: no cover
+    _transform = _transform_py
