@@ -3,7 +3,7 @@
 Read from the source with :mod:`ast` (every import counts, also those inside functions): no
 subpackage imports another subpackage's private (underscore) modules or names, the standalone
 runtime imports nothing of the package but its exception, and there are no import cycles
-besides the ones listed below with their owners.
+(:data:`KNOWN_CYCLES` would list an accepted one with its owner; it is empty).
 """
 
 from __future__ import annotations
@@ -15,10 +15,9 @@ import aldmp_torch
 
 ROOT = Path(aldmp_torch.__file__).parent
 
-#: Cycles still present, each owned by another area (remove an entry when it is fixed).
-KNOWN_CYCLES = {
-    frozenset({"aldmp_torch.kinematics.arms", "aldmp_torch.kinematics.ik"}),
-}
+#: Cycles still present, each owned by another area (remove an entry when it is fixed). None
+#: today: a new cycle fails the test, and an entry here needs the lead's consent.
+KNOWN_CYCLES: set[frozenset[str]] = set()
 
 
 def _modules() -> dict[str, Path]:

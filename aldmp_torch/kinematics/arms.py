@@ -28,7 +28,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import pytorch_kinematics as pk
@@ -36,9 +36,7 @@ import torch
 from torch import Tensor
 
 from aldmp_torch.errors import ConfigError, KinematicsError
-
-if TYPE_CHECKING:
-    from aldmp_torch.kinematics.ik import IKResult
+from aldmp_torch.kinematics.ik import IKResult, ik_trajectory
 
 __all__ = ["Arm", "ARM_NAMES", "load_arm", "urdf_text"]
 
@@ -286,8 +284,6 @@ class Arm:
     def ik_trajectory(self, targets: Any, q_init: Any = None, **kwargs: Any) -> IKResult:
         """Inverse kinematics of Cartesian trajectories; see
         :func:`aldmp_torch.kinematics.ik.ik_trajectory` (same keyword arguments)."""
-        from aldmp_torch.kinematics.ik import ik_trajectory
-
         return ik_trajectory(self, targets, q_init, **kwargs)
 
     # ------------------------------------------------------------------ helpers

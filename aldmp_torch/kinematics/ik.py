@@ -36,7 +36,7 @@ import math
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import torch
@@ -50,9 +50,41 @@ from aldmp_torch.errors import (
     UnreachableTargetError,
     check_on_error,
 )
-from aldmp_torch.kinematics.arms import Arm
 
-__all__ = ["IKResult", "default_tolerance", "ik_trajectory", "intra_op_threads"]
+__all__ = ["IKResult", "SerialArm", "default_tolerance", "ik_trajectory", "intra_op_threads"]
+
+
+class SerialArm(Protocol):
+    """What the solver needs of an arm; :class:`~aldmp_torch.kinematics.arms.Arm` is one.
+
+    Tensors are in the arm's ``dtype`` on its ``device``; ``lower``, ``upper`` and ``home`` have
+    shape (n_joints,), ``origin`` (3,) (the first joint's position, for the reach check).
+    """
+
+    name: str
+    planar: bool
+    plane_z: float
+    dtype: torch.dtype
+    device: torch.device
+    lower: Tensor
+    upper: Tensor
+    home: Tensor
+    origin: Tensor
+    reach: float
+
+    @property
+    def n_joints(self) -> int: ...
+
+    @property
+    def task_dim(self) -> int: ...
+
+    def as_joints(self, q: Any) -> Tensor: ...
+
+    def fk(self, q: Any) -> Tensor: ...
+
+    def position_jacobian(self, q: Any) -> tuple[Tensor, Tensor]: ...
+
+    def clamp(self, q: Any) -> Tensor: ...
 
 
 @contextmanager
@@ -117,7 +149,7 @@ class IKResult:
     tol: float = 0.0
 
 
-def _prepare_targets(arm: Arm, targets: Any) -> tuple[Tensor, Tensor | None]:
+def _prepare_targets(arm: SerialArm, targets: Any) -> tuple[Tensor, Tensor | None]:
     """Targets (B, K, task_dim) in the arm's dtype; for a planar arm also their z (B, K)."""
     if isinstance(targets, Tensor):
         tgt = targets.detach().to(dtype=arm.dtype, device=arm.device)
@@ -157,7 +189,7 @@ def _prepare_lengths(lengths: Any, b: int, k: int, device: torch.device) -> Tens
     return lens.to(device)
 
 
-def _prepare_q_init(arm: Arm, q_init: Any, b: int) -> Tensor:
+def _prepare_q_init(arm: SerialArm, q_init: Any, b: int) -> Tensor:
     if q_init is None:
         return arm.home.expand(b, arm.n_joints).clone()
     q0 = arm.as_joints(q_init)
@@ -233,7 +265,7 @@ def _dls_step(
     return dq * scale
 
 
-def _posture_step(arm: Arm, q: Tensor, jac: Tensor, damping: float, gain: float) -> Tensor:
+def _posture_step(arm: SerialArm, q: Tensor, jac: Tensor, damping: float, gain: float) -> Tensor:
     """One step of the redundant joints towards the middle of their ranges, in the null space
     of the (damped) positional Jacobian: ``q + (I - J^+ J) gain (c - q) / r^2``."""
     finite = torch.isfinite(arm.lower) & torch.isfinite(arm.upper)
@@ -245,7 +277,7 @@ def _posture_step(arm: Arm, q: Tensor, jac: Tensor, damping: float, gain: float)
 
 
 def _solve_step(
-    arm: Arm,
+    arm: SerialArm,
     q: Tensor,
     target: Tensor,
     active: Tensor,
@@ -301,7 +333,7 @@ def _solve_step(
     raise AssertionError("unreachable")  # pragma: no cover
 
 
-def _restart_configurations(arm: Arm) -> Tensor:
+def _restart_configurations(arm: SerialArm) -> Tensor:
     """Deterministic grid of start configurations, shape (3**n, n): each joint at 20 %, 50 %
     and 80 % of its range (of [-pi, pi] where unlimited)."""
     finite = torch.isfinite(arm.lower) & torch.isfinite(arm.upper)
@@ -313,7 +345,7 @@ def _restart_configurations(arm: Arm) -> Tensor:
 
 
 def _solve_first(
-    arm: Arm, q0: Tensor, target: Tensor, active: Tensor, max_iter: int, solver: dict
+    arm: SerialArm, q0: Tensor, target: Tensor, active: Tensor, max_iter: int, solver: dict
 ) -> tuple[Tensor, Tensor, Tensor]:
     """First sample: solve from ``q0``; rows that fail are restarted from a grid of
     configurations and keep the converged solution closest to their ``q0``."""
@@ -336,7 +368,7 @@ def _solve_first(
 
 
 def _describe_failure(
-    arm: Arm, target: Tensor, error: float, n_bad: int, tol: float, plane_off: float | None
+    arm: SerialArm, target: Tensor, error: float, n_bad: int, tol: float, plane_off: float | None
 ) -> str:
     pt = ", ".join(f"{v:.4g}" for v in target.tolist())
     base = f"target ({pt}) not reached: error {error:.3g} m > tol {tol:.1e} m"
@@ -354,7 +386,7 @@ def _describe_failure(
 
 
 def ik_trajectory(
-    arm: Arm,
+    arm: SerialArm,
     targets: Any,
     q_init: Any = None,
     *,
@@ -376,7 +408,7 @@ def ik_trajectory(
 
     Parameters
     ----------
-    arm : Arm
+    arm : Arm (or any :class:`SerialArm`)
     targets : Tensor or array-like, shape (B, K, 3), or (B, K, 2) for a planar arm
         Hand positions in the arm's base frame (metres). 3-D targets of a planar arm must lie
         in its plane.
