@@ -1,12 +1,20 @@
-"""Phase variable, radial basis functions and the learned terms built on them.
+"""The basis functions of every fit, the phase variable and the learned terms built on them.
 
 Notation follows the paper: phase ``x`` (eqs. 3, 11, 12), basis centres ``c_i`` (eq. 25) and widths
 ``h_i`` (eq. 26), the forcing term ``F(x)`` (eq. 4) and the speed profile ``s_dot(x)`` (eq. 27).
+
+This module is the one home of the basis families. :data:`BASES` maps a name to a function
+``(grid (...,), n_basis, **options) -> (..., n_basis)``; every fit (the eager torch code, the
+projections of the numba kernels' targets and the traceable feature graph) builds its design
+matrix through :func:`design_matrix` with the name and options its config gives
+(``config.basis``, ``config.basis_options``). Adding a family is one function here and one entry
+in :data:`BASES`.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import torch
 from torch import Tensor
@@ -19,6 +27,10 @@ __all__ = [
     "forcing_term",
     "speed_profile",
     "ridge_projection",
+    "bspline_basis",
+    "BASES",
+    "design_matrix",
+    "basis_projection",
 ]
 
 
@@ -79,6 +91,66 @@ def normalized_basis(x: Tensor, n_basis: int, alpha_x: float) -> Tensor:
     h = basis_widths(c)
     logits = -h * (x.unsqueeze(-1) - c) ** 2
     return torch.softmax(logits, dim=-1)
+
+
+def bspline_basis(u: Tensor, n_basis: int, degree: int = 3) -> Tensor:
+    """Clamped uniform B-spline basis functions at ``u`` in [0, 1] (Cox-de Boor recursion).
+
+    Parameters
+    ----------
+    u : Tensor, shape (J,)
+
+    Returns
+    -------
+    Tensor, shape (J, n_basis); rows sum to one.
+    """
+    p = degree
+    n_inner = n_basis - p - 1
+    inner = torch.linspace(0.0, 1.0, n_inner + 2, dtype=u.dtype, device=u.device)[1:-1]
+    knots = torch.cat([u.new_zeros(p + 1), inner, u.new_ones(p + 1)])
+    uu = u.clamp(0.0, 1.0).unsqueeze(-1)
+    # Degree 0: indicator of the knot span (the last span is closed at u = 1).
+    left, right = knots[:-1], knots[1:]
+    basis = ((uu >= left) & (uu < right)).to(u.dtype)
+    last_span = int(torch.nonzero(right > left).flatten()[-1])
+    basis[:, last_span] = torch.where(u >= 1.0, torch.ones_like(u), basis[:, last_span])
+    for q in range(1, p + 1):
+        n_fun = basis.shape[1] - 1
+        k0, kq = knots[:n_fun], knots[q : q + n_fun]
+        k1, kq1 = knots[1 : 1 + n_fun], knots[q + 1 : q + 1 + n_fun]
+        d1, d2 = kq - k0, kq1 - k1
+        a = torch.where(d1 > 0, (uu - k0) / torch.where(d1 > 0, d1, 1.0), 0.0)
+        c = torch.where(d2 > 0, (kq1 - uu) / torch.where(d2 > 0, d2, 1.0), 0.0)
+        basis = a * basis[:, :-1] + c * basis[:, 1:]
+    return basis
+
+
+def _gaussian(x: Tensor, n_basis: int, alpha_x: float) -> Tensor:
+    return normalized_basis(x, n_basis, alpha_x)
+
+
+#: The basis families by name: ``(grid (...,), n_basis, **options) -> (..., n_basis)``.
+#: ``"gaussian"``: the normalised Gaussians of eqs. (4), (22), (25)-(27) over the phase ``x``
+#: (option ``alpha_x``), used by the AL-DMP (weights and speed profile) and the DMP;
+#: ``"bspline"``: clamped uniform B-splines over normalised time ``u`` (option ``degree``;
+#: ``grid`` of shape (J,)), used by the B-spline features.
+BASES: dict[str, Callable[..., Tensor]] = {"gaussian": _gaussian, "bspline": bspline_basis}
+
+
+def design_matrix(name: str, grid: Tensor, n_basis: int, **options) -> Tensor:
+    """The basis ``name`` of :data:`BASES` at ``grid``: shape ``grid.shape + (n_basis,)``."""
+    try:
+        basis = BASES[name]
+    except KeyError:
+        raise ValueError(f"unknown basis {name!r}; known: {sorted(BASES)}") from None
+    return basis(grid, n_basis, **options)
+
+
+def basis_projection(
+    name: str, grid: Tensor, n_basis: int, regularization: float, **options
+) -> Tensor:
+    """:func:`ridge_projection` of the design matrix of basis ``name`` at ``grid`` (J,): (J, N)."""
+    return ridge_projection(design_matrix(name, grid, n_basis, **options), regularization)
 
 
 def phase_of_fraction(fraction: Tensor, alpha_x: float) -> Tensor:

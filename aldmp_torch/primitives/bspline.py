@@ -16,9 +16,17 @@ from torch import Tensor
 from ..errors import ConfigError, TrajectoryProblem
 from ._batch import _gather_last, coerce_inputs, hermite_resample, prepare_batch, raise_or_keep
 from ._params import TensorParams, nan_invalid, run_chunked, scatter_deferred
-from .basis import ridge_projection
+from .basis import basis_projection, bspline_basis, design_matrix
 
-__all__ = ["BSplineConfig", "BSplineParams", "fit_bspline", "evaluate_bspline", "bspline_basis"]
+__all__ = [
+    "BSplineConfig",
+    "BSplineParams",
+    "fit_bspline",
+    "evaluate_bspline",
+    "bspline_basis",
+    "bspline_projection",
+    "bspline_core",
+]
 
 
 @dataclass(frozen=True)
@@ -35,6 +43,15 @@ class BSplineConfig:
     def resample_size(self) -> int:
         """Resampled points of the fit, ``n_resample or max(100, 5 n_basis)``."""
         return self.n_resample or max(100, 5 * self.n_basis)
+
+    @property
+    def basis(self) -> str:
+        """The basis family (:data:`~aldmp_torch.primitives.basis.BASES`) of the control points."""
+        return "bspline"
+
+    @property
+    def basis_options(self) -> dict:
+        return {"degree": self.degree}
 
     def check(self) -> BSplineConfig:
         if self.degree < 1:
@@ -62,36 +79,41 @@ class BSplineParams(TensorParams):
         return int(self.control_points.shape[1])
 
 
-def bspline_basis(u: Tensor, n_basis: int, degree: int = 3) -> Tensor:
-    """Clamped uniform B-spline basis functions at ``u`` in [0, 1] (Cox-de Boor recursion).
+def bspline_projection(
+    cfg: BSplineConfig, dtype: torch.dtype, device=None
+) -> tuple[Tensor, Tensor]:
+    """The resampling grid ``u`` (J,) uniform in normalised time and the ridge projection
+    ``P`` (J, N) of the control points, ``c = P^T y(u)`` (shared by every backend)."""
+    u = torch.linspace(0.0, 1.0, cfg.resample_size, dtype=dtype, device=device)
+    proj = basis_projection(cfg.basis, u, cfg.n_basis, cfg.regularization, **cfg.basis_options)
+    return u, proj
+
+
+def bspline_core(pos: Tensor, t: Tensor, n: Tensor, u: Tensor, proj: Tensor):
+    """The B-spline fit of a prepared batch (shapes only, no branches: it traces).
+
+    The C1 Hermite interpolant of each trajectory over its timestamps, resampled at
+    ``t0 + u T``, projected onto the basis.
 
     Parameters
     ----------
-    u : Tensor, shape (J,)
+    pos : Tensor, shape (B, K, d)
+        Positions, padding filled with the last sample (``_batch.prepare_batch``).
+    t : Tensor, shape (B, K)
+        Timestamps, strictly increasing over the whole padded length.
+    n : Tensor, shape (B,)
+    u, proj : Tensor
+        From :func:`bspline_projection`.
 
     Returns
     -------
-    Tensor, shape (J, n_basis); rows sum to one.
+    control_points : Tensor, shape (B, d, N)
+    t0, duration : Tensor, shape (B,)
     """
-    p = degree
-    n_inner = n_basis - p - 1
-    inner = torch.linspace(0.0, 1.0, n_inner + 2, dtype=u.dtype, device=u.device)[1:-1]
-    knots = torch.cat([u.new_zeros(p + 1), inner, u.new_ones(p + 1)])
-    uu = u.clamp(0.0, 1.0).unsqueeze(-1)
-    # Degree 0: indicator of the knot span (the last span is closed at u = 1).
-    left, right = knots[:-1], knots[1:]
-    basis = ((uu >= left) & (uu < right)).to(u.dtype)
-    last_span = int(torch.nonzero(right > left).flatten()[-1])
-    basis[:, last_span] = torch.where(u >= 1.0, torch.ones_like(u), basis[:, last_span])
-    for q in range(1, p + 1):
-        n_fun = basis.shape[1] - 1
-        k0, kq = knots[:n_fun], knots[q : q + n_fun]
-        k1, kq1 = knots[1 : 1 + n_fun], knots[q + 1 : q + 1 + n_fun]
-        d1, d2 = kq - k0, kq1 - k1
-        a = torch.where(d1 > 0, (uu - k0) / torch.where(d1 > 0, d1, 1.0), 0.0)
-        c = torch.where(d2 > 0, (kq1 - uu) / torch.where(d2 > 0, d2, 1.0), 0.0)
-        basis = a * basis[:, :-1] + c * basis[:, 1:]
-    return basis
+    t0 = t[:, 0]
+    duration = _gather_last(t, n) - t0
+    y, _, _ = hermite_resample(pos, t, n, t0.unsqueeze(1) + u.unsqueeze(0) * duration.unsqueeze(1))
+    return torch.einsum("bjd,jn->bdn", y, proj), t0, duration
 
 
 def fit_bspline(
@@ -169,15 +191,9 @@ def _fit_bspline_chunk(
             return _fit_bspline_kernel(positions, timestamps, lengths, cfg, dt, on_error)
     batch = prepare_batch(positions, timestamps, lengths, dt=dt, min_samples=cfg.min_samples)
     raise_or_keep(batch.problems, on_error)
-    pos, t, n = batch.positions, batch.timestamps, batch.lengths
-    b, k, d = pos.shape
-    t0 = t[:, 0]
-    duration = _gather_last(t, n) - t0
-    n_out = cfg.resample_size
-    u = torch.linspace(0.0, 1.0, n_out, dtype=pos.dtype, device=pos.device)
-    y, _, _ = hermite_resample(pos, t, n, t0.unsqueeze(1) + u.unsqueeze(0) * duration.unsqueeze(1))
-    proj = ridge_projection(bspline_basis(u, cfg.n_basis, cfg.degree), cfg.regularization)
-    cp = torch.einsum("bjd,jn->bdn", y, proj)
+    pos = batch.positions
+    u, proj = bspline_projection(cfg, pos.dtype, pos.device)
+    cp, t0, duration = bspline_core(pos, batch.timestamps, batch.lengths, u, proj)
     cp, t0, duration = nan_invalid(batch.valid, cp, t0, duration)
     return BSplineParams(cp, t0, duration, batch.valid, batch.problems, cfg)
 
@@ -195,8 +211,7 @@ def _fit_bspline_kernel(positions, timestamps, lengths, cfg: BSplineConfig, dt, 
     y, _, ok = run_time_kernel(
         positions, timestamps, lengths, dt=dt, min_samples=cfg.min_samples, n_out=n_out, what=VALUES
     )
-    u = torch.linspace(0.0, 1.0, n_out, dtype=dtype)
-    proj = ridge_projection(bspline_basis(u, cfg.n_basis, cfg.degree), cfg.regularization)
+    _, proj = bspline_projection(cfg, dtype)
     cp = (y.reshape(b * d, n_out) @ proj).reshape(b, d, -1)
     if timestamps is None:
         t0 = torch.zeros(b, dtype=dtype)
@@ -235,5 +250,6 @@ def evaluate_bspline(params: BSplineParams, n_samples: int = 100) -> Tensor:
     """
     cp = params.control_points
     u = torch.linspace(0.0, 1.0, n_samples, dtype=cp.dtype, device=cp.device)
-    basis = bspline_basis(u, params.config.n_basis, params.config.degree)
+    cfg = params.config
+    basis = design_matrix(cfg.basis, u, cfg.n_basis, **cfg.basis_options)
     return torch.einsum("jn,bdn->bjd", basis, cp)

@@ -35,10 +35,11 @@ from torch import Tensor
 from ..errors import ConfigError
 from ..problems import Problem
 from ._batch import _gather_last, chord_arc_length, hermite_resample
-from ._spline import bessel_tangents, end_slopes
+from ._linalg import SCAN_STEPS, TRACEABLE, ridge_solve, spd_solve, tridiagonal_solve
+from ._spline import bessel_tangents, spline_tangents
 from .aldmp import ALDMPConfig, _chord_lengths, _compact_time, _moving_segments, amplitude_of
 from .basis import normalized_basis, ridge_projection
-from .bspline import BSplineConfig, bspline_basis
+from .bspline import BSplineConfig, bspline_core, bspline_projection
 from .dmp import DMPConfig
 
 __all__ = [
@@ -53,85 +54,11 @@ __all__ = [
     "TraceableBSpline",
 ]
 
-#: Doubling steps of the prefix scans: trajectories up to ``2**SCAN_STEPS`` samples.
-SCAN_STEPS = 20
-
-
-# --------------------------------------------------------------------------------------------
-# traceable linear algebra
-# --------------------------------------------------------------------------------------------
-
-
-def _earlier(x: Tensor, shift: int, dim: int) -> Tensor:
-    """``x`` at index ``i - shift`` along ``dim`` (index clamped at 0)."""
-    n = x.shape[dim]
-    idx = (torch.arange(n, device=x.device) - shift).clamp_min(0)
-    view = [1] * x.dim()
-    view[dim] = -1
-    return x.gather(dim, idx.view(view).expand(x.shape))
-
-
-def _mobius_prefix(m: Tensor) -> Tensor:
-    """Inclusive prefix products ``P_i = M_i M_{i-1} ... M_0`` of 2x2 matrices (B, n, 2, 2).
-
-    Each product is rescaled by its largest entry (the maps are projective, so only ratios
-    matter), which keeps long products finite.
-    """
-    n = m.shape[1]
-    ar = torch.arange(n, device=m.device).view(1, -1, 1, 1)
-    p = m
-    for j in range(SCAN_STEPS):
-        s = 1 << j
-        comb = p @ _earlier(p, s, 1)
-        comb = comb / comb.abs().amax(dim=(-2, -1), keepdim=True).clamp_min(1e-300)
-        p = torch.where(ar >= s, comb, p)
-    return p
-
-
-def _affine_prefix(a: Tensor, b: Tensor) -> Tensor:
-    """``x_i = a_i x_{i-1} + b_i`` with ``x_{-1} = 0`` for all i: a (B, n), b (B, d, n)."""
-    n = a.shape[1]
-    ar = torch.arange(n, device=a.device)
-    for j in range(SCAN_STEPS):
-        s = 1 << j
-        on = ar >= s
-        b = torch.where(on.view(1, 1, -1), a.unsqueeze(1) * _earlier(b, s, 2) + b, b)
-        a = torch.where(on.view(1, -1), a * _earlier(a, s, 1), a)
-    return b
-
-
-def tridiagonal_solve(lower: Tensor, diag: Tensor, upper: Tensor, rhs: Tensor) -> Tensor:
-    """Solve ``lower_i m_{i-1} + diag_i m_i + upper_i m_{i+1} = rhs_i`` by prefix scans.
-
-    The same eliminations as the Thomas algorithm (``lower_0`` and ``upper_{n-1}`` unused),
-    evaluated in ``O(log n)`` batched steps instead of a loop over the rows.
-
-    Parameters
-    ----------
-    lower, diag, upper : Tensor, shape (B, n)
-    rhs : Tensor, shape (B, d, n)
-
-    Returns
-    -------
-    Tensor, shape (B, d, n)
-    """
-    zero = torch.zeros_like(diag)
-    lower = torch.cat([zero[:, :1], lower[:, 1:]], dim=1)
-    mats = torch.stack(
-        [torch.stack([zero, upper], dim=-1), torch.stack([-lower, diag], dim=-1)], dim=-2
-    )
-    p = _mobius_prefix(mats)
-    c = p[..., 0, 1] / p[..., 1, 1]  # c'_i applied to c'_{-1} = 0
-    c_prev = torch.cat([zero[:, :1], c[:, :-1]], dim=1)
-    denom = diag - lower * c_prev
-    d_prime = _affine_prefix(-lower / denom, rhs / denom.unsqueeze(1))
-    back = _affine_prefix((-c).flip(1), d_prime.flip(2))  # m_i = d'_i - c'_i m_{i+1}
-    return back.flip(2)
-
 
 def spline_tangents_scan(diffs: Tensor, h: Tensor, lengths: Tensor) -> Tensor:
-    """Knot derivatives of the C2 cubic spline, as :func:`~aldmp_torch.primitives._spline.
-    spline_tangents`, without a loop over the samples.
+    """:func:`~aldmp_torch.primitives._spline.spline_tangents` solved by prefix scans
+    (:func:`~aldmp_torch.primitives._linalg.tridiagonal_solve`), without a loop over the
+    samples.
 
     Parameters
     ----------
@@ -142,69 +69,7 @@ def spline_tangents_scan(diffs: Tensor, h: Tensor, lengths: Tensor) -> Tensor:
     -------
     Tensor, shape (B, d, K), K >= 3
     """
-    b, d, km1 = diffs.shape
-    k = km1 + 1
-    first, last = end_slopes(diffs, h, lengths)
-    slopes = diffs / h.unsqueeze(1)
-    n_last = (lengths - 1).view(-1, 1)
-    ks = torch.arange(1, k - 1, device=h.device).view(1, -1)
-    inside = ks < n_last
-    hl, hr = h[:, :-1], h[:, 1:]
-    lower = torch.where(inside, hr, torch.zeros_like(hr))
-    diag = torch.where(inside, 2 * (hl + hr), torch.ones_like(hr))
-    upper = torch.where(inside, hl, torch.zeros_like(hl))
-    rhs = 3 * (hr.unsqueeze(1) * slopes[:, :, :-1] + hl.unsqueeze(1) * slopes[:, :, 1:])
-    rhs = torch.where(inside.unsqueeze(1), rhs, last.unsqueeze(2))
-    couples_last = ks + 1 == n_last
-    rhs = rhs - torch.where(
-        couples_last.unsqueeze(1), upper.unsqueeze(1) * last.unsqueeze(2), torch.zeros_like(rhs)
-    )
-    upper = torch.where(couples_last, torch.zeros_like(upper), upper)
-    rhs = rhs - torch.where(
-        (ks == 1).unsqueeze(1), lower.unsqueeze(1) * first.unsqueeze(2), torch.zeros_like(rhs)
-    )
-    inner = tridiagonal_solve(lower, diag, upper, rhs)
-    m = torch.cat([first.unsqueeze(2), inner, last.unsqueeze(2)], dim=2)
-    idx = (lengths - 1).view(-1, 1, 1).expand(-1, d, 1)
-    spline = m.scatter(2, idx, last.unsqueeze(2))
-    # The library falls back to Bessel tangents when the padded batch has K <= 3 samples.
-    k_t = torch.ones_like(h[0]).sum() + 1
-    return torch.where(k_t <= 3, bessel_tangents(diffs, h, lengths), spline)
-
-
-def spd_solve(gram: Tensor, rhs: Tensor) -> Tensor:
-    """Batched Gauss-Jordan solve of symmetric positive definite systems (no pivoting).
-
-    Parameters
-    ----------
-    gram : Tensor, shape (B, N, N)
-    rhs : Tensor, shape (B, N, R)
-
-    Returns
-    -------
-    Tensor, shape (B, N, R)
-    """
-    n = int(gram.shape[-1])
-    aug = torch.cat([gram, rhs], dim=-1)
-    rows = torch.arange(n, device=gram.device).view(1, -1, 1)
-    for i in range(n):
-        pivot = aug[:, i : i + 1, :] / aug[:, i : i + 1, i : i + 1]
-        aug = torch.where(rows == i, pivot, aug - aug[:, :, i : i + 1] * pivot)
-    return aug[:, :, n:]
-
-
-def ridge_solve(design: Tensor, targets: Tensor, row_mask: Tensor, regularization: float) -> Tensor:
-    """:func:`~aldmp_torch.primitives._batch.masked_ridge_solve` with :func:`spd_solve`."""
-    a = design.to(torch.float64) * row_mask.unsqueeze(-1)
-    f = targets.to(torch.float64) * row_mask.unsqueeze(-1)
-    gram = a.transpose(1, 2) @ a
-    n = gram.shape[-1]
-    eye = torch.eye(n, dtype=gram.dtype, device=gram.device)
-    trace = (gram * eye).sum(dim=(1, 2))  # torch.diagonal exports to an ill-typed If
-    lam = (regularization * trace / n).clamp_min(1e-12)
-    gram = gram + lam.view(-1, 1, 1) * eye
-    sol = spd_solve(gram, a.transpose(1, 2) @ f)
-    return sol.transpose(1, 2).to(design.dtype)
+    return spline_tangents(diffs, h, lengths, TRACEABLE.tridiagonal)
 
 
 # --------------------------------------------------------------------------------------------
@@ -405,7 +270,7 @@ class TraceableALDMP(torch.nn.Module):
         f = Lb * Lb * d2y - cfg.alpha_z * (cfg.beta * (goal.unsqueeze(1) - cpos) - Lb * dy)
         f = f / (amp.unsqueeze(1) * x.unsqueeze(-1))
         design = normalized_basis(x, cfg.n_basis, cfg.alpha_x)
-        return ridge_solve(design, f, mask, cfg.regularization)
+        return ridge_solve(design, f, mask, cfg.regularization, TRACEABLE.spd)
 
     def _speed(self, s: Tensor, ct: Tensor, clen: Tensor, L: Tensor) -> Tensor:
         """:func:`~aldmp_torch.primitives.aldmp._fit_speed`, eqs. (19), (27)-(28)."""
@@ -419,7 +284,7 @@ class TraceableALDMP(torch.nn.Module):
         speed = seg_speed.gather(1, seg_idx)
         design = normalized_basis(x, cfg.n_speed_basis, cfg.alpha_x)
         target = ((speed - 1.0) / x).unsqueeze(-1)
-        return ridge_solve(design, target, mask, cfg.regularization)[:, 0]
+        return ridge_solve(design, target, mask, cfg.regularization, TRACEABLE.spd)[:, 0]
 
 
 class TraceableDMP(torch.nn.Module):
@@ -486,25 +351,21 @@ class TraceableDMP(torch.nn.Module):
 
 
 class TraceableBSpline(torch.nn.Module):
-    """Branch-free :func:`~aldmp_torch.primitives.fit_bspline` (control points, T, L, y0)."""
+    """Branch-free :func:`~aldmp_torch.primitives.fit_bspline` (control points, T, L, y0):
+    :func:`prepare_status` and the fit's own :func:`~aldmp_torch.primitives.bspline.bspline_core`.
+    """
 
     def __init__(self, config: BSplineConfig, dtype: torch.dtype):
         super().__init__()
         cfg = config.check()
         self.config, self.dtype = cfg, dtype
-        u = torch.linspace(0.0, 1.0, cfg.resample_size, dtype=dtype)
-        proj = ridge_projection(bspline_basis(u, cfg.n_basis, cfg.degree), cfg.regularization)
+        u, proj = bspline_projection(cfg, dtype)
         self.register_buffer("u", u)
         self.register_buffer("x", torch.ones_like(u))
         self.register_buffer("proj", proj)
 
     def forward(self, positions: Tensor, t: Tensor, n_in: Tensor):
         pos, t, n, _, status = prepare_status(positions, t, n_in, self.config.min_samples)
-        t0 = t[:, 0]
-        duration = _gather_last(t, n) - t0
-        y, _, _ = hermite_resample(
-            pos, t, n, t0.unsqueeze(1) + self.u.unsqueeze(0) * duration.unsqueeze(1)
-        )
-        cp = torch.einsum("bjd,jn->bdn", y, self.proj)
+        cp, _, duration = bspline_core(pos, t, n, self.u, self.proj)
         _, length = chord_arc_length(pos, n)
         return cp, {"duration": duration, "length": length, "start": pos[:, 0]}, status
