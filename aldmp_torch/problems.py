@@ -134,6 +134,15 @@ class Problem(IntEnum):
         "the id is used by <?{n_blocks}|several?> separate blocks of rows<? ({blocks})?>: two "
         "recordings share one id; give each its own id (or keep the rows of one together)",
     )
+    VALUE_CHANGES = (
+        14,
+        "<?{what}|a per-trajectory value?> changes within the trajectory<? ({before!r} -> "
+        "{after!r})?>; one trajectory has one <?{what}|such value?>",
+    )
+    MISSING_VALUE = (
+        15,
+        "missing <?{what} |?>value; fill in the cell or drop the row",
+    )
     DEFERRED = 100, "left to the torch reference by the fused kernel (internal)"
 
     def message(self, **fields: Any) -> str:

@@ -273,7 +273,8 @@ def write_features(
     -------
     dict
         ``n_trajectories``, ``n_invalid``, ``n_rows`` (input samples), ``seconds``,
-        ``trajectories_per_s``, ``output``.
+        ``trajectories_per_s``, ``output``, ``file_problems`` (rows that belong to no
+        trajectory, as :class:`~aldmp_torch.errors.TrajectoryProblem` records).
     """
     import pyarrow.parquet as pq
     from tqdm.auto import tqdm
@@ -319,6 +320,7 @@ def write_features(
         "seconds": seconds,
         "trajectories_per_s": n / seconds if seconds > 0 else float("inf"),
         "output": str(output),
+        "file_problems": list(source.file_problems),
     }
 
 
@@ -362,6 +364,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--coords", nargs="+", default=None, help="coordinate columns (default: all)")
     p.add_argument("--id-column", default="trajectory_id")
     p.add_argument("--time-column", default="t", help="'none' for uniform samples")
+    p.add_argument(
+        "--dt", type=float, default=None, help="sampling step of data without a time column"
+    )
     p.add_argument("--label-column", default="label")
     p.add_argument("--group-column", default="subject")
     p.add_argument("--min-samples", type=int, default=2)
@@ -389,9 +394,12 @@ def main(argv: Sequence[str] | None = None) -> None:
             label_column=args.label_column,
             group_column=args.group_column,
             min_samples=args.min_samples,
+            dt=args.dt,
         )
     except ALDMPError as exc:
         _fail(str(exc))
+    for problem in summary["file_problems"]:
+        print(f"warning: {problem.describe()}", file=sys.stderr)
     print(
         f"{summary['n_trajectories']} trajectories ({summary['n_invalid']} invalid) -> "
         f"{summary['output']} in {summary['seconds']:.1f} s "

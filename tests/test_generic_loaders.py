@@ -395,4 +395,4 @@ def test_skipped_problems_survive_the_parquet_round_trip_as_objects(bad_csv, tmp
     back = TrajectorySet.from_parquet(ts.to_parquet(tmp_path / "skipped.parquet"))
     assert back.equals(ts)
     codes = {p.trajectory_id: p.code for p in back.metadata["skipped"]}
-    assert codes["back"] is Problem.NOT_INCREASING and codes["relabel"] is None
+    assert codes["back"] is Problem.NOT_INCREASING and codes["relabel"] is Problem.VALUE_CHANGES

@@ -11,6 +11,7 @@ from aldmp_torch.datasets.generic import load_long
 from aldmp_torch.datasets.simulated import make_recognition_set
 from aldmp_torch.datasets.streaming import ParquetTrajectorySource, plan_units
 from aldmp_torch.errors import ConfigError, DataError
+from aldmp_torch.problems import Problem
 from aldmp_torch.streaming import build_transformers, feature_specs, main, write_features
 
 
@@ -100,13 +101,18 @@ def test_problems_are_found_and_the_rest_is_kept(tmp_path):
     assert "timestamps not strictly increasing" in reasons["back"][0]
     assert "too few samples (1)" in reasons["short"][0]
     assert "label changes within the trajectory" in reasons["lab"][0]
-    assert "not contiguous" in reasons["split"][0]
+    assert (
+        "the id is used by 2 separate blocks of rows (rows 18-19, rows 23-24)"
+        in (reasons["split"][0])
+    )
+    codes = {p.trajectory_id: p.code for p in batch.problems}
+    assert codes["split"] is Problem.REPEATED_ID and codes["lab"] is Problem.VALUE_CHANGES
     assert set(reasons) == {tid for tid, ok in valid.items() if not ok}
 
     out = tmp_path / "features.parquet"
     summary = write_features(path, out, features=["aldmp"], progress=False)
     table = pq.read_table(out).to_pandas()
-    assert summary["n_invalid"] == int((~table.valid).sum()) == 6  # both parts of "split"
+    assert summary["n_invalid"] == int((~table.valid).sum()) == 5  # "split" is one trajectory
     assert table.loc[table.valid, "problem"].eq("").all()
     bad = table.loc[~table.valid]
     assert bad.filter(like="aldmp.").isna().all().all() and bad.problem.ne("").all()
@@ -151,7 +157,7 @@ def test_cli_writes_and_reports(long_file, tmp_path, capsys):
         (["IN", "o.parquet", "--features", "nope"], "unknown feature type 'nope'"),
         (["IN", "o.parquet", "--engine", "spark"], "invalid choice: 'spark'"),
         (["IN", "o.parquet", "--batch-size", "0"], "batch_trajectories must be >= 1"),
-        (["IN", "o.parquet", "--coords", "zz"], "missing coordinate columns ['zz']"),
+        (["IN", "o.parquet", "--coords", "zz"], "missing column(s) ['zz']"),
         (["IN"], "the following arguments are required: output"),
     ],
 )
@@ -186,3 +192,125 @@ def test_ray_engine_gives_the_local_output(long_file, tmp_path):
     import ray
 
     assert not ray.is_initialized()  # the local instance it started is stopped
+
+
+# ---------------------------------------------------------------- one set of rules (load_long)
+
+
+def _rules_file(tmp_path, *, with_time=True, contiguous=False):
+    """Rows that exercise every rule: interleaved ids (one trajectory each), an id in two
+    blocks, a label that changes, NaN, time going back, a short one, rows without an id
+    (``contiguous``: only the rules of a file whose ids are each one block of rows)."""
+    rng = np.random.default_rng(3)
+    rows = []
+
+    def add(tid, n, label="a", t0=0.0):
+        xs = np.cumsum(rng.normal(size=(n, 2)), axis=0) + np.arange(n)[:, None]
+        return [
+            {"trajectory_id": tid, "t": t0 + 0.1 * k, "x": xs[k, 0], "y": xs[k, 1], "label": label}
+            for k in range(n)
+        ]
+
+    rows += add("ok1", 12)
+    a, b = add("ia", 9, "b"), add("ib", 9, "a")
+    if contiguous:
+        rows += a + b
+    else:
+        rows += [r for pair in zip(a, b, strict=True) for r in pair]  # sorted by time
+        rows += add("rep", 6)
+    rows += add("ok2", 15, "b")
+    if not contiguous:
+        rows += add("rep", 5, t0=5.0)  # a second block of the same id
+    nan = add("nan", 8)
+    nan[3]["y"] = float("nan")
+    rows += nan
+    back = add("back", 8)
+    back[5]["t"] = 0.05
+    rows += back
+    rows += add("short", 1)
+    lab = add("lab", 7)
+    lab[4]["label"] = "c"
+    rows += lab
+    if not contiguous:
+        rows += [{**r, "trajectory_id": None} for r in add("none", 2)]
+    rows += add("ok3", 10, "b")
+    table = pa.Table.from_pylist(rows)
+    if not with_time:
+        table = table.drop_columns(["t"])
+    path = tmp_path / ("rules.parquet" if with_time else "rules_no_t.parquet")
+    pq.write_table(table, path, row_group_size=16)
+    return path
+
+
+def _problem_keys(problems):
+    return sorted(
+        (str(p.trajectory_id), p.code or 0, p.reason, p.sample or 0, p.row) for p in problems
+    )
+
+
+@pytest.mark.parametrize("batch", [3, 4096])
+@pytest.mark.parametrize("contiguous", [False, True])
+def test_both_readers_give_the_same_trajectories_and_problems(tmp_path, batch, contiguous):
+    from aldmp_torch.datasets import SkippedTrajectoriesWarning
+    from aldmp_torch.datasets.long_format import read_long_candidates
+
+    path = _rules_file(tmp_path, contiguous=contiguous)
+    with pytest.warns(SkippedTrajectoriesWarning):
+        ts = load_long(path, on_error="skip")
+    candidates, _, _ = read_long_candidates(path)
+    source = ParquetTrajectorySource(path, batch_trajectories=batch, read_rows=20)
+    assert [u.grouped for u in source.units] == [not contiguous]
+    batches = list(source)
+    ids = [i for b in batches for i in b.ids]
+    assert ids == [c.trajectory_id for c in candidates]  # same trajectories, same order
+    streamed = [p for b in batches for p in b.problems] + source.file_problems
+    assert _problem_keys(streamed) == _problem_keys(ts.metadata["skipped"])
+    codes = {p.trajectory_id: p.code for p in streamed}
+    assert contiguous or codes["rep"] is Problem.REPEATED_ID
+    assert codes["lab"] is Problem.VALUE_CHANGES
+    assert codes["back"] is Problem.NOT_INCREASING and "ia" not in codes and "ib" not in codes
+    good = [(b, i) for b in batches for i in np.flatnonzero(b.valid)]
+    assert [str(b.ids[i]) for b, i in good] == list(ts.ids)
+    for (b, i), j in zip(good, range(len(ts)), strict=True):
+        n = int(b.lengths[i])
+        np.testing.assert_array_equal(b.padded_positions[i, :n], ts.positions[j])
+        np.testing.assert_array_equal(b.padded_timestamps[i, :n], ts.timestamps[j])
+        assert b.labels[i] == ts.labels[j]
+
+
+@pytest.mark.parametrize("dt", [None, 0.02])
+def test_no_time_column_gives_the_same_features_through_both_readers(tmp_path, dt):
+    from aldmp_torch.datasets import SkippedTrajectoriesWarning
+
+    path = _rules_file(tmp_path, with_time=False)
+    with pytest.warns(SkippedTrajectoriesWarning):
+        ts = load_long(path, time_column=None, dt=dt, on_error="skip")
+    out = tmp_path / "f.parquet"
+    write_features(
+        path, out, features=["aldmp"], progress=False, time_column=None, dt=dt, batch_trajectories=4
+    )
+    table = pq.read_table(out).to_pandas()
+    good = table[table.valid]
+    assert list(good.trajectory_id) == list(ts.ids)
+    (transformer,) = build_transformers(feature_specs(["aldmp"]), ts.dim).values()
+    columns = [f"aldmp.{c}" for c in transformer.get_feature_names_out()]
+    np.testing.assert_array_equal(good[columns].to_numpy(), transformer.transform(ts))
+    batch = next(iter(ParquetTrajectorySource(path, time_column=None, dt=dt)))
+    if dt is None:
+        assert batch.padded_timestamps is None and batch.to_padded()[1] is None
+    else:
+        n = int(batch.lengths[0])
+        np.testing.assert_allclose(batch.padded_timestamps[0, :n], np.arange(n) * dt)
+
+
+def test_an_id_in_two_files_is_repeated_in_both(tiny_set, tmp_path):
+    cols = tiny_set.subset([0, 1]).to_long_columns()
+    table = pa.table({k: pa.array(v.tolist()) for k, v in cols.items()})
+    pq.write_table(table, tmp_path / "a.parquet")
+    pq.write_table(table.slice(0, int(tiny_set.lengths[0])), tmp_path / "b.parquet")
+    batches = list(ParquetTrajectorySource(tmp_path))
+    problems = [p for b in batches for p in b.problems]
+    first = str(tiny_set.ids[0])
+    assert [p.trajectory_id for p in problems] == [first, first]
+    assert all(p.code is Problem.REPEATED_ID and "a.parquet rows 1-" in p.reason for p in problems)
+    assert sum(int(b.valid.sum()) for b in batches) == 1

@@ -48,6 +48,11 @@ __all__ = [
     "read_long_candidates",
     "frame_to_set",
     "is_frame",
+    "choose_columns",
+    "per_trajectory_value",
+    "repeated_id",
+    "missing_columns_reason",
+    "no_id_problem",
     "EXAMPLE_FILE",
 ]
 
@@ -111,21 +116,23 @@ def _id_strings(values: np.ndarray) -> np.ndarray:
     return out
 
 
-def _per_trajectory_value(
-    values: np.ndarray, what: str
-) -> tuple[Any, tuple[int | None, str] | None]:
-    """The one value of a column over a trajectory's rows, or the problem with it."""
+def per_trajectory_value(values: np.ndarray, what: str) -> tuple[Any, TrajectoryProblem | None]:
+    """The one value of a column over a trajectory's rows, or the problem with it.
+
+    The rule of both readers (this module and the streaming one): a missing value
+    (:attr:`~aldmp_torch.problems.Problem.MISSING_VALUE`) or a value that changes
+    (:attr:`~aldmp_torch.problems.Problem.VALUE_CHANGES`) is a problem of the trajectory,
+    placed at the first such sample.
+    """
     first = _to_python(values[0])
     missing = [_is_missing(_to_python(v)) for v in values]
     if any(missing):
         k = missing.index(True)
-        return None, (k, f"missing {what} value")
+        return None, Problem.MISSING_VALUE.at(None, sample=k, what=what)
     for k, v in enumerate(values):
         if _to_python(v) != first:
-            return None, (
-                k,
-                f"{what} changes within the trajectory ({first!r} -> {_to_python(v)!r}); "
-                "one trajectory has one " + what,
+            return None, Problem.VALUE_CHANGES.at(
+                None, sample=k, what=what, before=first, after=_to_python(v)
             )
     return first, None
 
@@ -202,20 +209,71 @@ def _coordinate_like(series: Any) -> bool:
     return n_numbers > 0 and n_numbers > int(bad.sum())
 
 
+def choose_columns(
+    names: Sequence[str],
+    holds_numbers: Any,
+    *,
+    id_column: str,
+    time_column: str | None,
+    label_column: str | None,
+    group_column: str | None,
+    coords: Sequence[str] | None,
+    queries: Sequence[str] | None,
+) -> tuple[list[str], list[str]]:
+    """The coordinate and query columns of a table (the one rule of both long-format readers).
+
+    Parameters
+    ----------
+    names : sequence of str
+        The table's columns, in order.
+    holds_numbers : callable
+        ``holds_numbers(name) -> bool``: whether a column holds numbers (a coordinate candidate).
+    coords, queries : sequence of str or None
+        Given columns; None decides them: queries are the ``q0, q1, ...`` columns not in
+        ``coords``; coordinates every other column that holds numbers and is not the id, time,
+        label, group or a query column, in table order.
+    """
+    reserved = {id_column, time_column, label_column, group_column}
+    if queries is None:
+        queries = [c for c in names if _QUERY_RE.match(c) and (coords is None or c not in coords)]
+    if coords is None:
+        coords = [c for c in names if c not in reserved and c not in queries and holds_numbers(c)]
+    return list(coords), list(queries)
+
+
+def missing_columns_reason(missing: Sequence[str], names: Sequence[str]) -> str:
+    """The problem of a table that lacks required columns (worded once for both readers)."""
+    return f"missing column(s) {list(missing)}; the file has {list(names)}"
+
+
+def no_id_problem(
+    no_id: np.ndarray, id_column: str, source: str | None, row0: int
+) -> TrajectoryProblem | None:
+    """The problem of rows without an id (0-based row positions ``no_id``); None if none."""
+    if no_id.size == 0:
+        return None
+    listed = (no_id[:5] + row0).tolist()
+    reason = (
+        f"{no_id.size} row(s) without {id_column!r} (rows {listed}"
+        f"{'...' if no_id.size > 5 else ''}); they belong to no trajectory"
+    )
+    return TrajectoryProblem(None, reason, source=source, row=int(no_id[0] + row0))
+
+
 def _columns(cols: _Columns, frame: _Frame) -> list[str]:
     """Decide the coordinate and query columns from the first frame; return the required ones."""
     names = [str(c) for c in frame.df.columns]
-    reserved = {cols.id, cols.time, cols.label, cols.group}
-    if cols.queries is None:
-        cols.queries = [
-            c for c in names if _QUERY_RE.match(c) and (cols.coords is None or c not in cols.coords)
-        ]
-    if cols.coords is None:
-        cols.coords = [
-            c
-            for c in names
-            if c not in reserved and c not in cols.queries and _coordinate_like(frame.df[c])
-        ]
+    if cols.coords is None or cols.queries is None:
+        cols.coords, cols.queries = choose_columns(
+            names,
+            lambda c: _coordinate_like(frame.df[c]),
+            id_column=cols.id,
+            time_column=cols.time,
+            label_column=cols.label,
+            group_column=cols.group,
+            coords=cols.coords,
+            queries=cols.queries,
+        )
     return [cols.id] + ([cols.time] if cols.time else []) + cols.coords + cols.queries
 
 
@@ -234,11 +292,12 @@ def _numeric(
 # -------------------------------------------------------------------------------- trajectories
 
 
-def _repeated_id(rows: np.ndarray, row0: int, min_samples: int) -> TrajectoryProblem | None:
+def repeated_id(rows: np.ndarray, row0: int, min_samples: int) -> TrajectoryProblem | None:
     """Rows of one id that form two or more separate blocks of ``min_samples`` rows or more.
 
     Rows interleaved sample by sample (files sorted by time) are one trajectory; two long blocks
-    of one id are two recordings that share the id.
+    of one id are two recordings that share the id. The rule of both readers (this module and
+    the streaming one); ``rows`` are 0-based, sorted, ``row0`` the number of the first row.
     """
     contiguous = np.zeros(int(rows[-1] - rows[0]) + 1, dtype=bool)
     contiguous[rows - rows[0]] = True
@@ -269,20 +328,14 @@ def _candidates(
     header_row = 1 if row0 == 2 else None
     missing = [c for c in required if c not in names]
     if missing:
-        reason = f"missing column(s) {missing}; the file has {names}"
+        reason = missing_columns_reason(missing, names)
         return [], [TrajectoryProblem(None, reason, source=frame.source, row=header_row)]
     file_problems: list[TrajectoryProblem] = []
     ids = _id_strings(df[cols.id].to_numpy())
     no_id = np.flatnonzero(np.asarray([v is None for v in ids], dtype=bool))
-    if no_id.size:
-        listed = (no_id[:5] + row0).tolist()
-        reason = (
-            f"{no_id.size} row(s) without {cols.id!r} (rows {listed}"
-            f"{'...' if no_id.size > 5 else ''}); they belong to no trajectory"
-        )
-        file_problems.append(
-            TrajectoryProblem(None, reason, source=frame.source, row=int(no_id[0] + row0))
-        )
+    problem = no_id_problem(no_id, cols.id, frame.source, row0)
+    if problem is not None:
+        file_problems.append(problem)
     numeric_names = ([cols.time] if cols.time else []) + cols.coords + cols.queries
     numeric, bad_cells = _numeric(frame, numeric_names)
     cells_of: dict[str, list[tuple[int, str, str]]] = {}
@@ -309,15 +362,15 @@ def _candidates(
             )
             for r, c, v in sorted(cells_of.get(tid, []))
         ]
-        repeated = _repeated_id(rows, row0, min_samples)
+        repeated = repeated_id(rows, row0, min_samples)
         if repeated is not None:
             problems.append(repeated)
         label = group = query = None
         if labels is not None:
-            label, prob = _per_trajectory_value(labels[rows], "label")
+            label, prob = per_trajectory_value(labels[rows], "label")
             problems += [prob] if prob else []
         if groups is not None:
-            group, prob = _per_trajectory_value(groups[rows], "subject")
+            group, prob = per_trajectory_value(groups[rows], "subject")
             problems += [prob] if prob else []
         if cols.queries:
             qv = np.stack([numeric[c][rows] for c in cols.queries], axis=1)

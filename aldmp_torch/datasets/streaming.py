@@ -7,26 +7,43 @@ record batch at a time and yields :class:`TrajectoryBatch` objects of at most
 transformers take a batch like a TrajectorySet (it brings its timestamps and lengths), so
 features of any number of trajectories are computed with memory bounded by the batch size.
 
-Layout the data must have (checked as it is read)
--------------------------------------------------
-- Long format (``docs/data_format.md``): one row per sample, columns ``trajectory_id``, ``t``
-  (optional), one column per coordinate, ``label`` and ``subject`` (optional).
-- The rows of a trajectory are **contiguous and in sample order** (sorted by time), and a
-  trajectory lies in **one file**. Sorting by ``(trajectory_id, t)`` gives this layout, so
-  does writing each trajectory's rows together (``TrajectorySet.to_parquet`` does). A folder is
-  read file by file in sorted path order (``**/*.parquet``); hive-style partition folders
-  (``label=walk/part-0.parquet``) supply constant columns for the files under them.
-- An id whose rows are not contiguous is reported on every part of it from the one where its
-  rows resume (a part read in an earlier batch has already been yielded).
-- A trajectory belongs to the row group that holds its first row: work is split on row-group
-  boundaries (:func:`plan_units`), which lets several workers (``--engine ray``) read one large
-  file without a trajectory being cut in two.
+The rules are those of :mod:`~aldmp_torch.datasets.long_format` (one set, worded once)
+------------------------------------------------------------------------------------------
+- Long format (``docs/data_format.md``): one row per sample, columns ``trajectory_id``, ``t``,
+  one column per coordinate, ``label`` and ``subject`` (optional). The coordinate and query
+  columns are chosen by :func:`~aldmp_torch.datasets.long_format.choose_columns` (a Parquet
+  column holds numbers when its type is numeric; text columns are never coordinates here);
+  query columns (``q0, q1, ...``) are not coordinates and are not read.
+- ``time_column=None``: no timestamps (uniform sampling with step ``dt``, or the consumer's
+  step when ``dt`` is None), as ``load_long``; a named time column that the file lacks is a
+  missing column.
+- A trajectory's rows are taken in file order (not sorted): times that do not increase are
+  reported. The rows of one id that lie in two or more separate blocks of ``min_samples`` rows
+  or more are two recordings sharing the id (``Problem.REPEATED_ID``); rows interleaved sample
+  by sample are one trajectory. Labels and subjects must be constant within a trajectory
+  (``Problem.VALUE_CHANGES``, ``Problem.MISSING_VALUE``). Rows without an id belong to no
+  trajectory (:attr:`ParquetTrajectorySource.file_problems`). The samples of each trajectory
+  are checked by the one validator,
+  :func:`~aldmp_torch.datasets._samples.find_sample_problems`.
+- Trajectories come in order of their first row, files in sorted path order (``**/*.parquet``);
+  hive-style partition folders (``label=walk/part-0.parquet``) supply constant columns.
+  Unlike ``load_long``, the ids of a folder are not prefixed with the file name: an id found in
+  two files is a ``REPEATED_ID`` on each of its parts.
 
-Problems (too few samples, NaN/Inf positions, timestamps that do not increase, a label that
-changes within a trajectory, an id whose rows are not contiguous) are found with vectorised
-checks on each batch and worded by
-:func:`~aldmp_torch.datasets.trajectory_set.find_sample_problems`; a bad trajectory is kept in
-the batch with ``valid=False`` and its problem, so that the caller decides (raise, skip, mark).
+Layout and memory
+-----------------
+Before reading, :func:`plan_units` reads the id column of every file once (about a tenth of
+the decoding work) to learn the layout. A file whose ids are contiguous (each id one block of
+rows: sorted by ``(trajectory_id, t)``, or each trajectory's rows written together, as
+``TrajectorySet.to_parquet`` does) is streamed with memory bounded by ``read_rows`` and the
+batch; a trajectory belongs to the row group that holds its first row, so work is split on
+row-group boundaries (several workers, ``--engine ray``, read one large file). A file whose ids
+are not contiguous, or that has rows without an id, is read whole (memory of that file) and its
+rows grouped by id: sort such data for bounded memory.
+
+A bad trajectory is kept in its batch with ``valid=False`` and its problems, so that the caller
+decides (raise, skip, mark). The checks are vectorised over all rows of a batch; only flagged
+trajectories go through the per-trajectory functions that word their problems.
 """
 
 from __future__ import annotations
@@ -41,8 +58,16 @@ from typing import Any
 import numpy as np
 import torch
 
-from aldmp_torch.datasets.trajectory_set import find_sample_problems
+from aldmp_torch.datasets._samples import find_sample_problems
+from aldmp_torch.datasets.long_format import (
+    choose_columns,
+    missing_columns_reason,
+    no_id_problem,
+    per_trajectory_value,
+    repeated_id,
+)
 from aldmp_torch.errors import ConfigError, DataError, TrajectoryProblem
+from aldmp_torch.problems import Problem
 
 __all__ = [
     "TrajectoryBatch",
@@ -52,6 +77,8 @@ __all__ = [
 ]
 
 PathLike = str | os.PathLike
+
+_ROW0 = 1  # Parquet rows are numbered from 1 in problems, as in load_long
 
 
 @dataclass
@@ -65,21 +92,23 @@ class TrajectoryBatch:
     ----------
     padded_positions : ndarray, shape (B, K, d)
         Padding repeats the last sample.
-    padded_timestamps : ndarray, shape (B, K)
+    padded_timestamps : ndarray, shape (B, K), or None
+        None for data without a time column and without ``dt`` (the consumer's step applies);
+        ``k * dt`` for data without a time column and a ``dt``.
     lengths : ndarray of int64, shape (B,)
     ids : ndarray of object (str), shape (B,)
     labels, groups : ndarray, shape (B,), or None
     valid : ndarray of bool, shape (B,)
         False for trajectories with a problem (their samples are still in the arrays).
     problems : list of TrajectoryProblem
-        ``index`` is the position in this batch.
+        ``index`` is the position in this batch; ``row`` the 1-based row in ``source``.
     coord_names : list of str
     source : str
         File the batch was read from.
     """
 
     padded_positions: np.ndarray
-    padded_timestamps: np.ndarray
+    padded_timestamps: np.ndarray | None
     lengths: np.ndarray
     ids: np.ndarray
     labels: np.ndarray | None
@@ -99,10 +128,12 @@ class TrajectoryBatch:
 
     def to_padded(
         self, dtype: torch.dtype = torch.float64, device: torch.device | str | None = None
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """``positions (B, K, d)``, ``timestamps (B, K)``, ``lengths (B,)`` as tensors."""
+    ) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor]:
+        """``positions (B, K, d)``, ``timestamps (B, K)`` or None, ``lengths (B,)`` as tensors."""
         pos = torch.from_numpy(self.padded_positions).to(dtype=dtype, device=device)
-        tim = torch.from_numpy(self.padded_timestamps).to(dtype=dtype, device=device)
+        tim = None
+        if self.padded_timestamps is not None:
+            tim = torch.from_numpy(self.padded_timestamps).to(dtype=dtype, device=device)
         return pos, tim, torch.from_numpy(self.lengths).to(device=device)
 
     def select(self, mask: np.ndarray) -> TrajectoryBatch:
@@ -110,19 +141,16 @@ class TrajectoryBatch:
         index = np.flatnonzero(mask)
         new = {int(old): i for i, old in enumerate(index)}
         k = int(self.lengths[index].max()) if index.size else 0
+        times = self.padded_timestamps
         return TrajectoryBatch(
             self.padded_positions[index, :k],
-            self.padded_timestamps[index, :k],
+            None if times is None else times[index, :k],
             self.lengths[index],
             self.ids[index],
             None if self.labels is None else self.labels[index],
             None if self.groups is None else self.groups[index],
             self.valid[index],
-            [
-                TrajectoryProblem(new[p.index], p.reason, p.sample, p.trajectory_id, p.source)
-                for p in self.problems
-                if p.index in new
-            ],
+            [dataclasses.replace(p, index=new[p.index]) for p in self.problems if p.index in new],
             list(self.coord_names),
             self.source,
         )
@@ -133,6 +161,9 @@ class ReadUnit:
     """Trajectories whose first row lies in row groups ``[first_group, stop_group)`` of a file.
 
     ``partition`` holds hive partition values (column -> value) of the file's folders.
+    ``grouped``: the file's ids are not contiguous (or some rows have no id), so the unit is the
+    whole file, read at once and grouped by id. ``repeated``: ids that other files use too, with
+    the blocks of rows that use them (``(id, n_blocks, blocks)``).
     """
 
     path: str
@@ -140,6 +171,11 @@ class ReadUnit:
     stop_group: int
     n_rows: int
     partition: tuple[tuple[str, str], ...] = ()
+    grouped: bool = False
+    repeated: tuple[tuple[str, int, str], ...] = ()
+
+
+# ------------------------------------------------------------------------------ arrow helpers
 
 
 def _list_parquet(path: PathLike) -> list[Path]:
@@ -161,65 +197,261 @@ def _partition(file: Path, root: Path) -> tuple[tuple[str, str], ...]:
     return tuple(tuple(part.split("=", 1)) for part in parts if "=" in part)  # type: ignore[misc]
 
 
-def plan_units(path: PathLike, rows_per_unit: int = 2_000_000) -> list[ReadUnit]:
+def _open(path: str | Path, id_column: str) -> Any:
+    """A ``pyarrow.parquet.ParquetFile`` that decodes text ids as dictionary codes."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    try:
+        schema = pq.read_schema(path)
+        text = [
+            n
+            for n in schema.names
+            if pa.types.is_string(schema.field(n).type)
+            or pa.types.is_large_string(schema.field(n).type)
+        ]
+        return pq.ParquetFile(path, read_dictionary=text)
+    except Exception as exc:  # pyarrow raises several types for unreadable files
+        raise DataError(f"cannot read Parquet file {path}: {exc}") from exc
+
+
+def _single(column: Any) -> Any:
+    """One ``pyarrow.Array`` of a chunked column (dictionaries unified)."""
+    import pyarrow as pa
+
+    if isinstance(column, pa.ChunkedArray):
+        if column.num_chunks == 1:
+            return column.chunk(0)
+        if pa.types.is_dictionary(column.type):
+            column = column.unify_dictionaries()
+        return column.combine_chunks()
+    return column
+
+
+def _codes(column: Any) -> tuple[np.ndarray, Any]:
+    """Integer codes of a column: equal codes exactly where the values are equal, -1 for null.
+
+    Returns ``(codes, values)``: ``values`` is the array the codes index (a dictionary), or None
+    when the codes are the values themselves (integers without nulls).
+    """
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    array = _single(column)
+    if array.null_count == 0 and (
+        pa.types.is_integer(array.type) or pa.types.is_boolean(array.type)
+    ):
+        return np.asarray(array.to_numpy(zero_copy_only=False)).astype(np.int64, copy=False), None
+    if not pa.types.is_dictionary(array.type):
+        array = pc.dictionary_encode(array)
+    dictionary = array.dictionary
+    indices = array.indices if array.null_count == 0 else array.indices.fill_null(-1)
+    codes = np.asarray(indices.to_numpy(), dtype=np.int64)
+    if pc.count_distinct(dictionary).as_py() != len(dictionary):  # one value listed twice
+        unique = pc.unique(dictionary)
+        remap = np.asarray(pc.index_in(dictionary, value_set=unique).to_numpy(), dtype=np.int64)
+        codes = np.where(codes >= 0, remap[np.maximum(codes, 0)], -1)
+        dictionary = unique
+    return codes, dictionary
+
+
+def _values(codes: np.ndarray, values: Any) -> np.ndarray:
+    """The values of ``codes`` (from :func:`_codes`) as a numpy array (None where null)."""
+    import pyarrow as pa
+
+    if values is None:
+        return codes
+    taken = values.take(pa.array(codes, mask=codes < 0))
+    if pa.types.is_integer(taken.type) and taken.null_count == 0:
+        return np.asarray(taken.to_numpy())
+    return np.asarray(taken.to_numpy(zero_copy_only=False), dtype=object)
+
+
+def _id_text(codes: np.ndarray, values: Any) -> np.ndarray:
+    """Ids as strings (object array), as ``load_long`` writes them."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    if values is None:
+        return codes.astype(str).astype(object)
+    taken = values.take(pa.array(codes))
+    if not (pa.types.is_string(taken.type) or pa.types.is_large_string(taken.type)):
+        taken = pc.cast(taken, pa.string())
+    return np.asarray(taken.to_numpy(zero_copy_only=False), dtype=object)
+
+
+def _floats(column: Any) -> np.ndarray:
+    """A numeric column as float64 (nulls NaN), without a copy where arrow allows it."""
+    import pyarrow as pa
+
+    array = _single(column)
+    if array.null_count:
+        array = array.cast(pa.float64()).fill_null(np.nan)
+    out = np.asarray(array.to_numpy(zero_copy_only=False))
+    return out if out.dtype == np.float64 else out.astype(np.float64)
+
+
+# ------------------------------------------------------------------------------ planning
+
+
+@dataclass
+class _FileLayout:
+    """What the id column of one file says: its blocks of rows (runs of one id)."""
+
+    path: Path
+    run_ids: Any  # pyarrow string array: the id of each run (null: rows without id)
+    run_starts: np.ndarray  # first row (0-based) of each run
+    run_lengths: np.ndarray
+
+    @property
+    def grouped(self) -> bool:
+        import pyarrow.compute as pc
+
+        if self.run_ids.null_count:
+            return True
+        return pc.count_distinct(self.run_ids).as_py() != len(self.run_ids)
+
+
+def _layout(path: Path, id_column: str) -> _FileLayout:
+    """Read the id column of a file once: the runs of equal ids (vectorised)."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    file = _open(path, id_column)
+    if id_column not in file.schema_arrow.names:
+        raise DataError(f"{path}: " + missing_columns_reason([id_column], file.schema_arrow.names))
+    ids, starts, lengths, offset = [], [], [], 0
+    for g in range(file.metadata.num_row_groups):
+        column = file.read_row_group(g, columns=[id_column]).column(0)
+        for chunk in column.chunks:
+            n = len(chunk)
+            if n == 0:
+                continue
+            codes, values = _codes(chunk)
+            first = np.concatenate(([0], np.flatnonzero(codes[1:] != codes[:-1]) + 1))
+            if values is None:
+                run = pa.array(codes[first])
+            else:
+                run = values.take(pa.array(codes[first], mask=codes[first] < 0))
+            ids.append(run if pa.types.is_string(run.type) else pc.cast(run, pa.string()))
+            starts.append(first + offset)
+            lengths.append(np.diff(np.append(first, n)))
+            offset += n
+    if not ids:
+        return _FileLayout(path, pa.array([], pa.string()), np.zeros(0, np.int64), np.zeros(0))
+    run_ids = pa.concat_arrays(ids)
+    run_starts = np.concatenate(starts).astype(np.int64)
+    run_lengths = np.concatenate(lengths).astype(np.int64)
+    # runs cut by a chunk or row-group border are one run
+    same = pc.fill_null(pc.equal(run_ids[1:], run_ids[:-1]), False).to_numpy(zero_copy_only=False)
+    both_null = (
+        run_ids.is_null().to_numpy(zero_copy_only=False)[1:]
+        & run_ids.is_null().to_numpy(zero_copy_only=False)[:-1]
+    )
+    keep = np.concatenate(([True], ~(same | both_null)))
+    if not keep.all():
+        head = np.flatnonzero(keep)
+        run_lengths = np.add.reduceat(run_lengths, head)
+        run_starts, run_ids = run_starts[head], run_ids.filter(pa.array(keep))
+    return _FileLayout(path, run_ids, run_starts, run_lengths)
+
+
+def _shared_ids(layouts: Sequence[_FileLayout]) -> dict[str, dict[str, tuple[int, str]]]:
+    """Ids used by two or more files: ``{path: {id: (n_blocks, blocks)}}`` (usually empty)."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    if len(layouts) < 2:
+        return {}
+    uniques = [pc.unique(layout.run_ids.drop_null()) for layout in layouts]
+    counts = pc.value_counts(pa.concat_arrays(uniques))
+    shared = counts.field("values").filter(pc.greater(counts.field("counts"), 1))
+    if len(shared) == 0:
+        return {}
+    blocks: dict[str, list[str]] = {}
+    for layout in layouts:
+        hit = np.flatnonzero(pc.is_in(layout.run_ids, value_set=shared).to_numpy(False))
+        for r in hit:
+            a = int(layout.run_starts[r]) + _ROW0
+            b = a + int(layout.run_lengths[r]) - 1
+            tid = layout.run_ids[int(r)].as_py()
+            blocks.setdefault(tid, []).append(f"{layout.path.name} rows {a}-{b}")
+    out: dict[str, dict[str, tuple[int, str]]] = {}
+    for layout in layouts:
+        hit = pc.is_in(layout.run_ids, value_set=shared)
+        for tid in set(layout.run_ids.filter(hit).to_pylist()):
+            out.setdefault(str(layout.path), {})[tid] = (
+                len(blocks[tid]),
+                ", ".join(blocks[tid][:4]) + (", ..." if len(blocks[tid]) > 4 else ""),
+            )
+    return out
+
+
+def _plan(
+    path: PathLike, rows_per_unit: int, id_column: str
+) -> tuple[list[ReadUnit], list[TrajectoryProblem]]:
+    import pyarrow.parquet as pq
+
+    root = Path(path).expanduser()
+    files = _list_parquet(root)
+    layouts = [_layout(f, id_column) for f in files]
+    shared = _shared_ids(layouts)
+    units: list[ReadUnit] = []
+    problems: list[TrajectoryProblem] = []
+    for f, layout in zip(files, layouts, strict=True):
+        meta = pq.ParquetFile(f).metadata
+        part = _partition(f, root)
+        repeated = tuple(sorted((k, *v) for k, v in shared.get(str(f), {}).items()))
+        null_runs = np.flatnonzero(layout.run_ids.is_null().to_numpy(zero_copy_only=False))
+        if null_runs.size:
+            rows = np.concatenate(
+                [
+                    np.arange(layout.run_starts[r], layout.run_starts[r] + layout.run_lengths[r])
+                    for r in null_runs
+                ]
+            )
+            problem = no_id_problem(rows, id_column, str(f), _ROW0)
+            if problem is not None:
+                problems.append(problem)
+        if layout.grouped:  # read whole: ids not contiguous, or rows without id
+            units.append(
+                ReadUnit(str(f), 0, meta.num_row_groups, meta.num_rows, part, True, repeated)
+            )
+            continue
+        start, rows_in = 0, 0
+        for g in range(meta.num_row_groups):
+            rows_in += meta.row_group(g).num_rows
+            if rows_in >= rows_per_unit or g == meta.num_row_groups - 1:
+                units.append(ReadUnit(str(f), start, g + 1, rows_in, part, False, repeated))
+                start, rows_in = g + 1, 0
+    return units, problems
+
+
+def plan_units(
+    path: PathLike, rows_per_unit: int = 2_000_000, *, id_column: str = "trajectory_id"
+) -> list[ReadUnit]:
     """Split a Parquet data set into units of work on row-group boundaries (in file order).
+
+    Reads the id column of every file once to learn its layout (see the module docstring).
 
     Parameters
     ----------
     path : path-like
         A Parquet file or a folder of them.
     rows_per_unit : int
-        Consecutive row groups are merged until a unit holds at least this many rows.
+        Consecutive row groups are merged until a unit holds at least this many rows (a file
+        whose ids are not contiguous is one unit).
+    id_column : str
 
     Returns
     -------
     list of ReadUnit
         Processing the units in order reads every trajectory exactly once.
     """
-    import pyarrow.parquet as pq
-
-    root = Path(path).expanduser()
-    units: list[ReadUnit] = []
-    for f in _list_parquet(root):
-        try:
-            meta = pq.ParquetFile(f).metadata
-        except Exception as exc:  # pyarrow raises several types for unreadable files
-            raise DataError(f"cannot read Parquet file {f}: {exc}") from exc
-        part = _partition(f, root)
-        start, rows = 0, 0
-        for g in range(meta.num_row_groups):
-            rows += meta.row_group(g).num_rows
-            if rows >= rows_per_unit or g == meta.num_row_groups - 1:
-                units.append(ReadUnit(str(f), start, g + 1, rows, part))
-                start, rows = g + 1, 0
-    return units
+    return _plan(path, rows_per_unit, id_column)[0]
 
 
-def _ids_numpy(array: Any) -> np.ndarray:
-    import pyarrow as pa
-
-    if pa.types.is_dictionary(array.type):
-        array = array.cast(array.type.value_type)
-    return np.asarray(array.to_numpy(zero_copy_only=False), dtype=object).astype(str)
-
-
-def _run_starts(ids: Any) -> np.ndarray:
-    """Rows (> 0) of one id array where the id differs from the row before (vectorised).
-
-    Dictionary-encoded ids are compared by their indices (one dictionary per chunk holds each
-    value once), other ids with ``pyarrow.compute.not_equal``.
-    """
-    import pyarrow as pa
-    import pyarrow.compute as pc
-
-    n = len(ids)
-    if n < 2:
-        return np.zeros(0, dtype=np.int64)
-    if pa.types.is_dictionary(ids.type):
-        codes = ids.indices.to_numpy(zero_copy_only=False)
-        return np.flatnonzero(codes[1:] != codes[:-1]) + 1
-    change = pc.not_equal(ids.slice(1), ids.slice(0, n - 1))
-    return np.flatnonzero(change.to_numpy(zero_copy_only=False)) + 1
+# ------------------------------------------------------------------------------ the source
 
 
 class ParquetTrajectorySource:
@@ -230,16 +462,18 @@ class ParquetTrajectorySource:
     path : path-like
         A ``.parquet`` file or a folder of them (see the module docstring for the layout).
     coords : sequence of str, optional
-        Coordinate columns in order; None: every numeric column that is not the id, time,
-        label or group column (in file order).
+        Coordinate columns in order; None: as ``load_long`` (every numeric column that is not
+        the id, time, label, group or a query column, in file order).
     id_column, time_column, label_column, group_column : str or None
-        As in :func:`~aldmp_torch.datasets.generic.load_long`; ``time_column=None`` or a
-        missing time column gives uniform steps ``0, 1, ...``; missing label/group columns
-        give no labels/groups.
+        As in :func:`~aldmp_torch.datasets.generic.load_long`: ``time_column=None`` gives no
+        timestamps (step ``dt``); missing label/group columns give no labels/groups.
+    dt : float, optional
+        Sampling step of data without a time column (the timestamps are then ``k * dt``).
     batch_trajectories : int
         At most this many trajectories a batch.
     min_samples : int
-        Trajectories with fewer samples are marked invalid.
+        Trajectories with fewer samples are marked invalid (and the block rule of
+        ``REPEATED_ID`` counts blocks of at least this many rows).
     read_rows : int
         Rows read from the file at a time (the memory bound together with the batch).
     rows_per_unit : int
@@ -247,12 +481,18 @@ class ParquetTrajectorySource:
     units : sequence of ReadUnit, optional
         Units already planned (a worker given its share); None plans them from ``path``.
 
+    Attributes
+    ----------
+    file_problems : list of TrajectoryProblem
+        Problems of whole files found while planning (rows without an id).
+
     Notes
     -----
-    The hot path is vectorised: trajectory boundaries come from comparing neighbouring ids
-    (``pyarrow.compute``), the checks are array operations over all rows of a batch, and the
-    padded arrays are built by one gather. Only trajectories that fail a check go through a
-    per-trajectory call (to word the problem).
+    The hot path is vectorised: the columns are decoded straight to numpy (text ids and labels
+    as dictionary codes), trajectory boundaries come from comparing neighbouring codes, the
+    checks are array operations over all rows of a batch, and the padded arrays are built by
+    one gather per column. Only trajectories that fail a check go through the per-trajectory
+    functions that word their problems.
     """
 
     def __init__(
@@ -264,6 +504,7 @@ class ParquetTrajectorySource:
         time_column: str | None = "t",
         label_column: str | None = "label",
         group_column: str | None = "subject",
+        dt: float | None = None,
         batch_trajectories: int = 4096,
         min_samples: int = 2,
         read_rows: int = 1_000_000,
@@ -274,17 +515,25 @@ class ParquetTrajectorySource:
             raise ConfigError(f"batch_trajectories must be >= 1, got {batch_trajectories}")
         if int(read_rows) < 1 or int(rows_per_unit) < 1:
             raise ConfigError("read_rows and rows_per_unit must be >= 1")
+        if dt is not None and not float(dt) > 0:
+            raise ConfigError(f"dt must be > 0, got {dt}")
         self.path = Path(path).expanduser()
         self.coords = None if coords is None else [str(c) for c in coords]
         self.id_column = id_column
         self.time_column = time_column
         self.label_column = label_column
         self.group_column = group_column
+        self.dt = None if dt is None else float(dt)
         self.batch_trajectories = int(batch_trajectories)
         self.min_samples = int(min_samples)
         self.read_rows = int(read_rows)
         self.rows_per_unit = int(rows_per_unit)
-        self.units = list(units) if units is not None else plan_units(self.path, self.rows_per_unit)
+        self.file_problems: list[TrajectoryProblem] = []
+        if units is None:
+            planned, self.file_problems = _plan(self.path, self.rows_per_unit, id_column)
+            self.units = planned
+        else:
+            self.units = list(units)
         self.n_rows = sum(u.n_rows for u in self.units)
         self._columns = self._resolve_columns()
 
@@ -294,42 +543,51 @@ class ParquetTrajectorySource:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        if not self.units:
+        if not self.units or self.n_rows == 0:
             raise DataError(f"{self.path}: the data set has no rows")
-        schema = pq.ParquetFile(self.units[0].path).schema_arrow
+        schema = pq.read_schema(self.units[0].path)
         names = list(schema.names)
         part_names = [k for k, _ in self.units[0].partition]
-        if self.id_column not in names:
-            raise DataError(
-                f"{self.units[0].path}: no id column {self.id_column!r} (columns: {names})"
+
+        def holds_numbers(name: str) -> bool:
+            kind = schema.field(name).type
+            return bool(
+                pa.types.is_floating(kind)
+                or pa.types.is_integer(kind)
+                or pa.types.is_boolean(kind)
+                or pa.types.is_decimal(kind)
             )
-        time = self.time_column if self.time_column in names else None
+
         label = self.label_column if self.label_column in names + part_names else None
         group = self.group_column if self.group_column in names + part_names else None
-        reserved = {self.id_column, time, label, group}
-        if self.coords is None:
-            coords = [
-                n
-                for n in names
-                if n not in reserved
-                and (
-                    pa.types.is_floating(schema.field(n).type)
-                    or pa.types.is_integer(schema.field(n).type)
-                )
-            ]
-        else:
-            coords = list(self.coords)
-            missing = [c for c in coords if c not in names]
-            if missing:
-                raise DataError(f"{self.units[0].path}: missing coordinate columns {missing}")
+        coords, _ = choose_columns(
+            names,
+            holds_numbers,
+            id_column=self.id_column,
+            time_column=self.time_column,
+            label_column=self.label_column,
+            group_column=self.group_column,
+            coords=self.coords,
+            queries=None,
+        )
+        required = [self.id_column] + ([self.time_column] if self.time_column else []) + coords
+        missing = [c for c in required if c not in names]
+        if missing:
+            raise DataError(f"{self.units[0].path}: " + missing_columns_reason(missing, names))
         if not coords:
             raise DataError(f"{self.units[0].path}: no numeric coordinate columns")
-        return {"time": time, "label": label, "group": group, "coords": coords}
+        return {"time": self.time_column, "label": label, "group": group, "coords": coords}
 
     @property
     def coord_names(self) -> list[str]:
         """The coordinate columns read, in order."""
         return list(self._columns["coords"])
+
+    def _read_columns(self, present: Sequence[str]) -> list[str]:
+        cols = self._columns
+        wanted = [self.id_column, *cols["coords"]]
+        wanted += [c for c in (cols["time"], cols["label"], cols["group"]) if c in present]
+        return list(dict.fromkeys(wanted))
 
     # ------------------------------------------------------------------ reading
 
@@ -337,194 +595,301 @@ class ParquetTrajectorySource:
         for unit in self.units:
             yield from self.iter_unit(unit)
 
-    def _record_batches(self, unit: ReadUnit) -> Iterator[Any]:
-        """Record batches of the unit, then of the following groups until the last trajectory
-        of the unit ends (rows of trajectories that began earlier are dropped)."""
-        import pyarrow as pa
-        import pyarrow.compute as pc
-        import pyarrow.parquet as pq
+    def iter_unit(self, unit: ReadUnit) -> Iterator[TrajectoryBatch]:
+        """The batches of one unit (what one worker of ``--engine ray`` computes)."""
+        if unit.grouped:
+            yield from self._iter_grouped(unit)
+        else:
+            yield from self._iter_contiguous(unit)
 
-        file = pq.ParquetFile(unit.path, read_dictionary=[self.id_column])
-        cols = self._columns
-        present = set(file.schema_arrow.names)
-        columns = [self.id_column, *cols["coords"]]
-        columns += [c for c in (cols["time"], cols["label"], cols["group"]) if c in present]
-        columns = list(dict.fromkeys(columns))
+    def _record_batches(self, unit: ReadUnit) -> Iterator[tuple[Any, int]]:
+        """``(table, first file row)``: the unit's rows, then those of the following groups
+        until the unit's last trajectory ends (rows of a trajectory that began in an earlier
+        unit are dropped)."""
+        import pyarrow as pa
+
+        file = _open(unit.path, self.id_column)
+        meta = file.metadata
+        columns = self._read_columns(file.schema_arrow.names)
+        row = sum(meta.row_group(g).num_rows for g in range(unit.first_group))
         skip_id = None
         if unit.first_group > 0:
             prev = file.read_row_group(unit.first_group - 1, columns=[self.id_column])
-            skip_id = prev.column(0)[-1]
+            skip_id = _single(prev.column(0))[-1]
         groups = list(range(unit.first_group, unit.stop_group))
         tail_id = None
         for batch in file.iter_batches(self.read_rows, row_groups=groups, columns=columns):
             if skip_id is not None:
-                keep = pc.not_equal(batch.column(self.id_column), skip_id)
-                first = pc.index(keep, True).as_py()
+                other = np.flatnonzero(_codes_of(batch.column(self.id_column), skip_id, False))
+                first = int(other[0]) if other.size else -1
                 if first < 0:
+                    row += batch.num_rows
                     continue
-                batch = batch.slice(first)
+                batch, row = batch.slice(first), row + first
                 skip_id = None
             if batch.num_rows:
                 tail_id = batch.column(self.id_column)[-1]
-                yield pa.Table.from_batches([batch])
+                yield pa.Table.from_batches([batch]), row
+                row += batch.num_rows
         if tail_id is None:
             return
         # the unit's last trajectory may go on in the next row groups: read on until it ends
-        for g in range(unit.stop_group, file.metadata.num_row_groups):
+        for g in range(unit.stop_group, meta.num_row_groups):
             for batch in file.iter_batches(65_536, row_groups=[g], columns=columns):
-                same = pc.equal(batch.column(self.id_column), tail_id)
-                stop = pc.index(same, False).as_py()
+                other = np.flatnonzero(_codes_of(batch.column(self.id_column), tail_id, False))
+                stop = int(other[0]) if other.size else -1
                 if stop < 0:
-                    yield pa.Table.from_batches([batch])
+                    yield pa.Table.from_batches([batch]), row
+                    row += batch.num_rows
                     continue
                 if stop > 0:
-                    yield pa.Table.from_batches([batch.slice(0, stop)])
+                    yield pa.Table.from_batches([batch.slice(0, stop)]), row
                 return
 
-    def iter_unit(self, unit: ReadUnit) -> Iterator[TrajectoryBatch]:
-        """The batches of one unit (what one worker of ``--engine ray`` computes)."""
+    def _iter_contiguous(self, unit: ReadUnit) -> Iterator[TrajectoryBatch]:
         import pyarrow as pa
 
         buf: pa.Table | None = None  # rows not yielded yet
+        buf_row = 0  # file row of buf's first row
         starts = np.zeros(0, dtype=np.int64)  # their trajectories' first rows (last one open)
-        seen: set[str] = set()
         size = self.batch_trajectories
-        for table in self._record_batches(unit):
-            ids = table.column(self.id_column).combine_chunks()
-            new = _run_starts(ids)  # where a new trajectory starts inside this chunk
+        last_code = last_values = None
+        for table, row in self._record_batches(unit):
+            codes, values = _codes(table.column(self.id_column))
+            new = np.flatnonzero(codes[1:] != codes[:-1]) + 1
             if buf is None:
-                buf, starts = table, np.concatenate(([0], new)).astype(np.int64)
+                buf, buf_row = table, row
+                starts = np.concatenate(([0], new)).astype(np.int64)
             else:
                 offset = buf.num_rows
-                if ids[0].as_py() != buf.column(self.id_column)[-1].as_py():
+                if not _same_value(codes[0], values, last_code, last_values):
                     new = np.concatenate(([0], new))
                 buf = pa.concat_tables([buf, table])
                 starts = np.concatenate((starts, new + offset)).astype(np.int64)
+            last_code, last_values = codes[-1], values
             complete = starts.size - 1  # the last trajectory may go on in the next chunk
             if complete >= size:
                 k = (complete // size) * size
                 cut = int(starts[k])
-                yield from self._emit(buf.slice(0, cut), starts[:k], unit, seen)
-                buf, starts = buf.slice(cut), starts[k:] - cut
+                yield from self._emit(buf.slice(0, cut), starts[:k], buf_row, unit)
+                buf, starts, buf_row = buf.slice(cut), starts[k:] - cut, buf_row + cut
         if buf is not None and buf.num_rows:
-            yield from self._emit(buf, starts, unit, seen)
+            yield from self._emit(buf, starts, buf_row, unit)
+
+    def _iter_grouped(self, unit: ReadUnit) -> Iterator[TrajectoryBatch]:
+        """A file whose ids are not contiguous: read whole, rows grouped by id in file order,
+        trajectories in order of their first row (as ``load_long``)."""
+        file = _open(unit.path, self.id_column)
+        table = file.read(columns=self._read_columns(file.schema_arrow.names))
+        import pyarrow as pa
+
+        codes, _ = _codes(table.column(self.id_column))
+        rows = np.flatnonzero(codes >= 0)  # rows without id belong to no trajectory
+        keys = codes[rows]
+        _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+        order = np.argsort(first, kind="stable")
+        rank = np.empty_like(order)
+        rank[order] = np.arange(order.size)
+        traj = rank[inverse.ravel()]
+        grouped = rows[np.argsort(traj, kind="stable")]  # rows of each trajectory, file order
+        counts = np.bincount(traj, minlength=order.size)
+        starts = np.concatenate(([0], np.cumsum(counts)[:-1])).astype(np.int64)
+        # the blocks rule of load_long, for the ids whose rows are not one block
+        is_start = np.zeros(grouped.size, dtype=bool)
+        is_start[starts] = True
+        breaks = np.flatnonzero((np.diff(grouped) != 1) & ~is_start[1:]) + 1
+        known: dict[int, list[TrajectoryProblem]] = {}
+        for i in np.unique(np.searchsorted(starts, breaks, side="right") - 1):
+            a = int(starts[i])
+            problem = repeated_id(grouped[a : a + int(counts[i])], _ROW0, self.min_samples)
+            if problem is not None:
+                known[int(i)] = [problem]
+        ordered = table.take(pa.array(grouped))
+        size = self.batch_trajectories
+        for a in range(0, starts.size, size):
+            s = starts[a : a + size]
+            first_row = int(s[0])
+            last_row = int(starts[a + size]) if a + size < starts.size else int(grouped.size)
+            part = ordered.slice(first_row, last_row - first_row)
+            yield self._build(
+                part,
+                s - first_row,
+                grouped[first_row:last_row],
+                unit,
+                {i - a: p for i, p in known.items() if a <= i < a + size},
+            )
 
     def _emit(
-        self, table: Any, starts: np.ndarray, unit: ReadUnit, seen: set[str]
+        self, table: Any, starts: np.ndarray, first_row: int, unit: ReadUnit
     ) -> Iterator[TrajectoryBatch]:
         n_rows = table.num_rows
-        stops = np.append(starts[1:], n_rows)
-        for a in range(0, starts.size, self.batch_trajectories):
-            s = starts[a : a + self.batch_trajectories]
-            e = stops[a : a + self.batch_trajectories]
-            first, last = int(s[0]), int(e[-1])
-            yield self._build(table.slice(first, last - first), s - first, e - first, unit, seen)
+        size = self.batch_trajectories
+        for a in range(0, starts.size, size):
+            s = starts[a : a + size]
+            lo = int(s[0])
+            hi = int(starts[a + size]) if a + size < starts.size else n_rows
+            yield self._build(table.slice(lo, hi - lo), s - lo, first_row + lo, unit, {})
 
     def _column(self, table: Any, name: str | None, unit: ReadUnit) -> Any:
         if name is None:
             return None
         if name in table.column_names:
             return table.column(name)
-        value = dict(unit.partition).get(name)
-        return None if value is None else value
+        return dict(unit.partition).get(name)
 
     def _build(
-        self, table: Any, starts: np.ndarray, stops: np.ndarray, unit: ReadUnit, seen: set[str]
+        self,
+        table: Any,
+        starts: np.ndarray,
+        file_rows: int | np.ndarray,
+        unit: ReadUnit,
+        known: dict[int, list[TrajectoryProblem]],
     ) -> TrajectoryBatch:
-        cols = self._columns
-        b = starts.size
-        lengths = (stops - starts).astype(np.int64)
-        flat = np.stack(
-            [np.asarray(table.column(c).to_numpy(), dtype=np.float64) for c in cols["coords"]],
-            axis=1,
-        )
-        n_rows = flat.shape[0]
-        if cols["time"] is not None and cols["time"] in table.column_names:
-            t_flat = np.array(table.column(cols["time"]).to_numpy(), dtype=np.float64)
-        else:
-            t_flat = (np.arange(n_rows) - np.repeat(starts, lengths)).astype(np.float64)
-        ids = _ids_numpy(table.column(self.id_column).take(starts))
+        """One batch from the rows of whole trajectories (``starts``: their first rows).
 
-        def per_trajectory(name: str | None) -> tuple[np.ndarray | None, np.ndarray | None]:
+        ``file_rows``: the 0-based file row of the table's first row (rows in file order), or
+        of every table row (grouped files); ``known``: problems found on the way (by batch
+        position).
+        """
+        cols = self._columns
+        n_rows, b = table.num_rows, starts.size
+        lengths = np.diff(np.append(starts, n_rows)).astype(np.int64)
+        k = int(lengths.max())
+        is_start = np.zeros(n_rows, dtype=bool)
+        is_start[starts] = True
+        # rows flagged by a vectorised check; the wording is left to the one validator
+        flag_rows: list[np.ndarray] = []
+        coords = [_floats(table.column(c)) for c in cols["coords"]]
+        for values in coords:
+            finite = np.isfinite(values)
+            if not finite.all():
+                flag_rows.append(np.flatnonzero(~finite))
+        times = None
+        if cols["time"] is not None:
+            times = _floats(table.column(cols["time"]))
+            finite = np.isfinite(times)
+            if not finite.all():
+                flag_rows.append(np.flatnonzero(~finite))
+            steps_bad = ~(times[1:] > times[:-1]) & ~is_start[1:]
+            if steps_bad.any():
+                flag_rows.append(np.flatnonzero(steps_bad) + 1)
+        ids_codes, ids_values = _codes(table.column(self.id_column))
+        ids = _id_text(ids_codes[starts], ids_values)
+
+        per_trajectory: dict[str, tuple[np.ndarray, Any] | None] = {}
+        values_of: dict[str, np.ndarray | None] = {}
+        for what, name in (("label", cols["label"]), ("subject", cols["group"])):
             column = self._column(table, name, unit)
             if column is None:
-                return None, None
+                values_of[what] = per_trajectory[what] = None
+                continue
             if isinstance(column, str):  # a hive partition value
-                return np.full(b, column, dtype=object), None
-            values = column.to_numpy(zero_copy_only=False)
-            first = values[starts]
-            changed = np.flatnonzero(values != np.repeat(first, lengths))
-            return first, changed
+                values_of[what] = np.full(b, column, dtype=object)
+                per_trajectory[what] = None
+                continue
+            codes, dictionary = _codes(column)
+            changed = (codes[1:] != codes[:-1]) & ~is_start[1:]
+            if changed.any():
+                flag_rows.append(np.flatnonzero(changed) + 1)
+            if dictionary is not None and (codes < 0).any():
+                flag_rows.append(np.flatnonzero(codes < 0))
+            values_of[what] = _values(codes[starts], dictionary)
+            per_trajectory[what] = (codes, dictionary)
 
-        labels, label_changed = per_trajectory(cols["label"])
-        groups, group_changed = per_trajectory(cols["group"])
-
-        # vectorised checks: a flag per trajectory, the wording only for the flagged ones
-        row_bad = ~np.isfinite(flat).all(axis=1) | ~np.isfinite(t_flat)
-        step_bad = ~(t_flat[1:] > t_flat[:-1])  # time must increase within a trajectory
-        step_bad[starts[1:] - 1] = False  # ... not across the border of two trajectories
-        row_bad[1:] |= step_bad
-        flagged = np.logical_or.reduceat(row_bad, starts) | (lengths < self.min_samples)
+        flagged = set(known) | set(np.flatnonzero(lengths < self.min_samples).tolist())
+        if flag_rows:
+            owners = np.searchsorted(starts, np.concatenate(flag_rows), side="right") - 1
+            flagged.update(np.unique(owners).tolist())
         problems: list[TrajectoryProblem] = []
-        for changed, what in ((label_changed, "label"), (group_changed, "group")):
-            if changed is not None and changed.size:
-                owner = np.searchsorted(starts, changed, side="right") - 1
-                for i in np.unique(owner):
-                    problems.append(
-                        TrajectoryProblem(
-                            int(i),
-                            f"{what} changes within the trajectory; a trajectory has one {what}",
-                            trajectory_id=str(ids[i]),
-                            source=unit.path,
-                        )
-                    )
-        fresh = ids.tolist()
-        repeated = seen.intersection(fresh)
-        if len(set(fresh)) != len(fresh) or repeated:
-            counts: dict[str, int] = {}
-            for tid in fresh:
-                counts[tid] = counts.get(tid, 0) + 1
-            bad = repeated | {t for t, c in counts.items() if c > 1}
-            for i in np.flatnonzero(np.isin(ids, sorted(bad))):
-                problems.append(
-                    TrajectoryProblem(
-                        int(i),
-                        f"the rows of trajectory {ids[i]!r} are not contiguous in {unit.path}: "
-                        "sort the data by (trajectory_id, t) or write each trajectory's rows "
-                        "together",
-                        trajectory_id=str(ids[i]),
-                        source=unit.path,
-                    )
+        shared = {tid: (n, text) for tid, n, text in unit.repeated}
+        if shared:
+            for i in np.flatnonzero(np.isin(ids, list(shared))):
+                n, text = shared[str(ids[i])]
+                known.setdefault(int(i), []).insert(
+                    0, Problem.REPEATED_ID.at(None, n_blocks=n, blocks=text)
                 )
-        seen.update(fresh)
-        for i in np.flatnonzero(flagged):
-            a, e = int(starts[i]), int(stops[i])
-            for p in find_sample_problems(flat[a:e], t_flat[a:e], min_samples=self.min_samples):
+                flagged.add(int(i))
+        for i in sorted(flagged):
+            a, e = int(starts[i]), int(starts[i]) + int(lengths[i])
+            found = list(known.get(i, []))
+            for what in ("label", "subject"):
+                entry = per_trajectory[what]
+                if entry is not None:
+                    _, problem = per_trajectory_value(_values(entry[0][a:e], entry[1]), what)
+                    found += [problem] if problem is not None else []
+            positions = np.stack([c[a:e] for c in coords], axis=1)
+            found += find_sample_problems(
+                positions, None if times is None else times[a:e], min_samples=self.min_samples
+            )
+            for p in found:
+                row = p.row
+                if row is None:
+                    at = a + min(p.sample or 0, e - a - 1)
+                    file_row = file_rows + at if isinstance(file_rows, int) else file_rows[at]
+                    row = int(file_row) + _ROW0
                 problems.append(
                     dataclasses.replace(
-                        p, index=int(i), trajectory_id=str(ids[i]), source=unit.path
+                        p, index=int(i), trajectory_id=str(ids[i]), source=unit.path, row=row
                     )
                 )
         valid = np.ones(b, dtype=bool)
         valid[np.asarray([p.index for p in problems], dtype=np.int64)] = False
-        problems.sort(key=lambda p: p.index)
 
-        # one gather pads the batch (the last sample repeated)
-        k = int(lengths.max())
+        # the padded batch: one gather per column (the last sample repeated)
+        d = len(coords)
+        padded = np.empty((b, k, d), dtype=np.float64)
         if bool((lengths == k).all()):  # equal lengths: the rows are the padded batch already
-            padded_p, padded_t = flat.reshape(b, k, -1), t_flat.reshape(b, k)
+            take = None
+            for j, values in enumerate(coords):
+                padded[:, :, j] = values.reshape(b, k)
         else:
             take = starts[:, None] + np.minimum(np.arange(k)[None, :], lengths[:, None] - 1)
-            padded_p, padded_t = flat[take], t_flat[take]
+            for j, values in enumerate(coords):
+                padded[:, :, j] = values[take]
+        if times is not None:
+            padded_t = times.reshape(b, k) if take is None else times[take]
+            if not padded_t.flags.writeable:  # arrow's own buffer: torch wants writable memory
+                padded_t = padded_t.copy()
+        elif self.dt is not None:
+            steps = np.minimum(np.arange(k)[None, :], lengths[:, None] - 1)
+            padded_t = steps.astype(np.float64) * self.dt
+        else:
+            padded_t = None
         return TrajectoryBatch(
-            padded_positions=padded_p,
+            padded_positions=padded,
             padded_timestamps=padded_t,
             lengths=lengths,
             ids=ids,
-            labels=labels,
-            groups=groups,
+            labels=values_of["label"],
+            groups=values_of["subject"],
             valid=valid,
             problems=problems,
             coord_names=list(cols["coords"]),
             source=unit.path,
         )
+
+
+def _codes_of(column: Any, value: Any, equal: bool) -> np.ndarray:
+    """Rows of ``column`` equal (``equal=True``) or not equal to the scalar ``value``."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    if isinstance(value, pa.DictionaryScalar):
+        value = value.value
+    codes, values = _codes(column)
+    if values is None:
+        code = value.as_py()
+    else:
+        code = pc.index(values, value.cast(values.type)).as_py()  # -1: not in this batch
+    return (codes == code) if equal else (codes != code)
+
+
+def _same_value(code: Any, values: Any, other_code: Any, other_values: Any) -> bool:
+    """Whether two codes from :func:`_codes` (maybe of different dictionaries) are one value."""
+    if values is None or other_values is None:
+        if values is None and other_values is None:
+            return bool(code == other_code)
+        a = code if values is None else values[int(code)].as_py()
+        b = other_code if other_values is None else other_values[int(other_code)].as_py()
+        return a == b
+    return values[int(code)].as_py() == other_values[int(other_code)].as_py()
