@@ -43,7 +43,6 @@ over all samples, pauses included, since they are part of the timing.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field, replace
 
 import torch
@@ -62,13 +61,19 @@ from ._batch import (
     raise_or_keep,
 )
 from ._params import TensorParams, default_chunk_size, nan_invalid, run_chunked
+from ._scaling import (
+    SCALINGS,
+    IllConditionedWarning,
+    amplitude_of,
+    scaling_problems,
+    warn_ill_conditioned,
+)
 from ._spline import bessel_tangents, spline_tangents
 from ._threads import KERNEL_CHUNK_SIZE
 from .basis import basis_centers, basis_widths, normalized_basis, ridge_projection
 
 __all__ = ["ALDMPConfig", "ALDMPParams", "IllConditionedWarning", "fit_aldmp", "SCALINGS"]
 
-SCALINGS = ("length", "goal", "none")
 INTERPOLATIONS = ("spline", "hermite", "penalized")
 
 
@@ -251,102 +256,6 @@ class ALDMPParams(TensorParams):
     @property
     def dim(self) -> int:
         return int(self.weights.shape[1])
-
-
-def amplitude_of(scaling: str, start: Tensor, goal: Tensor, length: Tensor) -> Tensor:
-    """Diagonal of the forcing-term scaling (eq. 4) for a scaling mode, shape (B, d)."""
-    if scaling == "goal":
-        return goal - start
-    if scaling == "length":
-        return length.unsqueeze(-1).expand_as(goal).clone()
-    return torch.ones_like(goal)
-
-
-def scaling_problems(
-    valid: Tensor,
-    L: Tensor,
-    start: Tensor,
-    goal: Tensor,
-    scaling: str,
-    *,
-    require_motion: bool,
-    dtype: torch.dtype | None = None,
-) -> tuple[Tensor, list[TrajectoryProblem]]:
-    """Trajectories the forcing-term scaling (eq. 4) cannot handle, shared by AL-DMP and DMP fits.
-
-    ``require_motion``: a path of zero length is a problem (always for AL-DMPs, which divide by
-    L; for DMPs only with ``scaling="length"``). With ``scaling="goal"`` a start that equals the
-    goal in some dimension is a problem (the paper's diag(g - y0) divides by zero there).
-    ``dtype``: the dtype the data were given in, whose rounding the tests allow for (default:
-    that of ``start``; a fit done in float64 on float32 data passes float32).
-    """
-    problems: list[TrajectoryProblem] = []
-    dtype = start.dtype if dtype is None else dtype
-    scale = torch.maximum(start.abs().amax(-1), goal.abs().amax(-1)).clamp_min(1e-30)
-    eps = torch.finfo(dtype).eps
-    zero = valid & (L <= 100 * eps * scale) if require_motion else torch.zeros_like(valid)
-    for i in torch.nonzero(zero).flatten().tolist():
-        if float(L[i]) > 0:  # it moves, but by less than the rounding of its coordinates
-            problems.append(
-                Problem.BELOW_ROUNDING.at(i, moved=float(L[i]), dtype=dtype, scale=float(scale[i]))
-            )
-        else:
-            problems.append(Problem.NEVER_MOVES.at(i))
-    bad = zero
-    if scaling == "goal":
-        amp = (goal - start).abs()
-        limit = 1e-6 * L.clamp_min(scale * eps).unsqueeze(-1)
-        degenerate = valid & ~bad & (amp <= limit).any(-1)
-        for i in torch.nonzero(degenerate).flatten().tolist():
-            dims = torch.nonzero(amp[i] <= limit[i]).flatten().tolist()
-            problems.append(Problem.START_IS_GOAL.at(i, dims=dims))
-        bad = bad | degenerate
-    return bad, problems
-
-
-class IllConditionedWarning(UserWarning):
-    """Fitted parameters that are valid but dominated by the conditioning of the problem."""
-
-
-#: ``scaling="goal"`` warns when ``L / |g - y0|`` exceeds this in some dimension.
-GOAL_CONDITIONING_LIMIT = 100.0
-
-
-def warn_ill_conditioned(
-    scaling: str, valid: Tensor, start: Tensor, goal: Tensor, length: Tensor
-) -> None:
-    """Warn (:class:`IllConditionedWarning`) when ``scaling="goal"`` amplifies the forcing term.
-
-    The paper's scaling ``diag(g - y0)`` (eq. 4) divides the forcing term by ``g - y0``: where a
-    trajectory ends almost where it started in some dimension its weights grow like
-    ``L / |g - y0|`` (3.5e8 at 1e-6) and describe the noise of that ratio more than the movement.
-    Exactly coinciding ends are reported as problems by :func:`scaling_problems`; this warns from
-    ``L / |g - y0| > GOAL_CONDITIONING_LIMIT`` on.
-    """
-    if scaling != "goal" or not bool(valid.any()):
-        return
-    with torch.no_grad():
-        gap = (goal - start).abs().double()
-        ratio = length.double().unsqueeze(-1) / gap.clamp_min(torch.finfo(torch.float64).tiny)
-        ratio = torch.where(valid.unsqueeze(-1), ratio.nan_to_num(0.0), torch.zeros_like(ratio))
-        worst = ratio.amax(-1)
-        rows = torch.nonzero(worst > GOAL_CONDITIONING_LIMIT).flatten()
-    if rows.numel() == 0:
-        return
-    i = int(rows[worst[rows].argmax()])
-    j = int(ratio[i].argmax())
-    listed = rows[:10].tolist()
-    warnings.warn(
-        f"{rows.numel()} trajector{'y' if rows.numel() == 1 else 'ies'} (index {listed}"
-        f"{' ...' if rows.numel() > 10 else ''}) end within "
-        f"{100 / GOAL_CONDITIONING_LIMIT:g} % of the path length of their start in some "
-        f"dimension (worst: index {i}, dimension {j}, |g - y0| = {float(gap[i, j]):.3g} for "
-        f"L = {float(length[i]):.3g}): scaling='goal' divides the forcing term by g - y0 "
-        f"(eq. 4), which amplifies their weights by up to {float(worst[i]):.3g} and makes them "
-        "mostly noise; use scaling='length'",
-        IllConditionedWarning,
-        stacklevel=3,
-    )
 
 
 def _degenerate_problems(

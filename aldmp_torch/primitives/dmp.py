@@ -40,11 +40,13 @@ from ._batch import (
     prepare_batch,
     raise_or_keep,
 )
+from ._linalg import EAGER, Solvers
 from ._params import TensorParams, nan_invalid, run_chunked
+from ._scaling import SCALINGS, amplitude_of, scaling_problems, warn_ill_conditioned
 from ._spline import spline_tangents
-from .basis import normalized_basis, ridge_projection
+from .basis import basis_projection
 
-__all__ = ["DMPConfig", "DMPParams", "fit_dmp"]
+__all__ = ["DMPConfig", "DMPParams", "fit_dmp", "dmp_core", "dmp_path", "dmp_projection"]
 
 
 @dataclass(frozen=True)
@@ -69,9 +71,16 @@ class DMPConfig:
         """Resampled points of the fit, ``n_resample or max(100, 5 n_basis)``."""
         return self.n_resample or max(100, 5 * self.n_basis)
 
-    def check(self) -> DMPConfig:
-        from .aldmp import SCALINGS
+    @property
+    def basis(self) -> str:
+        """The basis family (:data:`~aldmp_torch.primitives.basis.BASES`) of the forcing term."""
+        return "gaussian"
 
+    @property
+    def basis_options(self) -> dict:
+        return {"alpha_x": self.alpha_x}
+
+    def check(self) -> DMPConfig:
         if self.n_basis < 1:
             raise ConfigError("n_basis must be >= 1")
         if not self.alpha_x > 0 or not self.alpha_z > 0:
@@ -162,7 +171,6 @@ def fit_dmp(
     DMPParams
     """
     from ._time_kernel import KERNEL_CHUNK_SIZE, use_time_kernel
-    from .aldmp import warn_ill_conditioned
 
     if not torch.is_tensor(positions):
         positions = torch.as_tensor(positions)
@@ -196,8 +204,6 @@ def _fit_dmp_chunk(
     backend: str = "torch",
 ) -> DMPParams:
     """One chunk of :func:`fit_dmp` (computed in float64, returned in the input dtype)."""
-    from .aldmp import amplitude_of, scaling_problems
-
     cfg = (config or DMPConfig()).check()
     if backend != "torch":
         from ._time_kernel import use_time_kernel
@@ -220,9 +226,7 @@ def _fit_dmp_chunk(
         min_samples=cfg.min_samples,
         relative_time=True,
     )
-    pos, t, n = batch.positions, batch.timestamps, batch.lengths
-    _, L = chord_arc_length(pos, n)
-    start, goal = pos[:, 0], _gather_last(pos, n)
+    L, start, goal = dmp_path(batch.positions, batch.lengths)
     bad, problems = scaling_problems(
         batch.valid,
         L,
@@ -234,28 +238,12 @@ def _fit_dmp_chunk(
     )
     if bad.any():
         batch = mark_bad(batch, bad, problems)
-        pos, t, n = batch.positions, batch.timestamps, batch.lengths
-        _, L = chord_arc_length(pos, n)
-        start, goal = pos[:, 0], _gather_last(pos, n)
+        L, start, goal = dmp_path(batch.positions, batch.lengths)
     raise_or_keep(batch.problems, on_error)
-
-    t0 = t[:, :1]
-    tau = _gather_last(t, n) - t0.squeeze(1)
-    # Normalised time u = (t - t0) / tau; the padding keeps increasing past u = 1.
-    u_s = (t - t0) / tau.unsqueeze(1)
-    h = (u_s[:, 1:] - u_s[:, :-1]).clamp_min(torch.finfo(f64).tiny)
-    pt = pos.transpose(1, 2)
-    tangents = spline_tangents(pt[:, :, 1:] - pt[:, :, :-1], h, n).transpose(1, 2)
-    n_out = cfg.resample_size
-    u = torch.linspace(0.0, 1.0, n_out, dtype=f64, device=pos.device)
-    y, yu, yuu = hermite_resample(pos, u_s, n, u.expand(pos.shape[0], n_out), tangents)
-    x = torch.exp(-cfg.alpha_x * u)
-    amp = amplitude_of(cfg.scaling, start, goal, L)
-    f = yuu - cfg.alpha_z * (cfg.beta * (goal.unsqueeze(1) - y) - yu)
-    f = f / (amp.unsqueeze(1) * x.view(1, -1, 1))
-    proj = ridge_projection(normalized_basis(x, cfg.n_basis, cfg.alpha_x), cfg.regularization)
-    w = torch.einsum("bjd,jn->bdn", f, proj)
-    z0 = yu[:, 0]
+    u, x, proj = dmp_projection(cfg, batch.positions.device)
+    w, z0, tau, amp = dmp_core(
+        batch.positions, batch.timestamps, batch.lengths, L, start, goal, cfg, u, x, proj
+    )
     w, goal, start, z0, tau, amp, L = nan_invalid(batch.valid, w, goal, start, z0, tau, amp, L)
     names = ("weights", "goal", "start", "z0", "tau", "amplitude", "length")
     out, valid, problems = cast_results(
@@ -266,6 +254,78 @@ def _fit_dmp_chunk(
     )
     raise_or_keep(problems, on_error)
     return DMPParams(**out, valid=valid, problems=problems, config=cfg)
+
+
+def dmp_projection(cfg: DMPConfig, device=None) -> tuple[Tensor, Tensor, Tensor]:
+    """The shared grid of the DMP fit, float64: ``u`` (J,) uniform in normalised time, its
+    phase ``x = exp(-alpha_x u)`` (eq. 3) and the ridge projection ``P`` (J, N), ``w = P^T f``."""
+    u = torch.linspace(0.0, 1.0, cfg.resample_size, dtype=torch.float64, device=device)
+    x = torch.exp(-cfg.alpha_x * u)
+    proj = basis_projection(cfg.basis, x, cfg.n_basis, cfg.regularization, **cfg.basis_options)
+    return u, x, proj
+
+
+def dmp_path(pos: Tensor, n: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """Chord length ``L`` (B,), start ``y0`` and goal ``g`` (B, d) of a prepared batch."""
+    _, L = chord_arc_length(pos, n)
+    return L, pos[:, 0], _gather_last(pos, n)
+
+
+def dmp_core(
+    pos: Tensor,
+    t: Tensor,
+    n: Tensor,
+    L: Tensor,
+    start: Tensor,
+    goal: Tensor,
+    cfg: DMPConfig,
+    u: Tensor,
+    x: Tensor,
+    proj: Tensor,
+    solvers: Solvers = EAGER,
+):
+    """The DMP fit of a prepared float64 batch (shapes only, no branches: it traces).
+
+    The C2 cubic spline of each trajectory over normalised time ``u = (t - t0) / tau`` (the
+    padding keeps increasing past u = 1), resampled at the grid ``u``; the forcing targets
+    ``F = y_uu - alpha_z (beta_z (g - y) - y_u)`` divided by ``amp x`` (eqs. 1-4) projected
+    onto the basis.
+
+    Parameters
+    ----------
+    pos : Tensor of float64, shape (B, K, d)
+        Positions, padding filled with the last sample (``_batch.prepare_batch``).
+    t : Tensor of float64, shape (B, K)
+        Timestamps, strictly increasing over the whole padded length.
+    n : Tensor, shape (B,)
+    L, start, goal : Tensor
+        From :func:`dmp_path`.
+    u, x, proj : Tensor
+        From :func:`dmp_projection`.
+    solvers : Solvers
+        :data:`~._linalg.EAGER` or :data:`~._linalg.TRACEABLE`.
+
+    Returns
+    -------
+    weights : Tensor, shape (B, d, N)
+    z0 : Tensor, shape (B, d)
+        ``y_u(0) = tau y_dot(0)``.
+    tau : Tensor, shape (B,)
+    amplitude : Tensor, shape (B, d)
+    """
+    f64 = torch.float64
+    t0 = t[:, :1]
+    tau = _gather_last(t, n) - t0.squeeze(1)
+    u_s = (t - t0) / tau.unsqueeze(1)
+    h = (u_s[:, 1:] - u_s[:, :-1]).clamp_min(torch.finfo(f64).tiny)
+    pt = pos.transpose(1, 2)
+    tangents = spline_tangents(pt[:, :, 1:] - pt[:, :, :-1], h, n, solvers.tridiagonal)
+    y, yu, yuu = hermite_resample(pos, u_s, n, u.expand(pos.shape[0], -1), tangents.transpose(1, 2))
+    amp = amplitude_of(cfg.scaling, start, goal, L)
+    f = yuu - cfg.alpha_z * (cfg.beta * (goal.unsqueeze(1) - y) - yu)
+    f = f / (amp.unsqueeze(1) * x.view(1, -1, 1))
+    w = torch.einsum("bjd,jn->bdn", f, proj)
+    return w, yu[:, 0], tau, amp
 
 
 def _fit_dmp_kernel(positions, timestamps, lengths, cfg: DMPConfig, dt: float, on_error: str):
@@ -279,7 +339,7 @@ def _fit_dmp_kernel(positions, timestamps, lengths, cfg: DMPConfig, dt: float, o
     from ._params import scatter_deferred
     from ._threads import run_in_threads
     from ._time_kernel import STATUS_OK, _input_arrays, dmp_targets
-    from .aldmp import _project_targets, amplitude_of
+    from .aldmp import _project_targets
 
     def reference(pos, t, n, on_error):
         return _fit_dmp_chunk(pos, t, n, cfg, dt=dt, on_error=on_error)

@@ -34,13 +34,14 @@ from torch import Tensor
 
 from ..errors import ConfigError
 from ..problems import Problem
-from ._batch import _gather_last, chord_arc_length, hermite_resample
+from ._batch import _gather_last, chord_arc_length
 from ._linalg import SCAN_STEPS, TRACEABLE, ridge_solve, spd_solve, tridiagonal_solve
+from ._scaling import scaling_codes
 from ._spline import bessel_tangents, spline_tangents
 from .aldmp import ALDMPConfig, _chord_lengths, _compact_time, _moving_segments, amplitude_of
 from .basis import normalized_basis, ridge_projection
 from .bspline import BSplineConfig, bspline_core, bspline_projection
-from .dmp import DMPConfig
+from .dmp import DMPConfig, dmp_core, dmp_path, dmp_projection
 
 __all__ = [
     "SCAN_STEPS",
@@ -288,58 +289,40 @@ class TraceableALDMP(torch.nn.Module):
 
 
 class TraceableDMP(torch.nn.Module):
-    """Branch-free :func:`~aldmp_torch.primitives.fit_dmp` (weights, L, tau, y0, g)."""
+    """Branch-free :func:`~aldmp_torch.primitives.fit_dmp` (weights, L, tau, y0, g):
+    :func:`prepare_status`, :func:`~aldmp_torch.primitives._scaling.scaling_codes` and the fit's
+    own :func:`~aldmp_torch.primitives.dmp.dmp_core`."""
 
     def __init__(self, config: DMPConfig, dtype: torch.dtype):
         super().__init__()
         cfg = config.check()
         self.config, self.dtype = cfg, dtype
-        # fit_dmp works in float64 whatever the input dtype
-        u = torch.linspace(0.0, 1.0, cfg.resample_size, dtype=torch.float64)
-        x = torch.exp(-cfg.alpha_x * u)
-        proj = ridge_projection(normalized_basis(x, cfg.n_basis, cfg.alpha_x), cfg.regularization)
+        u, x, proj = dmp_projection(cfg)  # fit_dmp works in float64 whatever the input dtype
         self.register_buffer("u", u)
         self.register_buffer("x", x)
         self.register_buffer("proj", proj)
 
     def forward(self, positions: Tensor, t: Tensor, n: Tensor):
-        # As fit_dmp: time relative to the first sample, everything in float64, the C2 spline
-        # over normalised time u = (t - t0) / tau (tau cancels from the targets).
+        # As fit_dmp: time relative to the first sample in the input's precision, then float64.
         cfg = self.config
-        in_eps = torch.finfo(positions.dtype).eps
+        eps = torch.finfo(positions.dtype).eps  # the rounding of the input dtype
         t = t - torch.where(torch.isfinite(t[:, :1]), t[:, :1], torch.zeros_like(t[:, :1]))
         positions, t = positions.to(torch.float64), t.to(torch.float64)
         pos, t, n, _, status = prepare_status(positions, t, n, cfg.min_samples)
-        _, L = chord_arc_length(pos, n)
-        start, goal = pos[:, 0], _gather_last(pos, n)
-        # the scale of primitives.aldmp.scaling_problems, shared with the AL-DMP fit
-        scale = torch.maximum(start.abs().amax(-1), goal.abs().amax(-1)).clamp_min(1e-30)
-        eps = in_eps  # the rounding of the input dtype
-        ok = status == 0
-        if cfg.scaling == "length":
-            zero = ok & (L <= 100 * eps * scale)
-            zero_code = torch.where(
-                L > 0,
-                torch.full_like(status, Problem.BELOW_ROUNDING),
-                torch.full_like(status, Problem.NEVER_MOVES),
-            )
-            status = torch.where(zero, zero_code, status)
-        elif cfg.scaling == "goal":
-            amp0 = (goal - start).abs()
-            bad = ok & (amp0 <= 1e-6 * L.clamp_min(scale * eps).unsqueeze(-1)).any(-1)
-            status = torch.where(bad, torch.full_like(status, Problem.START_IS_GOAL), status)
-        t0 = t[:, :1]
-        tau = _gather_last(t, n) - t0.squeeze(1)
-        u_s = (t - t0) / tau.unsqueeze(1)
-        h = (u_s[:, 1:] - u_s[:, :-1]).clamp_min(torch.finfo(torch.float64).tiny)
-        pt = pos.transpose(1, 2)
-        tangents = spline_tangents_scan(pt[:, :, 1:] - pt[:, :, :-1], h, n).transpose(1, 2)
-        u, x = self.u.to(torch.float64), self.x.to(torch.float64)
-        y, yu, yuu = hermite_resample(pos, u_s, n, u.expand(pos.shape[0], -1), tangents)
-        amp = amplitude_of(cfg.scaling, start, goal, L)
-        f = yuu - cfg.alpha_z * (cfg.beta * (goal.unsqueeze(1) - y) - yu)
-        f = f / (amp.unsqueeze(1) * x.view(1, -1, 1))
-        w = torch.einsum("bjd,jn->bdn", f, self.proj.to(torch.float64))
+        L, start, goal = dmp_path(pos, n)
+        codes, _, _ = scaling_codes(
+            status == 0,
+            L,
+            start,
+            goal,
+            cfg.scaling,
+            require_motion=cfg.scaling == "length",
+            eps=eps,
+        )
+        status = torch.where(codes > 0, codes, status)
+        w, _, tau, _ = dmp_core(
+            pos, t, n, L, start, goal, cfg, self.u, self.x, self.proj, TRACEABLE
+        )
         blocks = {
             "length": L,
             "duration": tau,
