@@ -446,6 +446,14 @@ def test_reference_test_set_latency_and_recognizer_peer():
     assert parsed["testset"] == "resampled" and parsed["metric"] == "balanced_accuracy"
     summary = logger.tables["summary.csv"]
     assert {"fit_time", "time_per_trajectory", "latency_single"} <= set(summary.columns)
+    # the recognizer on raw trajectories is logged like the feature models (issue 12)
+    from aldmp_torch.recognition.recognizer_model import RecognizerModel
+
+    assert isinstance(logger.models["raw-al_cnn"], RecognizerModel)
+    assert logger.models["raw-al_cnn"].coord_names_ == list(
+        ex.load_dataset(cfg["dataset"]).coord_names
+    )
+    assert not any(k.startswith("aldmp.model_not_logged") for k in logger.tags)
 
 
 def test_grid_search_folds_are_grouped_in_subject_protocols():
@@ -457,3 +465,57 @@ def test_grid_search_folds_are_grouped_in_subject_protocols():
     assert fit_kwargs(grid, {"protocol": "cross_subject"}, groups) == {"groups": groups}
     assert fit_kwargs(grid, {"protocol": "ratio"}, groups) == {}
     assert fit_kwargs(make_classifier("linear_svm"), {"protocol": "subjects"}, groups) == {}
+
+
+@pytest.mark.slow
+def test_recognizers_on_raw_trajectories_are_logged_and_predict_as_in_memory(tmp_path, capsys):
+    # issue 12: peers (the recommended ensemble, arc-length views, DTW, MiniRocket) were not
+    # logged (tag aldmp.model_not_logged.<name>); now they are MLflow models for aldmp-predict
+    from aldmp_torch.datasets import load_long
+    from aldmp_torch.export.mlflow_model import load_model
+    from aldmp_torch.export.predict import main as predict_main
+    from aldmp_torch.recognition.recognizer_model import RecognizerModel
+
+    store = f"sqlite:///{tmp_path}/mlflow.db"
+    peers = {
+        "recommended": {
+            "_target_": "aldmp_torch.recognition.recommended_classifier",
+            "views": {"body": {}, "hand": {"joints": 1}},
+            "n_samples": 16,
+            "n_kernels": 84,
+            "cv": 2,
+        },
+    }
+    cfg = tiny_cfg(
+        features={"aldmp": {"_target_": "aldmp_torch.features.ALDMPFeatures", "n_basis": 8}},
+        peers=peers,
+        split={"protocol": "ratio", "ratios": [0.5], "seeds": [0]},
+        tracking={"enabled": True, "uri": store},
+        warp={"tests": {}},
+    )
+    cli.run_task(cfg, context={})
+    client = trk.make_client(store)
+    (run,) = client.search_runs([client.get_experiment_by_name("tiny_test").experiment_id])
+    assert run.info.status == "FINISHED"
+    tags = run.data.tags
+    assert not any(k.startswith("aldmp.model_not_logged") for k in tags)
+    assert {"aldmp.model.aldmp-linear_svm", "aldmp.model.raw-recommended"} <= set(tags)
+    # the logged model predicts what the same recognizer fitted in memory predicts
+    ts = ex.load_dataset(cfg["dataset"])
+    uri = f"runs:/{run.info.run_id}/raw-recommended"
+    logged = load_model(uri, tracking_uri=store)
+    assert isinstance(logged, RecognizerModel)
+    in_memory = ex._peer_factory("recommended", peers["recommended"])(0).fit(ts, ts.labels)
+    frame = pd.DataFrame(ts.to_long_columns()).drop(columns=["subject"], errors="ignore")
+    frame.to_csv(tmp_path / "data.csv", index=False)
+    out = tmp_path / "pred.csv"
+    capsys.readouterr()
+    argv = [str(tmp_path / "data.csv"), "--model", uri, "--tracking-uri", store]
+    assert predict_main([*argv, "--output", str(out)]) == 0
+    pred = pd.read_csv(out, float_precision="round_trip")
+    again = load_long(tmp_path / "data.csv")
+    np.testing.assert_array_equal(
+        pred["label"].astype(str).to_numpy(), in_memory.predict(again).astype(str)
+    )
+    proba = pred[[f"proba.{c}" for c in logged.classes_]].to_numpy()
+    np.testing.assert_array_equal(proba, in_memory.predict_proba(again))  # bit-identical

@@ -16,6 +16,14 @@ On disk a model is a folder (``aldmp_model/``):
 ``classifier.npz``
     The torch classifiers' state (weights, biases, standardisation) as plain arrays, read with
     ``allow_pickle=False``; their hyperparameters are in the JSON.
+``recognizer.npz``
+    Instead of the three above, for a recognizer on raw trajectories
+    (:class:`~aldmp_torch.recognition.recognizer_model.RecognizerModel`: the recommended
+    ensemble, arc-length views in front of MiniRocket, DTW 1-NN or the 1-D CNN): the arrays of
+    its components (MiniRocket kernels and ridge head, DTW training series, CNN weights, ...),
+    read with ``allow_pickle=False``; the JSON holds the component tree (``"recognizer"``, one
+    node a component, written and read by :mod:`aldmp_torch.export.components`). Such a model
+    has format version 2 (older versions of the package refuse it with "newer format").
 
 The MLflow flavour (:mod:`aldmp_torch.export.mlflow_model`) stores this folder as the data of a
 ``python_function`` model.
@@ -36,6 +44,16 @@ from typing import Any
 import numpy as np
 
 from aldmp_torch.errors import ConfigError, ModelError
+from aldmp_torch.export.components import (
+    Reader,
+    Writer,
+    decode_component,
+    encode_component,
+    load_arrays,
+    save_arrays,
+)
+from aldmp_torch.export.components import classes_from as _classes_from
+from aldmp_torch.export.components import classes_record as _classes_record
 from aldmp_torch.export.runtime import manifest_digest, read_listed_file, sha256_file
 from aldmp_torch.recognition.trajectory_classifier import (
     ID_COLUMN,
@@ -64,7 +82,11 @@ __all__ = [
 ]
 
 MODEL_FORMAT = "aldmp_torch-model"
-MODEL_FORMAT_VERSION = 1
+#: The newest format this version reads (1: feature transformer + classifier; 2: adds
+#: recognizers on raw trajectories). A model is written with the lowest version that holds it.
+MODEL_FORMAT_VERSION = 2
+_FEATURE_MODEL_VERSION = 1
+_RECOGNIZER_FILE = "recognizer.npz"
 #: Name of the model folder inside an MLflow model (``data/aldmp_model``).
 MODEL_DIR = "aldmp_model"
 MODEL_FILE = "aldmp_model.json"
@@ -118,23 +140,26 @@ def pip_requirements() -> list[str]:
     return [f"{n}=={v}" for n, v in package_versions().items()]
 
 
-def _classes_record(classes: np.ndarray) -> dict[str, Any]:
-    return {
-        "values": [c.item() if isinstance(c, np.generic) else c for c in classes],
-        "dtype": np.asarray(classes).dtype.str,
-    }
-
-
-def _classes_from(record: Mapping[str, Any]) -> np.ndarray:
-    return np.asarray(record["values"], dtype=np.dtype(record["dtype"]))
+def _is_recognizer(model: Any) -> bool:
+    """A raw-trajectory recognizer (RecognizerModel) rather than features + classifier."""
+    return getattr(model, "recognizer_", None) is not None
 
 
 def model_tags(model: TrajectoryClassifier, prefix: str = "aldmp") -> dict[str, str]:
-    """MLflow tags describing a model: package version, feature parameters, input."""
+    """MLflow tags describing a model: package version, feature parameters (or the
+    recognizer's class for a recognizer on raw trajectories), input."""
+    if _is_recognizer(model):
+        what = {f"{prefix}.recognizer.class": type(model.recognizer_).__name__}
+    else:
+        what = {
+            f"{prefix}.features.class": model.feature_params_["class"],
+            f"{prefix}.features.params": json.dumps(
+                model.feature_params_["params"], sort_keys=True
+            ),
+        }
     return {
         f"{prefix}.package_version": _version("aldmp_torch") or "unknown",
-        f"{prefix}.features.class": model.feature_params_["class"],
-        f"{prefix}.features.params": json.dumps(model.feature_params_["params"], sort_keys=True),
+        **what,
         f"{prefix}.input.n_dims": str(model.n_dims_),
         f"{prefix}.input.coord_names": json.dumps(model.coord_names_),
         f"{prefix}.input.units": json.dumps(model.input_units_),
@@ -342,30 +367,41 @@ def save_model(
     folder = Path(path)
     if folder.exists() and any(folder.iterdir()):
         raise ConfigError(f"{folder} exists and is not empty; choose a new folder")
+    recognizer = _is_recognizer(model)
+    if recognizer:
+        writer = Writer()
+        node = encode_component(model.recognizer_, writer)  # ConfigError before any file
     folder.mkdir(parents=True, exist_ok=True)
-    node = _encode_classifier(model.classifier_, folder)
+    if recognizer:
+        (folder / _RECOGNIZER_FILE).write_bytes(save_arrays(writer.arrays))
+        content: dict[str, Any] = {"recognizer": node, "recognizer_file": _RECOGNIZER_FILE}
+    else:
+        node = _encode_classifier(model.classifier_, folder)
+        content = {
+            "features": model.feature_params_,
+            "n_features": model.n_features_,
+            "classifier": node,
+        }
     files = {p.name: sha256_file(p) for p in sorted(folder.iterdir()) if p.is_file()}
     manifest = {
         "format": MODEL_FORMAT,
-        "format_version": MODEL_FORMAT_VERSION,
+        "format_version": MODEL_FORMAT_VERSION if recognizer else _FEATURE_MODEL_VERSION,
         "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "package_version": _version("aldmp_torch") or "unknown",
         "versions": package_versions(),
-        "features": model.feature_params_,
-        "n_features": model.n_features_,
+        **content,
         "input": {
             "n_dims": model.n_dims_,
             "coord_names": list(model.coord_names_),
             "units": model.input_units_,
             "id_column": ID_COLUMN,
             "time_column": TIME_COLUMN,
-            "dt": model.features_.dt,
+            "dt": None if recognizer else model.features_.dt,
             "description": INPUT_DESCRIPTION,
         },
         "classes": _classes_record(model.classes_),
         "score_kind": model.score_kind_,
         "score_layout": model.score_layout_,
-        "classifier": node,
         "metadata": _jsonable(dict(metadata or {})),
         "files": files,
     }
@@ -437,8 +473,32 @@ def _read_manifest(folder: Path) -> dict[str, Any]:
     return manifest
 
 
+def _load_recognizer(folder: Path, manifest: Mapping[str, Any]) -> TrajectoryClassifier:
+    from aldmp_torch.recognition.recognizer_model import RecognizerModel
+
+    data = read_listed_file(
+        folder, manifest["files"], manifest.get("recognizer_file"), what="recognizer file"
+    )
+    recognizer = decode_component(manifest["recognizer"], Reader(load_arrays(data)))
+    model = RecognizerModel.from_fitted(
+        recognizer,
+        n_dims=int(manifest["input"]["n_dims"]),
+        coord_names=manifest["input"]["coord_names"],
+        units=manifest["input"].get("units"),
+    )
+    classes = _classes_from(manifest["classes"])
+    if not np.array_equal(np.asarray(model.classes_).astype(str), classes.astype(str)):
+        raise ModelError(f"{folder}: the recognizer's classes differ from the manifest's")
+    if model.score_kind_ != manifest.get("score_kind"):
+        raise ModelError(f"{folder}: the recognizer's scores differ from the manifest's")
+    model.manifest_ = dict(manifest)
+    return model
+
+
 def _load_folder(folder: Path, *, device: str | None = None) -> TrajectoryClassifier:
     manifest = _read_manifest(folder)
+    if "recognizer" in manifest:
+        return _load_recognizer(folder, manifest)
     spec = manifest["features"]
     if device is None:
         saved = str((spec.get("params") or {}).get("device", "cpu"))
@@ -476,9 +536,13 @@ def copy_model_folder(source: str | os.PathLike, dest: str | os.PathLike) -> Pat
 
 def describe(model: TrajectoryClassifier) -> dict[str, Any]:
     """Short JSON-serializable description (for CLIs)."""
+    what: dict[str, Any] = (
+        {"recognizer": type(model.recognizer_).__name__}
+        if _is_recognizer(model)
+        else {"features": model.feature_params_, "n_features": model.n_features_}
+    )
     return {
-        "features": model.feature_params_,
-        "n_features": model.n_features_,
+        **what,
         "n_dims": model.n_dims_,
         "coord_names": list(model.coord_names_),
         "classes": _classes_record(model.classes_)["values"],

@@ -164,6 +164,13 @@ def export_standalone(
     """
     from aldmp_torch.export.runtime import ExportedClassifier
 
+    if getattr(model, "recognizer_", None) is not None:
+        raise ModelError(
+            f"a recognizer on raw trajectories ({type(model.recognizer_).__name__}) has no ONNX "
+            "export: the arc-length resampling (a data-dependent search along each path), "
+            "MiniRocket's dilated kernels, DTW and the view ensemble are not expressed as ONNX "
+            "graphs here; use the MLflow model itself (aldmp-predict --model <the same source>)"
+        )
     folder = Path(out)
     if folder.exists() and any(folder.iterdir()):
         raise ConfigError(f"{folder} exists and is not empty; choose a new folder")

@@ -361,7 +361,7 @@ def run(cfg: Mapping[str, Any], logger: RunLogger | None = None) -> dict[str, fl
 
     if out.selected_views:
         logger.set_tags({f"aldmp.selected_views.{k}": v for k, v in out.selected_views.items()})
-    _log_models(cfg, models, features, X, ts, used, labels, seeds[0], logger)
+    _log_models(cfg, models, features, X, ts, used, labels, seeds[0], logger, split_cfg)
 
     # 5. aggregates --------------------------------------------------------------------------
     summary, final = _aggregate(pd.DataFrame(out.rows), logger)

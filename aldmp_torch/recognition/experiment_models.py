@@ -226,44 +226,55 @@ def _log_models(
     labels: np.ndarray,
     seed: int,
     logger: RunLogger,
+    split_cfg: Mapping[str, Any] | None = None,
 ) -> None:
-    """Trained models, refitted on every usable trajectory (opt out: model_logging: false)."""
+    """Trained models, refitted on every usable trajectory (opt out: model_logging: false).
+
+    Feature models are logged as feature transformer + classifier, recognizers on raw
+    trajectories (peers) as :class:`~aldmp_torch.recognition.recognizer_model.RecognizerModel`;
+    both are refitted as in the evaluation (the inner folds grouped by subject where the split
+    protocol is by subject). A recognizer the model file cannot hold (a component without a
+    registered writer) is named in the run's tag ``aldmp.model_not_logged.<name>`` with the
+    reason, and the run goes on.
+    """
     if not cfg.get("model_logging", True):
         return
+    from aldmp_torch.errors import ConfigError
+    from aldmp_torch.recognition.recognizer_model import RecognizerModel
     from aldmp_torch.recognition.trajectory_classifier import TrajectoryClassifier
 
     units = (getattr(ts, "metadata", None) or {}).get("units")
-    exported = [m for m in models if not m.is_peer]  # peers on raw data are not exported
-    for model in models:
-        if model.is_peer:  # said in the run rather than skipped silently
-            logger.set_tags(
-                {
-                    f"aldmp.model_not_logged.{model.classifier}": (
-                        "a recognizer on raw trajectories (DTW, MiniRocket, arc-length views): "
-                        "the pickle-free model format stores feature transformers and feature "
-                        "classifiers only"
-                    )
-                }
-            )
-    for i, model in enumerate(exported):
+    groups = None if ts.groups is None else np.asarray(ts.groups)[used]
+    split_cfg = dict(split_cfg or {})
+    for i, model in enumerate(models):
+        name = f"{model.feature}-{model.classifier}"
         log.info(
-            "model %d of %d: refitting %s-%s on all %d trajectories and logging it ...",
+            "model %d of %d: refitting %s on all %d trajectories and logging it ...",
             i + 1,
-            len(exported),
-            model.feature,
-            model.classifier,
+            len(models),
+            name,
             len(used),
         )
-        estimator = model.make(seed).fit(X[model.feature, ORIGINAL][used], labels)
-        fitted = TrajectoryClassifier.from_fitted(
-            build(features[model.feature], where=f"features.{model.feature}"),
-            estimator,
-            n_dims=int(ts.dim),
-            coord_names=list(ts.coord_names),
-            units=units,
-        )
-        logger.log_model(
-            fitted,
-            f"{model.feature}-{model.classifier}",
-            tags={"aldmp.dataset_fingerprint": ts.fingerprint()},
-        )
+        estimator = model.make(seed)
+        if model.is_peer:
+            estimator.fit(ts.subset(used), labels)  # the set's groups reach its inner folds
+            fitted = RecognizerModel.from_fitted(
+                estimator, n_dims=int(ts.dim), coord_names=list(ts.coord_names), units=units
+            )
+        else:
+            kwargs = _fit_kwargs(estimator, split_cfg, groups)
+            estimator.fit(X[model.feature, ORIGINAL][used], labels, **kwargs)
+            fitted = TrajectoryClassifier.from_fitted(
+                build(features[model.feature], where=f"features.{model.feature}"),
+                estimator,
+                n_dims=int(ts.dim),
+                coord_names=list(ts.coord_names),
+                units=units,
+            )
+        try:
+            logger.log_model(fitted, name, tags={"aldmp.dataset_fingerprint": ts.fingerprint()})
+        except ConfigError as exc:  # said in the run rather than skipped silently
+            if not model.is_peer:
+                raise
+            log.warning("model %s is not logged: %s", name, exc)
+            logger.set_tags({f"aldmp.model_not_logged.{model.classifier}": str(exc)})

@@ -397,32 +397,57 @@ class DTW1NNClassifier(_TrajectoryClassifier):
         self.fit_time_ = time.perf_counter() - start
         return self
 
+    def _distances(self, trajectories: list[np.ndarray]) -> np.ndarray:
+        """DTW distances to every training trajectory, shape (n, n_train) (aeon backend)."""
+        distances = _import_optional("aeon.distances", "aeon", "DTW1NNClassifier")
+        series = [np.ascontiguousarray(x.T) for x in trajectories]
+        out = np.empty((len(series), len(self.train_series_)))
+        blocks = range(0, len(series), self._block)
+        for lo in tqdm(blocks, desc="DTW 1-NN", disable=not self.verbose):
+            with warnings.catch_warnings():
+                # numba's type-safety note from aeon's compiled code, not about our data.
+                warnings.filterwarnings("ignore", message=".*unsafe cast.*")
+                out[lo : lo + self._block] = distances.dtw_pairwise_distance(
+                    series[lo : lo + self._block],
+                    self.train_series_,
+                    window=self.window,
+                    n_jobs=self.n_jobs or 1,
+                )
+        return out
+
     def predict(self, X) -> np.ndarray:
         """Label of the DTW-nearest training trajectory, shape (n,)."""
         trajectories = self._resampled(self._prepare_predict(X))
         start = time.perf_counter()
         if self.backend_ == "aeon":
-            distances = _import_optional("aeon.distances", "aeon", "DTW1NNClassifier")
-            series = [np.ascontiguousarray(x.T) for x in trajectories]
-            nearest = np.empty(len(series), dtype=np.intp)
-            blocks = range(0, len(series), self._block)
-            for lo in tqdm(blocks, desc="DTW 1-NN", disable=not self.verbose):
-                with warnings.catch_warnings():
-                    # numba's type-safety note from aeon's compiled code, not about our data.
-                    warnings.filterwarnings("ignore", message=".*unsafe cast.*")
-                    d = distances.dtw_pairwise_distance(
-                        series[lo : lo + self._block],
-                        self.train_series_,
-                        window=self.window,
-                        n_jobs=self.n_jobs or 1,
-                    )
-                nearest[lo : lo + self._block] = np.argmin(d, axis=1)
+            nearest = np.argmin(self._distances(trajectories), axis=1)
             index = self.train_label_index_[nearest]
         else:
             ts_utils = _import_optional("tslearn.utils", "tslearn", "DTW1NNClassifier")
             index = self.model_.predict(ts_utils.to_time_series_dataset(trajectories))
         self.predict_time_ = time.perf_counter() - start
         return self.classes_[np.asarray(index, dtype=np.intp)]
+
+    def decision_function(self, X) -> np.ndarray:
+        """Minus the DTW distance to the nearest training trajectory of each class, shape
+        (n, n_classes) (the largest score is the predicted class, up to exact ties; aeon
+        backend)."""
+        check_is_fitted(self, "classes_")
+        if self.backend_ != "aeon":
+            raise ConfigError(
+                "DTW1NNClassifier.decision_function needs backend='aeon' (the tslearn backend "
+                "gives labels only)"
+            )
+        trajectories = self._resampled(self._prepare_predict(X))
+        start = time.perf_counter()
+        d = self._distances(trajectories)
+        scores = np.full((d.shape[0], self.classes_.shape[0]), -np.inf)
+        for k in range(self.classes_.shape[0]):
+            mine = self.train_label_index_ == k
+            if mine.any():
+                scores[:, k] = -d[:, mine].min(axis=1)
+        self.predict_time_ = time.perf_counter() - start
+        return scores
 
 
 class MiniRocketClassifier(_TrajectoryClassifier):

@@ -524,6 +524,17 @@ class TrajectoryClassifier(ClassifierMixin, BaseEstimator):
         raw = np.asarray(self.classifier_.decision_function(F), dtype=np.float64)
         return per_class_scores(raw, len(self.classes_), self.score_layout_)
 
+    def _encode(self, data: Any) -> tuple[Any, np.ndarray, list[TrajectoryProblem]]:
+        """What the classifier takes for every trajectory of ``data`` (feature rows), which are
+        usable (finite features), and the problems found."""
+        F, ok, found = self.features_.extract(data)
+        return F, ok & np.isfinite(F).all(axis=1), found
+
+    def _labels_and_scores(self, encoded: Any, rows: np.ndarray) -> tuple[Any, np.ndarray]:
+        """Labels and per-class scores of the usable ``rows`` of :meth:`_encode`'s output."""
+        F = encoded[rows]
+        return self.classifier_.predict(F), self._class_scores(F)
+
     def predict_trajectories(self, X, timestamps=None, ids=None) -> Prediction:
         """Labels and per-class scores of every trajectory; bad ones reported, never raised.
 
@@ -571,8 +582,7 @@ class TrajectoryClassifier(ClassifierMixin, BaseEstimator):
             for p in read_problems
         ]
         if data is not None and len(data_ids):
-            F, ok, found = self.features_.extract(data)
-            ok = ok & np.isfinite(F).all(axis=1)
+            encoded, ok, found = self._encode(data)
             for p in found:
                 tid = str(data_ids[p.index])
                 problems.append(
@@ -589,9 +599,9 @@ class TrajectoryClassifier(ClassifierMixin, BaseEstimator):
                     )
             if rows.size:
                 target = np.asarray([position[str(data_ids[i])] for i in rows])
-                pred = self.classifier_.predict(F[rows])
+                pred, rows_scores = self._labels_and_scores(encoded, rows)
                 labels[target] = list(pred)
-                scores[target] = self._class_scores(F[rows])
+                scores[target] = rows_scores
                 valid[target] = True
         problems.sort(key=lambda p: p.index)
         return Prediction(
