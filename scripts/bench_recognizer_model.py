@@ -52,7 +52,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=7, help="single-call repetitions")
     args = parser.parse_args()
 
-    ts = load_msr_action3d(args.data, joints="all")
+    ts = load_msr_action3d(args.data, joints="all", cvpr12_only=True)  # as the experiment
     subjects = np.asarray(ts.groups).astype(int)
     train = ts.subset(np.flatnonzero(subjects % 2 == 1))
     test = ts.subset(np.flatnonzero(subjects % 2 == 0))

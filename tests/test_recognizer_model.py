@@ -210,3 +210,12 @@ def test_saved_cnn_on_cuda_loads_on_the_cpu(fitted, tmp_path):
     expected = "cuda" if torch.cuda.is_available() else "cpu"
     assert back.recognizer_.steps[1][1].device == expected
     assert Path(folder).is_dir()
+
+
+def test_ensemble_labels_and_probabilities_from_one_pass(fitted, data):
+    _, test = data
+    for name in ("recommended", "stacked"):
+        est = fitted[name].recognizer_
+        labels, proba = est.predict_with_proba(test)
+        np.testing.assert_array_equal(labels, est.predict(test))
+        np.testing.assert_array_equal(proba, est.predict_proba(test))

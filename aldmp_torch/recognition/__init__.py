@@ -12,7 +12,9 @@
   :mod:`~aldmp_torch.recognition.cnn`), view ensembles (:mod:`~aldmp_torch.recognition.ensemble`)
   and :func:`recommended_classifier`, the recognizer to pick;
 - :mod:`~aldmp_torch.recognition.trajectory_classifier`: :class:`TrajectoryClassifier`, features +
-  classifier on raw trajectories (the object that is saved, logged and exported).
+  classifier on raw trajectories (the object that is saved, logged and exported), and
+  :mod:`~aldmp_torch.recognition.recognizer_model`: :class:`RecognizerModel`, the same for a
+  recognizer that takes raw trajectories itself (saved and logged too; no ONNX export).
 
 Feature vectors follow the project's layout ``(n, d*N)`` (dimension-major forcing-term weights);
 raw trajectories are lists of ``(T_i, d)`` arrays.
@@ -44,6 +46,7 @@ from aldmp_torch.recognition.peers import (
     normalize_trajectories,
     to_fixed_length,
 )
+from aldmp_torch.recognition.recognizer_model import RecognizerModel
 from aldmp_torch.recognition.recognizers import (
     RECOMMENDED_VIEWS,
     arc_length_classifier,
@@ -64,6 +67,7 @@ __all__ = [
     "DTW1NNClassifier",
     "MiniRocketClassifier",
     "RECOMMENDED_VIEWS",
+    "RecognizerModel",
     "TorchCNN1DClassifier",
     "ViewEnsembleClassifier",
     "arc_length_classifier",

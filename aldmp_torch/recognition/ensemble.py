@@ -353,12 +353,20 @@ class ViewEnsembleClassifier(ClassifierMixin, BaseEstimator):
         self.predict_time_ = time.perf_counter() - start
         return out
 
-    def predict_proba(self, X) -> np.ndarray:
-        """Class probabilities, shape (n, n_classes) (calibrated when ``calibrated_``)."""
-        scores = self.decision_function(X)
+    def _proba(self, scores: np.ndarray) -> np.ndarray:
         if self.meta_ is not None:
             return _softmax(scores)
         return _softmax(scores / self.temperature_)
+
+    def predict_proba(self, X) -> np.ndarray:
+        """Class probabilities, shape (n, n_classes) (calibrated when ``calibrated_``)."""
+        return self._proba(self.decision_function(X))
+
+    def predict_with_proba(self, X) -> tuple[np.ndarray, np.ndarray]:
+        """``predict(X)`` and ``predict_proba(X)`` from one pass over the views (half the cost
+        of calling both; the same values)."""
+        scores = self.decision_function(X)
+        return self.classes_[np.argmax(scores, axis=1)], self._proba(scores)
 
     def predict(self, X) -> np.ndarray:
         """Predicted classes, shape (n,)."""

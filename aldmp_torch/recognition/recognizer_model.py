@@ -11,8 +11,9 @@ trajectory, bad trajectories reported by id and never raised), ``predict``, scor
 
 Scores are ``predict_proba`` when the recognizer has it (the ensemble's calibrated
 probabilities, the CNN's softmax), else its per-class ``decision_function`` (MiniRocket's ridge
-scores, minus DTW distances). Labels are always the recognizer's own ``predict``: the same call
-as on the in-memory estimator.
+scores, minus DTW distances). Labels are the recognizer's own ``predict``, the same call as on
+the in-memory estimator (the ensemble gives both from one pass over its views,
+``predict_with_proba``, with the same values).
 """
 
 from __future__ import annotations
@@ -144,10 +145,12 @@ class RecognizerModel(TrajectoryClassifier):
         self, encoded: list[np.ndarray], rows: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         batch = [encoded[int(i)] for i in rows]
-        labels = self.recognizer_.predict(batch)
-        if self.score_kind_ == "proba":
-            scores = self.recognizer_.predict_proba(batch)
+        if self.score_kind_ == "proba" and hasattr(self.recognizer_, "predict_with_proba"):
+            labels, scores = self.recognizer_.predict_with_proba(batch)  # one pass (ensemble)
+        elif self.score_kind_ == "proba":
+            labels, scores = self.recognizer_.predict(batch), self.recognizer_.predict_proba(batch)
         else:
+            labels = self.recognizer_.predict(batch)
             scores = self.recognizer_.decision_function(batch)
         scores = np.asarray(scores, dtype=np.float64)
         if scores.shape != (len(batch), self.classes_.shape[0]):
