@@ -43,7 +43,9 @@ def _fields(cls) -> tuple[str, ...]:
     )
 
 
-def _assert_same(kernel, ref, fields, rtol=1e-9):
+def _assert_same(kernel, ref, fields, rtol=1e-9, scales=None):
+    """Same validity, problems and values to ``rtol`` relative to the largest value of each
+    field, or to ``scales[name]`` where that is larger."""
     assert kernel.valid.tolist() == ref.valid.tolist()
     assert [dataclasses.astuple(p) for p in kernel.problems] == [
         dataclasses.astuple(p) for p in ref.problems
@@ -51,7 +53,7 @@ def _assert_same(kernel, ref, fields, rtol=1e-9):
     for name in fields:
         a, b = getattr(kernel, name), getattr(ref, name)
         assert a.dtype == b.dtype and a.shape == b.shape, name
-        atol = rtol * float(b.abs().nan_to_num().max())
+        atol = rtol * max(float(b.abs().nan_to_num().max()), (scales or {}).get(name, 0.0))
         torch.testing.assert_close(a, b, rtol=rtol, atol=atol, equal_nan=True)
 
 
@@ -145,7 +147,13 @@ def test_dmp_kernel_equals_the_torch_reference(seed, b, k_max, d, spoil, timed, 
     kernel = fit_dmp(pos, t, lengths, cfg, dt=0.01, on_error="skip", backend="numba")
     ref = fit_dmp(pos, t, lengths, cfg, dt=0.01, on_error="skip", backend="torch")
     rtol = 1e-9 if dtype == torch.float64 else 1e-6  # the float32 results are rounded copies
-    _assert_same(kernel, ref, _fields(DMPParams), rtol=rtol)
+    # The kernel adds a_z b_z y to the targets and takes a_z b_z g off in the projection (the
+    # torch code forms g - y first): its weights round relative to a_z b_z |g| / amp, which
+    # matters where the weights themselves are about 0 (a path that holds still).
+    v = ref.valid
+    scale = cfg.alpha_z * cfg.beta * ref.goal[v].abs().amax(-1) / ref.amplitude[v].abs().amin(-1)
+    scales = {"weights": float(scale.max())} if bool(v.any()) else {}
+    _assert_same(kernel, ref, _fields(DMPParams), rtol=rtol, scales=scales)
     assert torch.equal(pos.nan_to_num(7.0), before[0].nan_to_num(7.0))
     assert t is None or torch.equal(t, before[1])
 

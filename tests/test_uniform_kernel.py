@@ -171,6 +171,18 @@ def test_auto_backend_and_its_limits(demo_2d):
         fit_aldmp(pos.detach(), t, backend="cuda")
 
 
+def _speed_scratch(m: int, k: int) -> tuple:
+    """The scratch arrays of ``speed_weights`` for M basis functions and K samples."""
+    return (
+        np.empty((m, m)),
+        np.empty(m),
+        np.empty((m, k)),
+        np.empty((4, k)),
+        np.empty(k, dtype=np.int64),
+        np.empty((2, m), dtype=np.int64),
+    )
+
+
 def test_speed_solve_reports_a_matrix_it_cannot_factor():
     """The solve of eq. (28) returns False (the trajectory goes to torch) instead of writing
     weights that are not finite, here because of a NaN arc length."""
@@ -180,13 +192,49 @@ def test_speed_solve_reports_a_matrix_it_cannot_factor():
     c = basis_centers(5, 2.0)
     smov = np.array([0.0, 0.5, np.nan, 1.0])
     out = np.full((1, 5), 7.0)
-    work = (np.empty((5, 5)), np.empty(5), np.empty(5))
     args = (np.zeros((1, 1)), 0, False, 0.1, 4, 1.0, c.numpy(), basis_widths(c).numpy(), 2.0, 1e-8)
-    assert not speed_weights(smov, *args, *work, out)
+    assert not speed_weights(smov, *args, *_speed_scratch(5, 4), out)
     assert (out == 7.0).all()
     smov[2] = 0.75
-    assert speed_weights(smov, *args, *work, out)
+    assert speed_weights(smov, *args, *_speed_scratch(5, 4), out)
     assert np.isfinite(out).all()
+
+
+@pytest.mark.parametrize("alpha_x", [0.5, 2.0, 8.0, 40.0])
+@pytest.mark.parametrize("m", [1, 2, 5, 20, 60])
+def test_speed_basis_sums_match_the_softmax(m, alpha_x):
+    """The speed fit's basis (runs of samples a basis function matters on, no shift by the
+    largest logit, the vectorised exponential) against ``normalized_basis`` of the torch code,
+    on phases that fall along the samples, with pauses (repeated arc lengths)."""
+    from aldmp_torch.primitives._uniform_kernel import speed_weights
+    from aldmp_torch.primitives.aldmp import ALDMPConfig, _fit_speed
+    from aldmp_torch.primitives.basis import basis_centers, basis_widths
+
+    rng = np.random.default_rng(m)
+    k = 150
+    smov = np.sort(rng.uniform(0, 2.5, k))
+    smov[0] = 0.0
+    smov[40:55] = smov[40]  # a pause
+    t = np.cumsum(rng.uniform(0.01, 0.05, k))[None]
+    c = basis_centers(m, alpha_x)
+    out = np.empty((1, m))
+    args = (t, 0, True, 0.0, k, smov[-1], c.numpy(), basis_widths(c).numpy(), alpha_x, 1e-8)
+    assert speed_weights(smov, *args, *_speed_scratch(m, k), out)
+    cfg = ALDMPConfig(n_speed_basis=m, alpha_x=alpha_x)
+    s, ct = torch.tensor(smov)[None], torch.tensor(t)
+    ref = _fit_speed(s, ct, torch.tensor([k]), s[:, -1], cfg)
+    torch.testing.assert_close(
+        torch.tensor(out), ref, rtol=1e-6, atol=1e-6 * float(ref.abs().max())
+    )
+
+
+def test_vectorised_exponential_is_within_one_ulp():
+    from aldmp_torch.primitives._uniform_kernel import exp_into
+
+    a = -np.concatenate([np.linspace(0, 700, 100_001), np.geomspace(1e-300, 1.0, 1001)])
+    out = np.empty((2, a.shape[0]))
+    exp_into(a, out, 1, np.empty(a.shape[0], dtype=np.int64), 0, a.shape[0])
+    np.testing.assert_allclose(out[1], np.exp(a), rtol=2.3e-16, atol=0)
 
 
 @pytest.mark.parametrize(

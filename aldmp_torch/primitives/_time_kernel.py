@@ -22,8 +22,18 @@ import math
 
 import numpy as np
 
+from . import _spline_kernel
+from ._spline_kernel import (
+    HAVE_NUMBA,
+    bessel_tangents,
+    c2_tangents,
+    end_slopes,
+    hermite_eval,
+    kernel_jit,
+    near_degenerate,
+)
 from ._threads import KERNEL_CHUNK_SIZE
-from ._uniform_kernel import HAVE_NUMBA, STATUS_DEFER, STATUS_OK, _jit
+from ._uniform_kernel import STATUS_DEFER, STATUS_OK
 
 __all__ = ["HAVE_NUMBA", "KERNEL_CHUNK_SIZE", "STATUS_OK", "dmp_targets", "time_targets"]
 
@@ -32,7 +42,7 @@ VALUES = 0  # y (B-spline)
 DMP_TARGETS = 1  # T^2 y'' + a_z T y' + a_z b_z y (eq. 1 before - a_z b_z g and / (amp x))
 
 
-@_jit
+@kernel_jit(depends=(_spline_kernel,))
 def time_targets(
     pos,
     t,
@@ -83,7 +93,19 @@ def time_targets(
     n_out = out.shape[2]
     ab = alpha_z * beta
     tt = np.empty(k_pad)
+    y = np.empty((k_pad, d))
+    dif = np.empty((k_pad, d))
+    h = np.empty(k_pad)
     m = np.empty((k_pad, d))
+    first = np.empty(d)
+    last = np.empty(d)
+    grid = np.empty(n_out)
+    for q in range(n_out):
+        grid[q] = q / (n_out - 1)
+    if what == VALUES:
+        w0, w1, w2 = 1.0, 0.0, 0.0
+    else:  # T^2 y'' + a_z T y' + a_z b_z y
+        w0, w1, w2 = ab, alpha_z, 1.0
     for b in range(lo, hi):
         n = lengths[b]
         status[b] = STATUS_DEFER
@@ -102,81 +124,29 @@ def time_targets(
             for k in range(n):
                 tt[k] = k * dt
         # Chords (a NaN/Inf position, or an overflow, makes the total non-finite: defer).
+        for k in range(n):
+            for j in range(d):
+                y[k, j] = float(pos[b, k, j])
         total = 0.0
         for k in range(n - 1):
+            h[k] = tt[k + 1] - tt[k]
             acc = 0.0
             for j in range(d):
-                e = float(pos[b, k + 1, j]) - float(pos[b, k, j])
+                e = y[k + 1, j] - y[k, j]
+                dif[k, j] = e
                 acc += e * e
             total += math.sqrt(acc)
         if not math.isfinite(total):
             continue
-        if check_length or check_goal:
-            scale = 1e-30
-            for j in range(d):
-                scale = max(scale, abs(float(pos[b, 0, j])), abs(float(pos[b, n - 1, j])))
-            if check_length and total <= 400.0 * eps * scale:
-                continue
-            if check_goal:
-                limit = 4e-6 * max(total, scale * eps)
-                coincide = False
-                for j in range(d):
-                    if abs(float(pos[b, n - 1, j]) - float(pos[b, 0, j])) <= limit:
-                        coincide = True
-                if coincide:
-                    continue
-        # Tangents: three-point slopes at the ends, Bessel (parabola through neighbours) inside.
-        h0, h1 = tt[1] - tt[0], tt[2] - tt[1]
-        ha, hb = tt[n - 2] - tt[n - 3], tt[n - 1] - tt[n - 2]
-        for j in range(d):
-            d0 = float(pos[b, 1, j]) - float(pos[b, 0, j])
-            d1 = float(pos[b, 2, j]) - float(pos[b, 1, j])
-            m[0, j] = ((2 * h0 + h1) / (h0 * (h0 + h1))) * d0 - (h0 / (h1 * (h0 + h1))) * d1
-            da = float(pos[b, n - 2, j]) - float(pos[b, n - 3, j])
-            db = float(pos[b, n - 1, j]) - float(pos[b, n - 2, j])
-            m[n - 1, j] = ((2 * hb + ha) / (hb * (ha + hb))) * db - (hb / (ha * (ha + hb))) * da
-        for k in range(1, n - 1):
-            hl, hr = tt[k] - tt[k - 1], tt[k + 1] - tt[k]
-            wl, wr = hr / (hl * (hl + hr)), hl / (hr * (hl + hr))
-            for j in range(d):
-                yk = float(pos[b, k, j])
-                m[k, j] = wl * (yk - float(pos[b, k - 1, j])) + wr * (float(pos[b, k + 1, j]) - yk)
-        # Evaluation at t0 + T u_q (u uniform in [0, 1]) in the Hermite form of each segment.
+        if near_degenerate(pos, b, n, total, eps, check_length, check_goal, 2.0):
+            continue
+        # Tangents: three-point slopes at the ends, Bessel (parabola through neighbours) inside;
+        # evaluation at t0 + T u_q (u uniform in [0, 1]) in the Hermite form of each segment.
+        end_slopes(h, dif, n, first, last)
+        bessel_tangents(h, dif, n, first, last, m)
         t0 = tt[0]
         span = tt[n - 1] - t0
-        i = 0
-        for q in range(n_out):
-            target = t0 + span * (q / (n_out - 1))
-            while i + 1 <= n - 2 and tt[i + 1] <= target:
-                i += 1
-            hs = tt[i + 1] - tt[i]
-            tau = min(max((target - tt[i]) / hs, 0.0), 1.0)
-            t2 = tau * tau
-            t3 = t2 * tau
-            if what == VALUES:
-                c0, c1 = 2 * t3 - 3 * t2 + 1, -2 * t3 + 3 * t2
-                cm0, cm1 = (t3 - 2 * t2 + tau) * hs, (t3 - t2) * hs
-            else:
-                # y, T y' and T^2 y'' are linear in y0, y1, m0, m1: one coefficient each.
-                r = span / hs
-                dh01, d2h01 = 6 * t2 - 6 * tau, 12 * tau - 6  # of y0 - y1
-                c_diff = r * r * d2h01 + alpha_z * r * dh01
-                c0 = ab * (2 * t3 - 3 * t2 + 1) + c_diff
-                c1 = ab * (-2 * t3 + 3 * t2) - c_diff
-                cm0 = (
-                    span * (r * (6 * tau - 4) + alpha_z * (3 * t2 - 4 * tau + 1))
-                    + ab * (t3 - 2 * t2 + tau) * hs
-                )
-                cm1 = (
-                    span * (r * (6 * tau - 2) + alpha_z * (3 * t2 - 2 * tau)) + ab * (t3 - t2) * hs
-                )
-            for j in range(d):
-                out[b, j, q] = (
-                    c0 * float(pos[b, i, j])
-                    + c1 * float(pos[b, i + 1, j])
-                    + cm0 * m[i, j]
-                    + cm1 * m[i + 1, j]
-                )
+        hermite_eval(y, dif, h, tt, m, n, grid, t0, span, w0, w1, w2, out, b)
         arc_out[b] = total
         status[b] = STATUS_OK
 
@@ -265,7 +235,7 @@ def use_time_kernel(backend: str, positions) -> bool:
     return not reasons
 
 
-@_jit
+@kernel_jit(depends=(_spline_kernel,))
 def dmp_targets(
     pos,
     t,
@@ -309,7 +279,6 @@ def dmp_targets(
     """
     k_pad = pos.shape[1]
     d = pos.shape[2]
-    n_out = f_out.shape[2]
     ab = alpha_z * beta
     tt = np.empty(k_pad)
     y = np.empty((k_pad, d))
@@ -352,19 +321,8 @@ def dmp_targets(
             total += math.sqrt(acc)
         if not math.isfinite(total):  # NaN/Inf positions (or an overflow): torch decides
             continue
-        scale = 1e-30
-        for j in range(d):
-            scale = max(scale, abs(y[0, j]), abs(y[n - 1, j]))
-        if check_length and total <= 400.0 * eps * scale:
+        if near_degenerate(pos, b, n, total, eps, check_length, check_goal, 2.0):
             continue
-        if check_goal:
-            limit = 4e-6 * max(total, scale * eps)
-            coincide = False
-            for j in range(d):
-                if abs(y[n - 1, j] - y[0, j]) <= limit:
-                    coincide = True
-            if coincide:
-                continue
         tau = tt[n - 1] - tt[0]
         positive = True
         for k in range(n):
@@ -375,68 +333,15 @@ def dmp_targets(
                 positive = False
         if not positive:  # normalised steps below float64 resolution: torch decides
             continue
-        # Knot tangents over u: three-point end slopes, C2 spline (Thomas sweep) inside.
-        h0, h1 = h[0], h[1]
-        ha, hb = h[n - 3], h[n - 2]
-        for j in range(d):
-            first[j] = ((2 * h0 + h1) / (h0 * (h0 + h1))) * dif[0, j] - (
-                h0 / (h1 * (h0 + h1))
-            ) * dif[1, j]
-            last[j] = ((2 * hb + ha) / (hb * (ha + hb))) * dif[n - 2, j] - (
-                hb / (ha * (ha + hb))
-            ) * dif[n - 3, j]
-            m[0, j] = first[j]
-            m[n - 1, j] = last[j]
+        # Knot tangents over u: three-point end slopes, C2 spline (Thomas sweep) inside (the
+        # reference takes Bessel tangents when the padded length is 3); y_uu + a_z y_u + a_z b_z y
+        # at the grid, in the Hermite form of each segment.
+        end_slopes(h, dif, n, first, last)
         if k_pad > 3:
-            for r in range(1, n - 1):
-                hl, hr = h[r - 1], h[r]
-                upper = hl if r < n - 2 else 0.0
-                pivot = 2.0 * (hl + hr)
-                if r > 1:
-                    pivot -= hr * cp[r - 1]
-                inv = 1.0 / pivot
-                cp[r] = upper * inv
-                for j in range(d):
-                    rhs = 3.0 * (hr / hl) * dif[r - 1, j] + 3.0 * (hl / hr) * dif[r, j]
-                    if r == 1:
-                        rhs -= hr * first[j]
-                    else:
-                        rhs -= hr * m[r - 1, j]
-                    if r == n - 2:
-                        rhs -= hl * last[j]
-                    m[r, j] = rhs * inv
-            for r in range(n - 3, 0, -1):
-                for j in range(d):
-                    m[r, j] -= cp[r] * m[r + 1, j]
-        else:  # the reference takes Bessel tangents when the padded length is 3
-            for r in range(1, n - 1):
-                hl, hr = h[r - 1], h[r]
-                for j in range(d):
-                    m[r, j] = (hr * dif[r - 1, j] / hl + hl * dif[r, j] / hr) / (hl + hr)
-        # y_uu + a_z y_u + a_z b_z y at the grid, in the Hermite form of each segment.
-        i = 0
-        for q in range(n_out):
-            target = grid[q]
-            while i + 1 <= n - 2 and tt[i + 1] <= target:
-                i += 1
-            hs = h[i]
-            tq = min(max((target - tt[i]) / hs, 0.0), 1.0)
-            t2 = tq * tq
-            t3 = t2 * tq
-            r0 = 1.0 / hs
-            c_d = (
-                r0 * r0 * (-12 * tq + 6)
-                + alpha_z * r0 * (-6 * t2 + 6 * tq)
-                + ab * (-2 * t3 + 3 * t2)
-            )
-            c_m0 = (
-                r0 * (6 * tq - 4) + alpha_z * (3 * t2 - 4 * tq + 1) + ab * (t3 - 2 * t2 + tq) * hs
-            )
-            c_m1 = r0 * (6 * tq - 2) + alpha_z * (3 * t2 - 2 * tq) + ab * (t3 - t2) * hs
-            for j in range(d):
-                f_out[b, j, q] = (
-                    ab * y[i, j] + c_d * dif[i, j] + c_m0 * m[i, j] + c_m1 * m[i + 1, j]
-                )
+            c2_tangents(h, dif, n, first, last, m, cp)
+        else:
+            bessel_tangents(h, dif, n, first, last, m)
+        hermite_eval(y, dif, h, tt, m, n, grid, 0.0, 1.0, ab, alpha_z, 1.0, f_out, b)
         for j in range(d):
             z0_out[b, j] = first[j]
         length_out[b] = total

@@ -27,27 +27,18 @@ import math
 import numpy as np
 
 from ..problems import Problem
+from . import _spline_kernel
+from ._spline_kernel import (
+    HAVE_NUMBA,
+    bessel_tangents,
+    c2_tangents,
+    end_slopes,
+    hermite_eval,
+    kernel_jit,
+    near_degenerate,
+)
 
-try:  # numba is a dependency, but the torch backend must keep working without it
-    import numba
-
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - exercised only where numba is missing
-    HAVE_NUMBA = False
-
-
-def _jit(fn):
-    """Compile ``fn`` lazily (GIL released, IEEE division), cached on disk where possible.
-
-    Numba caches next to this file or in the user's cache directory; where neither is writable
-    it refuses ``cache=True`` at decoration time, and the kernel is then compiled per process.
-    """
-    if not HAVE_NUMBA:  # pragma: no cover
-        return fn
-    try:
-        return numba.njit(nogil=True, cache=True, error_model="numpy")(fn)
-    except RuntimeError:  # pragma: no cover - no writable cache location
-        return numba.njit(nogil=True, error_model="numpy")(fn)
+__all__ = ["HAVE_NUMBA", "STATUS_DEFER", "STATUS_OK", "speed_weights", "uniform_targets"]
 
 
 #: Status codes, from the one problem table: fitted here, or "let the torch code decide" (the
@@ -58,7 +49,7 @@ STATUS_DEFER = int(Problem.DEFERRED)
 _TINY = 1e-300
 
 
-@_jit
+@kernel_jit(depends=(_spline_kernel,))
 def uniform_targets(
     pos,
     t,
@@ -138,25 +129,23 @@ def uniform_targets(
     first = np.empty(d)
     last = np.empty(d)
     n_speed = centers.shape[0]
+    grid = np.empty(n_out)
+    for q in range(n_out):
+        grid[q] = q / (n_out - 1)
     gram = np.empty((n_speed, n_speed))
     rhs_v = np.empty(n_speed)
-    phi = np.empty(n_speed)
+    basis = np.empty((n_speed if want_speed else 0, k_pad))
+    work = np.empty((4, k_pad))
+    bits = np.empty(k_pad, dtype=np.int64)
+    span = np.empty((2, n_speed), dtype=np.int64)
     for b in range(lo, hi):
         n = lengths[b]
         status[b] = STATUS_DEFER
         if n < min_samples or n < 3:
             continue
-        finite = True
-        for k in range(n):
-            for j in range(d):
-                if not math.isfinite(pos[b, k, j]):
-                    finite = False
-            if has_t and not math.isfinite(t[b, k]):
-                finite = False
-        if not finite:
-            continue
         if has_t:
-            increasing = True
+            # Strictly increasing with finite ends means finite everywhere (NaN fails ">").
+            increasing = math.isfinite(t[b, 0]) and math.isfinite(t[b, n - 1])
             for k in range(n - 1):
                 if not t[b, k + 1] > t[b, k]:
                     increasing = False
@@ -171,6 +160,8 @@ def uniform_targets(
                 acc += e * e
             chords[k] = math.sqrt(acc)
             total += chords[k]
+        if not math.isfinite(total):  # a NaN/Inf position (or an overflow): torch decides
+            continue
         gap = threshold * total / (n - 1)
         keep[0] = True
         smov[0] = 0.0
@@ -191,19 +182,8 @@ def uniform_targets(
                 pause += (t[b, k + 1] - t[b, k]) if has_t else dt
         if near_threshold or n_moving < min_samples + 1:
             continue
-        scale = 1e-30
-        for j in range(d):
-            scale = max(scale, abs(float(pos[b, 0, j])), abs(float(pos[b, n - 1, j])))
-        if total <= 200.0 * eps * scale:
+        if near_degenerate(pos, b, n, total, eps, True, goal_scaling, 1.0):
             continue
-        if goal_scaling:
-            limit = 2e-6 * max(total, scale * eps)
-            coincide = False
-            for j in range(d):
-                if abs(float(pos[b, n - 1, j]) - float(pos[b, 0, j])) <= limit:
-                    coincide = True
-            if coincide:
-                continue
         length = smov[n - 1]
         # Thinning to about one sample per min_step * L (bins centred on multiples of the step).
         if min_step > 0:
@@ -252,66 +232,14 @@ def uniform_targets(
         for i in range(c - 1):
             h[i] = max(h[i] * rescale, _TINY)
             s[i + 1] = s[i + 1] * rescale
-        # Knot tangents: three-point end slopes, C2 spline (Thomas sweep) or Bessel inside.
-        h0, h1 = h[0], h[1]
-        ha, hb = h[c - 3], h[c - 2]
-        for j in range(d):
-            first[j] = ((2 * h0 + h1) / (h0 * (h0 + h1))) * dif[0, j] - (
-                h0 / (h1 * (h0 + h1))
-            ) * dif[1, j]
-            last[j] = ((2 * hb + ha) / (hb * (ha + hb))) * dif[c - 2, j] - (
-                hb / (ha * (ha + hb))
-            ) * dif[c - 3, j]
-            m[0, j] = first[j]
-            m[c - 1, j] = last[j]
+        # Knot tangents: three-point end slopes, C2 spline (Thomas sweep) or Bessel inside;
+        # the forcing targets at points uniform in s / L (Hermite form of each segment).
+        end_slopes(h, dif, c, first, last)
         if use_spline and k_pad > 3:
-            # rows r = 1 .. c-2: h_r m_{r-1} + 2 (h_{r-1} + h_r) m_r + h_{r-1} m_{r+1} = rhs_r
-            for r in range(1, c - 1):
-                hl, hr = h[r - 1], h[r]
-                upper = hl if r < c - 2 else 0.0
-                pivot = 2.0 * (hl + hr)
-                if r > 1:
-                    pivot -= hr * cp[r - 1]
-                inv = 1.0 / pivot
-                cp[r] = upper * inv
-                for j in range(d):
-                    rhs = 3.0 * (hr / hl) * dif[r - 1, j] + 3.0 * (hl / hr) * dif[r, j]
-                    if r == 1:
-                        rhs -= hr * first[j]
-                    else:
-                        rhs -= hr * m[r - 1, j]
-                    if r == c - 2:
-                        rhs -= hl * last[j]
-                    m[r, j] = rhs * inv
-            for r in range(c - 3, 0, -1):
-                for j in range(d):
-                    m[r, j] -= cp[r] * m[r + 1, j]
+            c2_tangents(h, dif, c, first, last, m, cp)
         else:
-            for r in range(1, c - 1):
-                hl, hr = h[r - 1], h[r]
-                for j in range(d):
-                    m[r, j] = (hr * dif[r - 1, j] / hl + hl * dif[r, j] / hr) / (hl + hr)
-        # Resampling uniform in s / L and the forcing targets (Hermite form of each segment).
-        i = 0
-        for q in range(n_out):
-            target = length * q / (n_out - 1)
-            while i + 1 <= c - 2 and s[i + 1] <= target:
-                i += 1
-            hs = h[i]
-            tau = min(max((target - s[i]) / hs, 0.0), 1.0)
-            t2 = tau * tau
-            t3 = t2 * tau
-            h01, h10, h11 = -2 * t3 + 3 * t2, t3 - 2 * t2 + tau, t3 - t2
-            dh01, dh10, dh11 = -6 * t2 + 6 * tau, 3 * t2 - 4 * tau + 1, 3 * t2 - 2 * tau
-            d2h01, d2h10, d2h11 = -12 * tau + 6, 6 * tau - 4, 6 * tau - 2
-            r0 = length / hs
-            c_d = r0 * r0 * d2h01 + alpha_z * r0 * dh01 + ab * h01
-            c_m0 = length * (r0 * d2h10 + alpha_z * dh10) + ab * h10 * hs
-            c_m1 = length * (r0 * d2h11 + alpha_z * dh11) + ab * h11 * hs
-            for j in range(d):
-                f_out[b, j, q] = (
-                    ab * y[i, j] + c_d * dif[i, j] + c_m0 * m[i, j] + c_m1 * m[i + 1, j]
-                )
+            bessel_tangents(h, dif, c, first, last, m)
+        hermite_eval(y, dif, h, s, m, c, grid, 0.0, length, ab, alpha_z, 1.0, f_out, b)
         for j in range(d):
             z0_out[b, j] = length * first[j]
         length_out[b] = length
@@ -331,7 +259,10 @@ def uniform_targets(
             regularization,
             gram,
             rhs_v,
-            phi,
+            basis,
+            work,
+            bits,
+            span,
             v_out,
         ):
             continue  # no finite solution of eq. (28) here: torch decides
@@ -339,9 +270,49 @@ def uniform_targets(
 
 
 _NEGLIGIBLE_LOGIT = -40.0  # exp(-40) = 4e-18: below float64 resolution next to the largest term
+_LOG2E = 1.4426950408889634
+_LN2_HI = 6.93147180369123816490e-01  # ln 2 in two parts (Cody and Waite): n ln 2 is exact
+_LN2_LO = 1.90821492927058770002e-10
 
 
-@_jit
+@kernel_jit(fastmath={"contract"})
+def exp_into(a, out, row, bits, lo, hi):
+    """``out[row, k] = exp(a[k])`` for ``lo <= k < hi``, ``-700 < a[k] <= 0``; ``out`` is 2-D
+    and is not ``a``.
+
+    Written so that LLVM vectorises it (``math.exp`` is a scalar library call, about 4x slower
+    per value here): ``exp(a) = 2^n exp(r)`` with ``n = round(a / ln 2)``, ``|r| <= ln(2) / 2``,
+    ``exp(r)`` by its Taylor polynomial of degree 13 (truncation below 1e-17 relative) and
+    ``2^n`` built in the exponent bits of a float64 (``bits``, int64 scratch of length >= hi).
+    Within 1 ulp of ``math.exp`` on that range (tests/test_uniform_kernel.py).
+    """
+    for k in range(lo, hi):
+        x = a[k]
+        ni = -np.int64(0.5 - x * _LOG2E)  # round half up (x <= 0): truncation of a positive
+        nf = float(ni)
+        r = (x - nf * _LN2_HI) - nf * _LN2_LO
+        p = 1.0 / 6227020800.0
+        p = p * r + 1.0 / 479001600.0
+        p = p * r + 1.0 / 39916800.0
+        p = p * r + 1.0 / 3628800.0
+        p = p * r + 1.0 / 362880.0
+        p = p * r + 1.0 / 40320.0
+        p = p * r + 1.0 / 5040.0
+        p = p * r + 1.0 / 720.0
+        p = p * r + 1.0 / 120.0
+        p = p * r + 1.0 / 24.0
+        p = p * r + 1.0 / 6.0
+        p = p * r + 0.5
+        p = p * r + 1.0
+        p = p * r + 1.0
+        out[row, k] = p
+        bits[k] = (ni + 1023) << 52
+    scale = bits.view(np.float64)
+    for k in range(lo, hi):
+        out[row, k] *= scale[k]
+
+
+@kernel_jit
 def speed_weights(
     smov,
     t,
@@ -356,7 +327,10 @@ def speed_weights(
     regularization,
     gram,
     rhs,
-    phi,
+    basis,
+    work,
+    bits,
+    span,
     v_out,
 ):
     """Ridge least squares of eq. (28) for trajectory ``b``, written to ``v_out[b]``.
@@ -365,45 +339,71 @@ def speed_weights(
     the moving path (eq. 24), the speed of the segment that starts there (eq. 19; the last sample
     repeats the last segment), the target ``(s_dot - 1) / x`` and the normalised basis; the ridge
     term is ``regularization`` times the mean diagonal of the normal matrix (at least 1e-12).
-    Basis terms more than 40 below the largest logit of a sample are dropped from its softmax
-    (their weight is below 1e-17), which makes the normal matrix banded.
 
-    Returns False (and writes nothing) when the Cholesky factorisation meets a non-positive pivot
-    or the solution is not finite; the inputs are checked beforehand, so neither should happen.
+    Work is done a basis function at a time over the samples where it matters. A logit
+    ``-h_i (x - c_i)^2`` is below -40 outside ``c_i -+ sqrt(40 / h_i)``; the phase falls along
+    the samples, so the samples inside form one run ``span[:, i]``, found by two pointers.
+    The largest logit of a sample is at least -2: with ``h_i = 2 / (c_i - c_{i+1})^2`` (eq. 26)
+    a phase ``x = c_i - u (c_i - c_{i+1})``, ``u`` in [0, 1], between two centres has logit
+    ``-2 u^2`` for ``c_i``; with M = 1 the logit is ``-(1 - x)^2 > -1``. So the terms left out weigh below 1e-16 of a sum above
+    exp(-2), the softmax needs no shift by its maximum, and a sum below 0.13 (which the basis
+    cannot give) is deferred. The exponentials run vectorised (:func:`exp_into`) over each run;
+    the normal matrix is banded, its entries dot products over overlapping runs.
+
+    ``gram`` (M, M), ``rhs`` (M,), ``basis`` (M, K), ``work`` (4, K), ``bits`` (K,) int64 and
+    ``span`` (2, M) int64 are scratch. Returns False (and writes nothing) when a sum of basis
+    terms is below 0.13, the Cholesky factorisation meets a non-positive pivot or the solution is
+    not finite; the inputs are checked beforehand, so none of these should happen.
     """
     m = centers.shape[0]
-    for i in range(m):
-        rhs[i] = 0.0
-        for j in range(m):
-            gram[i, j] = 0.0
+    if not alpha_x <= 700.0:  # the phase would underflow (exp_into's range): torch decides
+        return False
+    arg, xk, target, inv_total = work[0], work[1], work[2], work[3]
     for k in range(n):
-        x = math.exp(-alpha_x * smov[k] / length)
-        seg = min(k, n - 2)
+        arg[k] = -alpha_x * smov[k] / length
+    exp_into(arg, work, 1, bits, 0, n)  # the phase, eq. (24), in xk
+    for k in range(n):
+        seg = k if k < n - 2 else n - 2
         dt_k = (t[b, seg + 1] - t[b, seg]) if has_t else dt
-        speed = (smov[seg + 1] - smov[seg]) / max(dt_k, 1e-300)
-        target = (speed - 1.0) / x
-        top = -1e300
-        for i in range(m):
-            e = x - centers[i]
-            phi[i] = -widths[i] * e * e
-            top = max(top, phi[i])
-        total = 0.0
-        lo, hi = m, -1
-        for i in range(m):
-            a = phi[i] - top
-            if a > _NEGLIGIBLE_LOGIT:
-                phi[i] = math.exp(a)
-                total += phi[i]
-                lo = min(lo, i)
-                hi = max(hi, i)
-            else:
-                phi[i] = 0.0
-        inv_total = 1.0 / total
-        for i in range(lo, hi + 1):
-            p = phi[i] * inv_total
-            rhs[i] += p * target
-            for j in range(i, hi + 1):
-                gram[i, j] += p * phi[j] * inv_total
+        dt_k = dt_k if dt_k > 1e-300 else 1e-300
+        target[k] = ((smov[seg + 1] - smov[seg]) / dt_k - 1.0) / xk[k]
+        inv_total[k] = 0.0
+    lo, hi = 0, 0
+    prev_up, prev_down = math.inf, math.inf
+    for i in range(m):
+        ci, wi = centers[i], widths[i]
+        reach = math.sqrt(-_NEGLIGIBLE_LOGIT / wi)
+        up, down = ci + reach, ci - reach
+        if up > prev_up:  # the runs move forward with falling centres; else search afresh
+            lo = 0
+        if down > prev_down:
+            hi = 0
+        prev_up, prev_down = up, down
+        while lo < n and not xk[lo] < up:
+            lo += 1
+        while hi < n and xk[hi] > down:
+            hi += 1
+        hi = max(hi, lo)
+        span[0, i], span[1, i] = lo, hi
+        for k in range(lo, hi):
+            e = xk[k] - ci
+            arg[k] = -wi * (e * e)
+        exp_into(arg, basis, i, bits, lo, hi)
+        for k in range(lo, hi):
+            inv_total[k] += basis[i, k]
+    for k in range(n):
+        if not inv_total[k] > 0.13:  # above exp(-2) (NaN lands here too)
+            return False
+        inv_total[k] = 1.0 / inv_total[k]
+    for i in range(m):
+        for k in range(span[0, i], span[1, i]):
+            basis[i, k] *= inv_total[k]
+    for i in range(m):
+        lo, hi = span[0, i], span[1, i]
+        rhs[i] = _dot(basis, i, work, 2, lo, hi)  # work[2]: the targets
+        for j in range(i, m):
+            a, z = max(lo, span[0, j]), min(hi, span[1, j])
+            gram[i, j] = _dot(basis, i, basis, j, a, z) if z > a else 0.0
     trace = 0.0
     for i in range(m):
         trace += gram[i, i]
@@ -412,8 +412,7 @@ def speed_weights(
     for i in range(m):
         for j in range(i + 1):
             acc = (gram[j, i] + lam) if i == j else gram[j, i]
-            for q in range(j):
-                acc -= gram[i, q] * gram[j, q]
+            acc -= _dot(gram, i, gram, j, 0, j)
             if i == j:
                 if not acc > 0.0:
                     return False
@@ -436,3 +435,12 @@ def speed_weights(
     for i in range(m):
         v_out[b, i] = rhs[i]
     return True
+
+
+@kernel_jit(fastmath={"contract", "reassoc"})
+def _dot(a, i, b, j, lo, hi):
+    """``sum(a[i, lo:hi] * b[j, lo:hi])``, summed in any order (vectorised)."""
+    acc = 0.0
+    for k in range(lo, hi):
+        acc += a[i, k] * b[j, k]
+    return acc

@@ -1,0 +1,212 @@
+"""Numba helpers shared by the fused CPU kernels, and how every kernel is compiled and cached.
+
+The kernels of ``_uniform_kernel.py`` (AL-DMP over arc length) and ``_time_kernel.py`` (DMP and
+B-spline over normalised time) build the same cubic interpolants of a trajectory: three-point end
+slopes, knot tangents of the C2 spline (a Thomas sweep) or Bessel tangents, and the Hermite form
+of each segment evaluated on a grid together with the first two derivatives; they test a path
+for the same degeneracies. Those pieces live here once, as the torch reference has them once
+(``_batch.hermite_resample``, ``_spline``).
+
+Cache versioning. numba caches a compiled function on disk keyed on its own bytecode and on the
+time stamp of its own source file; machine code of a helper from another module is compiled into
+the caller, and an edit of that module would not invalidate the caller's entry, so an old
+version of the helper would keep running. :func:`kernel_jit` therefore folds a hash of the
+source files a kernel depends on (``depends``) into the key of each of its cache entries: after an
+edit of this file the kernels that use it compile afresh on their next call (old entries stay in
+the index, unused). tests/test_spline_kernel.py checks it with an edited helper in a new process.
+
+This module imports nothing from the package, so that it can be loaded on its own.
+"""
+
+from __future__ import annotations
+
+import hashlib
+
+try:  # numba is a dependency, but the torch backends must keep working without it
+    import numba
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised only where numba is missing
+    HAVE_NUMBA = False
+
+
+def source_version(*modules) -> str:
+    """SHA-256 of the source files of ``modules`` (empty string for none).
+
+    A module whose source cannot be read (a frozen or compiled-only install) gives a key that
+    changes with every process, so that nothing is reused that could be stale.
+    """
+    h = hashlib.sha256()
+    for mod in modules:
+        try:
+            with open(mod.__file__, "rb") as fh:
+                h.update(fh.read())
+        except (OSError, TypeError, AttributeError):  # pragma: no cover - no source file
+            import os
+
+            h.update(os.urandom(16))
+    return h.hexdigest() if modules else ""
+
+
+if HAVE_NUMBA:
+    from numba.core.caching import FunctionCache
+
+    class _VersionedCache(FunctionCache):
+        """numba's function cache, with the source version of the helpers in every key."""
+
+        def __init__(self, py_func, version: str):
+            super().__init__(py_func)
+            self._helpers_version = version
+
+        def _index_key(self, sig, codegen):
+            return (*super()._index_key(sig, codegen), self._helpers_version)
+
+
+def kernel_jit(fn=None, *, depends=(), fastmath=False, inline="never"):
+    """Compile ``fn`` lazily (GIL released, IEEE division), cached on disk where possible.
+
+    Parameters
+    ----------
+    depends : tuple of modules
+        Modules whose numba functions ``fn`` calls: the hash of their source is part of the
+        cache key (see the module docstring).
+    fastmath : bool or set of str
+        LLVM fast-math flags for ``fn`` only (e.g. ``{"contract"}``: fused multiply-adds).
+    inline : {"never", "always"}
+        numba IR inlining into the callers (which then apply their own flags).
+
+    Numba caches next to the source file or in the user's cache directory; where neither is
+    writable it refuses ``cache=True`` at decoration time, and the kernel is then compiled per
+    process. Without numba, ``fn`` is returned as it is.
+    """
+    if fn is None:
+        return lambda f: kernel_jit(f, depends=depends, fastmath=fastmath, inline=inline)
+    if not HAVE_NUMBA:  # pragma: no cover
+        return fn
+    flags = dict(nogil=True, error_model="numpy", fastmath=fastmath, inline=inline)
+    try:
+        disp = numba.njit(cache=True, **flags)(fn)
+    except RuntimeError:  # pragma: no cover - no writable cache location
+        return numba.njit(**flags)(fn)
+    if depends:
+        disp._cache = _VersionedCache(fn, source_version(*depends))
+    return disp
+
+
+@kernel_jit
+def near_degenerate(pos, b, n, total, eps, check_length, check_goal, margin):
+    """Whether path ``b`` (``pos[b, :n]``, chord length ``total``) is, or is close to being, too
+    short to measure (``check_length``) or closed in a dimension, start == goal
+    (``check_goal``), by the torch code's tests with ``eps`` of the input dtype; ``margin``
+    widens both thresholds, so that the kernel leaves every doubtful path to the torch code.
+    """
+    scale = 1e-30
+    for j in range(pos.shape[2]):
+        scale = max(scale, abs(float(pos[b, 0, j])), abs(float(pos[b, n - 1, j])))
+    if check_length and total <= margin * 200.0 * eps * scale:
+        return True
+    if check_goal:
+        limit = margin * 2e-6 * max(total, scale * eps)
+        for j in range(pos.shape[2]):
+            if abs(float(pos[b, n - 1, j]) - float(pos[b, 0, j])) <= limit:
+                return True
+    return False
+
+
+@kernel_jit
+def end_slopes(h, dif, c, first, last):
+    """Three-point slopes at both ends of a curve of ``c`` knots (the torch code's formula).
+
+    ``h`` (c - 1,) are the knot steps, ``dif`` (c - 1, d) the differences of the values;
+    writes ``first`` and ``last`` (d,).
+    """
+    h0, h1 = h[0], h[1]
+    ha, hb = h[c - 3], h[c - 2]
+    for j in range(dif.shape[1]):
+        first[j] = ((2 * h0 + h1) / (h0 * (h0 + h1))) * dif[0, j] - (h0 / (h1 * (h0 + h1))) * dif[
+            1, j
+        ]
+        last[j] = ((2 * hb + ha) / (hb * (ha + hb))) * dif[c - 2, j] - (
+            hb / (ha * (ha + hb))
+        ) * dif[c - 3, j]
+
+
+@kernel_jit
+def c2_tangents(h, dif, c, first, last, m, cp):
+    """Knot tangents ``m`` (c, d) of the C2 cubic spline with the end slopes ``first``/``last``.
+
+    Rows ``r = 1 .. c-2`` of ``h_r m_{r-1} + 2 (h_{r-1} + h_r) m_r + h_{r-1} m_{r+1} = rhs_r``,
+    solved by a Thomas sweep (``cp``: scratch of length c).
+    """
+    d = dif.shape[1]
+    for j in range(d):
+        m[0, j] = first[j]
+        m[c - 1, j] = last[j]
+    for r in range(1, c - 1):
+        hl, hr = h[r - 1], h[r]
+        upper = hl if r < c - 2 else 0.0
+        pivot = 2.0 * (hl + hr)
+        if r > 1:
+            pivot -= hr * cp[r - 1]
+        inv = 1.0 / pivot
+        cp[r] = upper * inv
+        wl, wr = 3.0 * (hr / hl), 3.0 * (hl / hr)
+        for j in range(d):
+            rhs = wl * dif[r - 1, j] + wr * dif[r, j]
+            if r == 1:
+                rhs -= hr * first[j]
+            else:
+                rhs -= hr * m[r - 1, j]
+            if r == c - 2:
+                rhs -= hl * last[j]
+            m[r, j] = rhs * inv
+    for r in range(c - 3, 0, -1):
+        for j in range(d):
+            m[r, j] -= cp[r] * m[r + 1, j]
+
+
+@kernel_jit
+def bessel_tangents(h, dif, c, first, last, m):
+    """Knot tangents ``m`` (c, d): the end slopes at the ends, Bessel (the slope of the parabola
+    through the two neighbours) inside."""
+    d = dif.shape[1]
+    for j in range(d):
+        m[0, j] = first[j]
+        m[c - 1, j] = last[j]
+    for r in range(1, c - 1):
+        hl, hr = h[r - 1], h[r]
+        wl, wr = hr / (hl * (hl + hr)), hl / (hr * (hl + hr))
+        for j in range(d):
+            m[r, j] = wl * dif[r - 1, j] + wr * dif[r, j]
+
+
+@kernel_jit
+def hermite_eval(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, out, b):
+    """``w0 y + w1 S y' + w2 S^2 y''`` of the cubic Hermite interpolant at ``origin + S grid``.
+
+    The interpolant runs through ``y`` (c, d) at ``knots`` (c,) with tangents ``m`` (c, d);
+    ``dif`` (c - 1, d) and ``h`` (c - 1,) are the differences of the values and of the knots;
+    ``S = scale``. Values, derivatives and second derivatives of a segment are linear in
+    ``y_i``, ``y_{i+1} - y_i`` and the two tangents, so each grid point takes four scalar
+    coefficients. Points beyond the ends evaluate the end segments at their end (as the torch
+    code's clamp). Writes ``out[b, :, q]`` for the ``J`` points of ``grid`` (ascending).
+    """
+    d = y.shape[1]
+    i = 0
+    for q in range(grid.shape[0]):
+        target = origin + scale * grid[q]
+        while i + 1 <= c - 2 and knots[i + 1] <= target:
+            i += 1
+        hs = h[i]
+        tau = min(max((target - knots[i]) / hs, 0.0), 1.0)
+        t2 = tau * tau
+        t3 = t2 * tau
+        h01, h10, h11 = -2 * t3 + 3 * t2, t3 - 2 * t2 + tau, t3 - t2
+        dh01, dh10, dh11 = -6 * t2 + 6 * tau, 3 * t2 - 4 * tau + 1, 3 * t2 - 2 * tau
+        d2h01, d2h10, d2h11 = -12 * tau + 6, 6 * tau - 4, 6 * tau - 2
+        r = scale / hs
+        c_d = w0 * h01 + (w1 * dh01 + w2 * r * d2h01) * r
+        c_m0 = w0 * h10 * hs + scale * (w1 * dh10 + w2 * r * d2h10)
+        c_m1 = w0 * h11 * hs + scale * (w1 * dh11 + w2 * r * d2h11)
+        for j in range(d):
+            out[b, j, q] = w0 * y[i, j] + c_d * dif[i, j] + c_m0 * m[i, j] + c_m1 * m[i + 1, j]
