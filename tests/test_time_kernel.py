@@ -16,7 +16,7 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from test_uniform_kernel import _random_batch  # the same random ragged, partly spoilt batches
 
@@ -135,6 +135,9 @@ def test_bspline_backend_choice_and_its_limits(demo_2d):
     scaling=st.sampled_from(["length", "goal", "none"]),
     dtype=st.sampled_from([torch.float64, torch.float32]),
 )
+# Paths that hold still (scaling="none" fits them): weights of rounding size only.
+@example(2, 1, 4, 1, True, False, "none", torch.float64)
+@example(8832, 1, 4, 1, True, False, "none", torch.float64)
 def test_dmp_kernel_equals_the_torch_reference(seed, b, k_max, d, spoil, timed, scaling, dtype):
     """Random ragged batches (garbage padding, non-uniform times, some spoilt trajectories),
     float64 and float32 (both fits work in float64 inside): same values to rounding, same
