@@ -246,6 +246,7 @@ def write_features(
     num_cpus: int | None = None,
     progress: bool = True,
     config_dir: str | Path | None = None,
+    torch_threads: int | None = 1,
     **source_options: Any,
 ) -> dict[str, Any]:
     """Stream ``source_path`` through the feature transformers into the Parquet file ``output``.
@@ -265,6 +266,12 @@ def write_features(
         CPUs of a local Ray instance.
     progress : bool
         A progress bar over the input rows.
+    torch_threads : int or None
+        Torch's intra-op threads during the run (restored after it); None leaves them. The
+        default 1: the fits run on the fused numba kernels, which have their own threads, and
+        the reader thread decodes the next batch meanwhile; torch's own thread pool around
+        them only competed for the cores (``scripts/bench_streaming.py``: 10^5 trajectories on
+        this 2-core machine, 5,200 trajectories/s with torch's 2 threads, 31,000 with 1).
     **source_options
         Passed to :class:`~aldmp_torch.datasets.streaming.ParquetTrajectorySource`
         (``batch_trajectories``, ``coords``, ``id_column``, ...).
@@ -276,7 +283,9 @@ def write_features(
         ``trajectories_per_s``, ``output``, ``file_problems`` (rows that belong to no
         trajectory, as :class:`~aldmp_torch.errors.TrajectoryProblem` records).
     """
+    import pyarrow as pa
     import pyarrow.parquet as pq
+    import torch
     from tqdm.auto import tqdm
 
     from aldmp_torch.datasets.streaming import ParquetTrajectorySource
@@ -297,16 +306,25 @@ def write_features(
     n = n_invalid = 0
     writer = None
     bar = tqdm(total=source.n_rows, unit="rows", disable=not progress, desc="features")
+    threads_before = torch.get_num_threads()
+    if torch_threads is not None:
+        if int(torch_threads) < 1:
+            raise ConfigError(f"torch_threads must be >= 1 or None, got {torch_threads}")
+        torch.set_num_threads(int(torch_threads))
     try:
         for table in tables:
             if writer is None:
-                writer = pq.ParquetWriter(output, table.schema)
+                # dictionary pages only for text: trying them on the float feature columns cost
+                # 10x the write (36 vs 3.5 ms for 4096 rows of 60 features)
+                text = [f.name for f in table.schema if pa.types.is_string(f.type)]
+                writer = pq.ParquetWriter(output, table.schema, use_dictionary=text)
             writer.write_table(table)
             n += table.num_rows
             n_invalid += table.num_rows - int(np.count_nonzero(table.column("valid")))
             bar.update(int(np.sum(table.column("n_samples"))))
             bar.set_postfix(trajectories=n, refresh=False)
     finally:
+        torch.set_num_threads(threads_before)
         bar.close()
         if writer is not None:
             writer.close()
@@ -370,6 +388,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--label-column", default="label")
     p.add_argument("--group-column", default="subject")
     p.add_argument("--min-samples", type=int, default=2)
+    p.add_argument(
+        "--torch-threads",
+        type=int,
+        default=1,
+        help="torch intra-op threads during the run (default 1: the numba kernels bring their own)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -395,6 +419,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             group_column=args.group_column,
             min_samples=args.min_samples,
             dt=args.dt,
+            torch_threads=args.torch_threads,
         )
     except ALDMPError as exc:
         _fail(str(exc))

@@ -4,18 +4,29 @@ Writes (once) a long-format Parquet data set of ``--n`` random-walk trajectories
 ``--length`` samples x ``--dim`` coordinates, then measures, each in a fresh process (peak
 RSS = ``VmHWM`` of ``/proc/self/status`` at the end of that process):
 
+- ``raw pyarrow``: the same files decoded by pyarrow alone, row group by row group, the columns
+  the loader reads (text as dictionary codes, as the loader reads them), to Arrow, no numpy: the ceiling of the
+  loader on this machine at this moment; and ``pyarrow.parquet.read_table(file)`` (every column,
+  defaults), what a plain read costs;
 - ``loader``: :class:`~aldmp_torch.datasets.streaming.ParquetTrajectorySource` alone
-  (trajectories/s of whole, validated, padded batches);
+  (trajectories/s of whole, validated, padded batches, including its planning pass over the
+  id column);
 - ``in-memory kernel``: ``ALDMPFeatures.extract`` on one ``(m, length, dim)`` array already in
-  memory (``--kernel-n`` trajectories; the reference rate);
+  memory (``--kernel-n`` trajectories, no timestamps: its fastest input; the reference rate),
+  the faster of torch's default threads and one thread;
 - ``stream local``: ``aldmp-features IN OUT`` (``write_features``, engine local) on all ``--n``;
 - ``stream ray`` (``--ray-n`` > 0): the same on the first ``--ray-n`` trajectories with
   ``--engine ray`` on a local instance of ``--ray-cpus`` CPUs, and the local engine on the same
   subset, for Ray's overhead.
 
+``--repeat R`` runs the raw, loader, kernel and stream figures R times each, interleaved, and
+reports the fastest run of each (on a shared machine the fastest run is the one least disturbed
+by others; the ratios are taken between figures of the same run).
+
 Usage::
 
     nice -n 10 python scripts/bench_streaming.py --n 1000000            # the issue's target
+    nice -n 10 python scripts/bench_streaming.py --n 200000 --repeat 3  # loaded machine
     nice -n 10 python scripts/bench_streaming.py --n 20000 --ray-n 20000  # quick, with Ray
 """
 
@@ -83,7 +94,21 @@ def hwm_mb():
         if line.startswith("VmHWM:"):
             return int(line.split()[1]) / 1024
 out = {}
-if job["kind"] == "loader":
+if job["kind"] == "raw":
+    from pathlib import Path
+    import pyarrow.parquet as pq
+    files = sorted(Path(job["data"]).glob("*.parquet"))
+    t = time.perf_counter(); rows = 0
+    for f in files:
+        if job["columns"] == "all":
+            rows += pq.read_table(f).num_rows
+            continue
+        pf = pq.ParquetFile(f, read_dictionary=["trajectory_id"])
+        cols = ["trajectory_id", "t", *[f"x{j}" for j in range(job["dim"])], "label"]
+        for g in range(pf.num_row_groups):
+            rows += pf.read_row_group(g, columns=cols).num_rows
+    out["seconds"] = time.perf_counter() - t; out["n"] = rows // job["length"]
+elif job["kind"] == "loader":
     from aldmp_torch.datasets.streaming import ParquetTrajectorySource
     t = time.perf_counter(); n = 0
     for batch in ParquetTrajectorySource(job["data"], batch_trajectories=job["batch"]):
@@ -97,8 +122,14 @@ elif job["kind"] == "kernel":
     rng = np.random.default_rng(1)
     X = np.cumsum(rng.normal(scale=0.01, size=(job["n"], job["length"], job["dim"])), axis=1)
     X[..., 0] += np.arange(job["length"]) * 0.02
+    import torch
     tr = ALDMPFeatures(**spec).fit(X[:10]); tr.extract(X[:200])  # compile / warm up
-    t = time.perf_counter(); tr.extract(X); out["seconds"] = time.perf_counter() - t
+    # the faster of torch's default threads and 1 thread (what aldmp-features uses)
+    runs = []
+    for threads in (torch.get_num_threads(), 1):
+        torch.set_num_threads(threads)
+        t = time.perf_counter(); tr.extract(X); runs.append(time.perf_counter() - t)
+    out["seconds"] = min(runs); out["threads_seconds"] = runs
     out["n"] = job["n"]
 else:
     from aldmp_torch.streaming import write_features
@@ -134,6 +165,7 @@ def main() -> None:
     p.add_argument("--kernel-n", type=int, default=20_000)
     p.add_argument("--ray-n", type=int, default=0)
     p.add_argument("--ray-cpus", type=int, default=2)
+    p.add_argument("--repeat", type=int, default=1, help="runs of each figure; the fastest counts")
     p.add_argument("--workdir", default="/tmp/aldmp_bench_streaming")
     args = p.parse_args()
     work = Path(args.workdir)
@@ -143,20 +175,33 @@ def main() -> None:
     )
     print(f"data: {data} ({time.perf_counter() - t:.0f} s to make or find)")
     common = {"data": str(data), "batch": args.batch, "dim": args.dim, "length": args.length}
-    rows = []
-    loader = child({**common, "kind": "loader"})
-    rows.append(("loader (Parquet -> batches)", loader))
-    kernel = child(
-        {
+    jobs = {
+        "raw": {**common, "kind": "raw", "columns": "loader"},
+        "raw_all": {**common, "kind": "raw", "columns": "all"},
+        "loader": {**common, "kind": "loader"},
+        "kernel": {
             **common,
             "kind": "kernel",
             "n": args.kernel_n,
             "config": str(ROOT / "configs/features/aldmp.yaml"),
-        }
-    )
-    rows.append((f"in-memory kernel ({args.kernel_n} in one array)", kernel))
-    local = child({**common, "kind": "stream", "engine": "local", "out": str(work / "out.parquet")})
-    rows.append(("stream local (aldmp-features)", local))
+        },
+        "local": {**common, "kind": "stream", "engine": "local", "out": str(work / "out.parquet")},
+    }
+    best: dict[str, dict] = {}
+    for r in range(args.repeat):
+        for key, job in jobs.items():
+            result = child(job)
+            print(f"  run {r + 1}/{args.repeat} {key}: {result['rate']:.0f} trajectories/s")
+            if key not in best or result["seconds"] < best[key]["seconds"]:
+                best[key] = result
+    raw, loader, kernel, local = best["raw"], best["loader"], best["kernel"], best["local"]
+    rows = [
+        ("raw pyarrow, the loader's columns (to Arrow)", raw),
+        ("raw pyarrow.parquet.read_table (all columns)", best["raw_all"]),
+        ("loader (Parquet -> validated, padded batches)", loader),
+        (f"in-memory kernel ({args.kernel_n} in one array)", kernel),
+        ("stream local (aldmp-features)", local),
+    ]
     if args.ray_n:
         sub = make_data(
             work / f"data_{args.ray_n}x{args.length}x{args.dim}", args.ray_n, args.length, args.dim
@@ -191,6 +236,7 @@ def main() -> None:
     print(f"{'what':58s} {'trajectories/s':>15s} {'seconds':>9s} {'peak RSS MB':>12s}")
     for name, r in rows:
         print(f"{name:58s} {r['rate']:15.0f} {r['seconds']:9.1f} {r['peak_rss_mb']:12.0f}")
+    print(f"loader / raw pyarrow (same columns): {loader['rate'] / raw['rate']:.2f}")
     print(f"stream local / in-memory kernel throughput: {local['rate'] / kernel['rate']:.2f}")
 
 

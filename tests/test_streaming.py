@@ -314,3 +314,34 @@ def test_an_id_in_two_files_is_repeated_in_both(tiny_set, tmp_path):
     assert [p.trajectory_id for p in problems] == [first, first]
     assert all(p.code is Problem.REPEATED_ID and "a.parquet rows 1-" in p.reason for p in problems)
     assert sum(int(b.valid.sum()) for b in batches) == 1
+
+
+@pytest.mark.parametrize("rows_per_unit", [1, 300])
+def test_workers_given_one_unit_each_read_every_trajectory_once(tiny_set, long_file, rows_per_unit):
+    """What a Ray worker does: a source built with one unit finds that unit's trajectories
+    from the id column of its own row groups (no planning of the whole file)."""
+    units = plan_units(long_file, rows_per_unit)
+    assert len(units) > 1
+    ids = []
+    for unit in units:
+        source = ParquetTrajectorySource(long_file, units=[unit], batch_trajectories=4)
+        for batch in source.iter_unit(unit):
+            assert batch.valid.all()
+            ids += list(batch.ids)
+            for i, tid in enumerate(batch.ids):
+                j = tiny_set.index_of(tid)
+                n = int(batch.lengths[i])
+                np.testing.assert_array_equal(batch.padded_positions[i, :n], tiny_set.positions[j])
+    assert ids == list(tiny_set.ids)
+
+
+def test_torch_threads_are_set_for_the_run_and_restored(long_file, tmp_path):
+    import torch
+
+    before = torch.get_num_threads()
+    out = tmp_path / "f.parquet"
+    write_features(long_file, out, progress=False, torch_threads=1)
+    assert torch.get_num_threads() == before
+    with pytest.raises(ConfigError, match="torch_threads must be >= 1"):
+        write_features(long_file, out, progress=False, torch_threads=0)
+    assert torch.get_num_threads() == before

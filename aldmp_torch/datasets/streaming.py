@@ -210,7 +210,8 @@ def _open(path: str | Path, id_column: str) -> Any:
             if pa.types.is_string(schema.field(n).type)
             or pa.types.is_large_string(schema.field(n).type)
         ]
-        return pq.ParquetFile(path, read_dictionary=text)
+        # memory-mapped: several times faster than buffered reads of local files (measured)
+        return pq.ParquetFile(path, read_dictionary=text, memory_map=True)
     except Exception as exc:  # pyarrow raises several types for unreadable files
         raise DataError(f"cannot read Parquet file {path}: {exc}") from exc
 
@@ -280,6 +281,12 @@ def _id_text(codes: np.ndarray, values: Any) -> np.ndarray:
     return np.asarray(taken.to_numpy(zero_copy_only=False), dtype=object)
 
 
+def _all_finite(values: np.ndarray) -> bool:
+    """Whether every value is finite: a finite sum proves it (one pass, no temporary array);
+    a sum that overflows is checked value by value."""
+    return bool(np.isfinite(values.sum())) or bool(np.isfinite(values).all())
+
+
 def _floats(column: Any) -> np.ndarray:
     """A numeric column as float64 (nulls NaN), without a copy where arrow allows it."""
     import pyarrow as pa
@@ -312,16 +319,22 @@ class _FileLayout:
         return pc.count_distinct(self.run_ids).as_py() != len(self.run_ids)
 
 
-def _layout(path: Path, id_column: str) -> _FileLayout:
-    """Read the id column of a file once: the runs of equal ids (vectorised)."""
+def _layout(path: Path, id_column: str, groups: range | None = None) -> _FileLayout:
+    """Read the id column of a file (or of row groups ``groups``) once: the runs of equal ids.
+
+    Vectorised over the rows; ``run_starts`` are rows of the file.
+    """
     import pyarrow as pa
     import pyarrow.compute as pc
 
     file = _open(path, id_column)
     if id_column not in file.schema_arrow.names:
         raise DataError(f"{path}: " + missing_columns_reason([id_column], file.schema_arrow.names))
-    ids, starts, lengths, offset = [], [], [], 0
-    for g in range(file.metadata.num_row_groups):
+    meta = file.metadata
+    groups = range(meta.num_row_groups) if groups is None else groups
+    offset = sum(meta.row_group(g).num_rows for g in range(groups.start))
+    ids, starts, lengths = [], [], []
+    for g in groups:
         column = file.read_row_group(g, columns=[id_column]).column(0)
         for chunk in column.chunks:
             n = len(chunk)
@@ -389,7 +402,7 @@ def _shared_ids(layouts: Sequence[_FileLayout]) -> dict[str, dict[str, tuple[int
 
 def _plan(
     path: PathLike, rows_per_unit: int, id_column: str
-) -> tuple[list[ReadUnit], list[TrajectoryProblem]]:
+) -> tuple[list[ReadUnit], list[TrajectoryProblem], dict[str, _FileLayout]]:
     import pyarrow.parquet as pq
 
     root = Path(path).expanduser()
@@ -424,7 +437,7 @@ def _plan(
             if rows_in >= rows_per_unit or g == meta.num_row_groups - 1:
                 units.append(ReadUnit(str(f), start, g + 1, rows_in, part, False, repeated))
                 start, rows_in = g + 1, 0
-    return units, problems
+    return units, problems, {str(f): layout for f, layout in zip(files, layouts, strict=True)}
 
 
 def plan_units(
@@ -529,8 +542,11 @@ class ParquetTrajectorySource:
         self.read_rows = int(read_rows)
         self.rows_per_unit = int(rows_per_unit)
         self.file_problems: list[TrajectoryProblem] = []
+        self._layouts: dict[str, _FileLayout] = {}  # the id runs of each file, from planning
         if units is None:
-            planned, self.file_problems = _plan(self.path, self.rows_per_unit, id_column)
+            planned, self.file_problems, self._layouts = _plan(
+                self.path, self.rows_per_unit, id_column
+            )
             self.units = planned
         else:
             self.units = list(units)
@@ -602,79 +618,87 @@ class ParquetTrajectorySource:
         else:
             yield from self._iter_contiguous(unit)
 
-    def _record_batches(self, unit: ReadUnit) -> Iterator[tuple[Any, int]]:
-        """``(table, first file row)``: the unit's rows, then those of the following groups
-        until the unit's last trajectory ends (rows of a trajectory that began in an earlier
-        unit are dropped)."""
+    def _unit_runs(self, unit: ReadUnit) -> tuple[np.ndarray, np.ndarray, Any]:
+        """First rows, lengths and ids of the trajectories of a unit of a contiguous file.
+
+        A trajectory belongs to the unit whose row groups hold its first row. The runs come
+        from planning, or (a worker given its unit) from the id column of the unit's row
+        groups, the one before it and as many after it as its last trajectory needs.
+        """
+        import pyarrow.parquet as pq
+
+        meta = pq.ParquetFile(unit.path).metadata
+        bounds = np.concatenate(
+            ([0], np.cumsum([meta.row_group(g).num_rows for g in range(meta.num_row_groups)]))
+        )
+        lo, hi = int(bounds[unit.first_group]), int(bounds[unit.stop_group])
+        layout = self._layouts.get(unit.path)
+        if layout is None:
+            first, stop = max(0, unit.first_group - 1), unit.stop_group
+            while True:
+                layout = _layout(Path(unit.path), self.id_column, range(first, stop))
+                ends = (
+                    layout.run_starts[-1] + layout.run_lengths[-1] if layout.run_lengths.size else 0
+                )
+                if stop >= meta.num_row_groups or ends < bounds[stop]:
+                    break
+                stop += 1  # the last trajectory may go on in the next row group
+        owned = (layout.run_starts >= lo) & (layout.run_starts < hi)
+        index = np.flatnonzero(owned)
+        if index.size == 0:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64), layout.run_ids[:0]
+        a, b = int(index[0]), int(index[-1]) + 1
+        return layout.run_starts[a:b], layout.run_lengths[a:b], layout.run_ids[a:b]
+
+    def _row_tables(self, unit: ReadUnit, lo: int, hi: int) -> Iterator[tuple[Any, int]]:
+        """``(table, first file row)`` of the value columns (no id) for file rows [lo, hi)."""
         import pyarrow as pa
 
         file = _open(unit.path, self.id_column)
         meta = file.metadata
-        columns = self._read_columns(file.schema_arrow.names)
-        row = sum(meta.row_group(g).num_rows for g in range(unit.first_group))
-        skip_id = None
-        if unit.first_group > 0:
-            prev = file.read_row_group(unit.first_group - 1, columns=[self.id_column])
-            skip_id = _single(prev.column(0))[-1]
-        groups = list(range(unit.first_group, unit.stop_group))
-        tail_id = None
-        for batch in file.iter_batches(self.read_rows, row_groups=groups, columns=columns):
-            if skip_id is not None:
-                other = np.flatnonzero(_codes_of(batch.column(self.id_column), skip_id, False))
-                first = int(other[0]) if other.size else -1
-                if first < 0:
-                    row += batch.num_rows
-                    continue
-                batch, row = batch.slice(first), row + first
-                skip_id = None
-            if batch.num_rows:
-                tail_id = batch.column(self.id_column)[-1]
-                yield pa.Table.from_batches([batch]), row
-                row += batch.num_rows
-        if tail_id is None:
-            return
-        # the unit's last trajectory may go on in the next row groups: read on until it ends
-        for g in range(unit.stop_group, meta.num_row_groups):
-            for batch in file.iter_batches(65_536, row_groups=[g], columns=columns):
-                other = np.flatnonzero(_codes_of(batch.column(self.id_column), tail_id, False))
-                stop = int(other[0]) if other.size else -1
-                if stop < 0:
-                    yield pa.Table.from_batches([batch]), row
-                    row += batch.num_rows
-                    continue
-                if stop > 0:
-                    yield pa.Table.from_batches([batch.slice(0, stop)]), row
+        columns = [c for c in self._read_columns(file.schema_arrow.names) if c != self.id_column]
+        bounds = np.concatenate(
+            ([0], np.cumsum([meta.row_group(g).num_rows for g in range(meta.num_row_groups)]))
+        )
+        first = int(np.searchsorted(bounds, lo, side="right")) - 1
+        stop = int(np.searchsorted(bounds, hi, side="left"))
+        row = int(bounds[first])
+        for batch in file.iter_batches(
+            self.read_rows, row_groups=list(range(first, stop)), columns=columns
+        ):
+            a, b = max(lo - row, 0), min(hi - row, batch.num_rows)
+            if b > a:
+                yield pa.Table.from_batches([batch.slice(a, b - a)]), row + a
+            row += batch.num_rows
+            if row >= hi:
                 return
 
     def _iter_contiguous(self, unit: ReadUnit) -> Iterator[TrajectoryBatch]:
         import pyarrow as pa
 
-        buf: pa.Table | None = None  # rows not yielded yet
-        buf_row = 0  # file row of buf's first row
-        starts = np.zeros(0, dtype=np.int64)  # their trajectories' first rows (last one open)
+        starts, lengths, run_ids = self._unit_runs(unit)
+        n = starts.size
+        if n == 0:
+            return
+        ends = starts + lengths
         size = self.batch_trajectories
-        last_code = last_values = None
-        for table, row in self._record_batches(unit):
-            codes, values = _codes(table.column(self.id_column))
-            new = np.flatnonzero(codes[1:] != codes[:-1]) + 1
-            if buf is None:
-                buf, buf_row = table, row
-                starts = np.concatenate(([0], new)).astype(np.int64)
-            else:
-                offset = buf.num_rows
-                if not _same_value(codes[0], values, last_code, last_values):
-                    new = np.concatenate(([0], new))
-                buf = pa.concat_tables([buf, table])
-                starts = np.concatenate((starts, new + offset)).astype(np.int64)
-            last_code, last_values = codes[-1], values
-            complete = starts.size - 1  # the last trajectory may go on in the next chunk
-            if complete >= size:
-                k = (complete // size) * size
-                cut = int(starts[k])
-                yield from self._emit(buf.slice(0, cut), starts[:k], buf_row, unit)
-                buf, starts, buf_row = buf.slice(cut), starts[k:] - cut, buf_row + cut
-        if buf is not None and buf.num_rows:
-            yield from self._emit(buf, starts, buf_row, unit)
+        pending: list[Any] = []  # tables of rows not yielded yet, from file row buf_row on
+        buf_row = buf_end = int(starts[0])
+        done = 0  # trajectories yielded
+        for table, row in self._row_tables(unit, int(starts[0]), int(ends[-1])):
+            pending.append(table)
+            buf_end = row + table.num_rows
+            while done < n:
+                stop = min(done + size, n)
+                if ends[stop - 1] > buf_end:  # its last trajectory is not read yet
+                    break
+                a, e = int(starts[done]), int(ends[stop - 1])
+                rows = pa.concat_tables(pending) if len(pending) > 1 else pending[0]
+                part = rows.slice(a - buf_row, e - a)
+                ids = np.asarray(run_ids[done:stop].to_numpy(zero_copy_only=False), dtype=object)
+                yield self._build(part, starts[done:stop] - a, a, unit, {}, ids)
+                rest = rows.slice(e - buf_row)
+                pending, buf_row, done = ([rest] if rest.num_rows else []), e, stop
 
     def _iter_grouped(self, unit: ReadUnit) -> Iterator[TrajectoryBatch]:
         """A file whose ids are not contiguous: read whole, rows grouped by id in file order,
@@ -683,7 +707,7 @@ class ParquetTrajectorySource:
         table = file.read(columns=self._read_columns(file.schema_arrow.names))
         import pyarrow as pa
 
-        codes, _ = _codes(table.column(self.id_column))
+        codes, id_values = _codes(table.column(self.id_column))
         rows = np.flatnonzero(codes >= 0)  # rows without id belong to no trajectory
         keys = codes[rows]
         _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
@@ -717,18 +741,8 @@ class ParquetTrajectorySource:
                 grouped[first_row:last_row],
                 unit,
                 {i - a: p for i, p in known.items() if a <= i < a + size},
+                _id_text(codes[grouped[s]], id_values),
             )
-
-    def _emit(
-        self, table: Any, starts: np.ndarray, first_row: int, unit: ReadUnit
-    ) -> Iterator[TrajectoryBatch]:
-        n_rows = table.num_rows
-        size = self.batch_trajectories
-        for a in range(0, starts.size, size):
-            s = starts[a : a + size]
-            lo = int(s[0])
-            hi = int(starts[a + size]) if a + size < starts.size else n_rows
-            yield self._build(table.slice(lo, hi - lo), s - lo, first_row + lo, unit, {})
 
     def _column(self, table: Any, name: str | None, unit: ReadUnit) -> Any:
         if name is None:
@@ -744,37 +758,34 @@ class ParquetTrajectorySource:
         file_rows: int | np.ndarray,
         unit: ReadUnit,
         known: dict[int, list[TrajectoryProblem]],
+        ids: np.ndarray,
     ) -> TrajectoryBatch:
         """One batch from the rows of whole trajectories (``starts``: their first rows).
 
         ``file_rows``: the 0-based file row of the table's first row (rows in file order), or
         of every table row (grouped files); ``known``: problems found on the way (by batch
-        position).
+        position); ``ids``: the trajectories' ids (str).
         """
         cols = self._columns
         n_rows, b = table.num_rows, starts.size
         lengths = np.diff(np.append(starts, n_rows)).astype(np.int64)
         k = int(lengths.max())
-        is_start = np.zeros(n_rows, dtype=bool)
-        is_start[starts] = True
+        inner = starts[1:] - 1  # steps between two trajectories (not checked)
         # rows flagged by a vectorised check; the wording is left to the one validator
         flag_rows: list[np.ndarray] = []
         coords = [_floats(table.column(c)) for c in cols["coords"]]
         for values in coords:
-            finite = np.isfinite(values)
-            if not finite.all():
-                flag_rows.append(np.flatnonzero(~finite))
+            if not _all_finite(values):
+                flag_rows.append(np.flatnonzero(~np.isfinite(values)))
         times = None
         if cols["time"] is not None:
             times = _floats(table.column(cols["time"]))
-            finite = np.isfinite(times)
-            if not finite.all():
-                flag_rows.append(np.flatnonzero(~finite))
-            steps_bad = ~(times[1:] > times[:-1]) & ~is_start[1:]
-            if steps_bad.any():
-                flag_rows.append(np.flatnonzero(steps_bad) + 1)
-        ids_codes, ids_values = _codes(table.column(self.id_column))
-        ids = _id_text(ids_codes[starts], ids_values)
+            if not _all_finite(times):
+                flag_rows.append(np.flatnonzero(~np.isfinite(times)))
+            steps = np.diff(times)
+            steps[inner] = 1.0
+            if not steps.min(initial=1.0) > 0:  # also NaN
+                flag_rows.append(np.flatnonzero(~(steps > 0)) + 1)
 
         per_trajectory: dict[str, tuple[np.ndarray, Any] | None] = {}
         values_of: dict[str, np.ndarray | None] = {}
@@ -788,7 +799,8 @@ class ParquetTrajectorySource:
                 per_trajectory[what] = None
                 continue
             codes, dictionary = _codes(column)
-            changed = (codes[1:] != codes[:-1]) & ~is_start[1:]
+            changed = np.diff(codes)
+            changed[inner] = 0
             if changed.any():
                 flag_rows.append(np.flatnonzero(changed) + 1)
             if dictionary is not None and (codes < 0).any():
@@ -867,29 +879,3 @@ class ParquetTrajectorySource:
             coord_names=list(cols["coords"]),
             source=unit.path,
         )
-
-
-def _codes_of(column: Any, value: Any, equal: bool) -> np.ndarray:
-    """Rows of ``column`` equal (``equal=True``) or not equal to the scalar ``value``."""
-    import pyarrow as pa
-    import pyarrow.compute as pc
-
-    if isinstance(value, pa.DictionaryScalar):
-        value = value.value
-    codes, values = _codes(column)
-    if values is None:
-        code = value.as_py()
-    else:
-        code = pc.index(values, value.cast(values.type)).as_py()  # -1: not in this batch
-    return (codes == code) if equal else (codes != code)
-
-
-def _same_value(code: Any, values: Any, other_code: Any, other_values: Any) -> bool:
-    """Whether two codes from :func:`_codes` (maybe of different dictionaries) are one value."""
-    if values is None or other_values is None:
-        if values is None and other_values is None:
-            return bool(code == other_code)
-        a = code if values is None else values[int(code)].as_py()
-        b = other_code if other_values is None else other_values[int(other_code)].as_py()
-        return a == b
-    return values[int(code)].as_py() == other_values[int(other_code)].as_py()
