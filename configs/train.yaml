@@ -21,5 +21,5 @@ seed: 0             # global seed (splits use split.seeds)
 progress: true      # tqdm progress bars (on stderr)
 quiet: false        # true: no progress bars or INFO messages, only warnings, errors and the results
 print_table: true   # print the result table at the end
-model_logging: true # log each trained feature x classifier model to MLflow (aldmp-predict, aldmp-export)
+model_logging: true # log each trained feature x classifier model and each peer recognizer to MLflow (aldmp-predict; aldmp-export for feature models)
 objective: null     # final metric returned to Hydra sweepers, e.g. accuracy/aldmp/linear_svm/r0.2/mean

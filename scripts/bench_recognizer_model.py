@@ -14,7 +14,7 @@ It checks that the labels (and scores) of the saved model are the in-memory esti
 for bit, and prints seconds per trajectory. Run with ``nice``; times are of a shared machine,
 ratios come from one run::
 
-    nice -n 10 python scripts/bench_recognizer_model.py [--repeats 7] [--data PATH]
+    nice -n 10 python scripts/bench_recognizer_model.py [--repeats 7] [--dtw] [--data PATH]
 """
 
 from __future__ import annotations
@@ -50,6 +50,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", default=None, help="MSR Action3D folder (default: shared)")
     parser.add_argument("--repeats", type=int, default=7, help="single-call repetitions")
+    parser.add_argument(
+        "--dtw", action="store_true", help="also time the dtw_1nn peer (window 0.2), same run"
+    )
     args = parser.parse_args()
 
     ts = load_msr_action3d(args.data, joints="all", cvpr12_only=True)  # as the experiment
@@ -111,6 +114,19 @@ def main() -> None:
         print(f"  in-memory estimator predict:              {1e3 * mem1:.1f}")
         print(f"  loaded model predict_trajectories:        {1e3 * loaded1:.1f}")
         print(f"  aldmp-predict one.csv (read+load+write):  {1e3 * cli1:.1f}")
+        if args.dtw:
+            from aldmp_torch.recognition.peers import DTW1NNClassifier
+
+            dtw = DTW1NNClassifier(window=0.2, normalize="start").fit(train, train.labels)
+            dtw_s, dtw_labels = _timed(lambda: dtw.predict(positions))
+            dtw1, _ = _timed(lambda: dtw.predict(first), r)
+            dtw_acc = 100 * float((dtw_labels == np.asarray(test.labels)).mean())
+            print(f"DTW 1-NN (peer dtw_1nn, in memory): accuracy {dtw_acc:.1f} %")
+            print(f"  batch {1e3 * dtw_s / n:.1f} ms per trajectory, single {1e3 * dtw1:.1f} ms")
+            print(
+                f"  DTW / saved recommended model: batch {dtw_s / loaded_s:.0f}x, "
+                f"single {dtw1 / loaded1:.0f}x"
+            )
 
 
 if __name__ == "__main__":

@@ -192,7 +192,7 @@ def test_aldmp_predict_and_aldmp_export_on_a_saved_recognizer(fitted, data, tmp_
     capsys.readouterr()
     assert export_main([str(folder), str(tmp_path / "export")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("error: ") and "no ONNX export" in err[0]
+    assert len(err) == 1 and err[0].startswith("error: ") and "no ONNX graph" in err[0]
     assert "aldmp-predict" in err[0]
     assert not (tmp_path / "export").exists()
 

@@ -165,11 +165,16 @@ def export_standalone(
     from aldmp_torch.export.runtime import ExportedClassifier
 
     if getattr(model, "recognizer_", None) is not None:
+        recognizer = model.recognizer_
+        name = type(recognizer).__name__
+        if hasattr(recognizer, "steps"):
+            name += f"({', '.join(type(step).__name__ for _, step in recognizer.steps)})"
         raise ModelError(
-            f"a recognizer on raw trajectories ({type(model.recognizer_).__name__}) has no ONNX "
-            "export: the arc-length resampling (a data-dependent search along each path), "
-            "MiniRocket's dilated kernels, DTW and the view ensemble are not expressed as ONNX "
-            "graphs here; use the MLflow model itself (aldmp-predict --model <the same source>)"
+            f"{name} is a recognizer on raw trajectories, and "
+            "aldmp-export has no ONNX graph for it (it exports feature transformers + feature "
+            "classifiers; the arc-length resampling, MiniRocket, DTW 1-NN, the 1-D CNN and view "
+            "ensembles are not written as ONNX graphs): classify with the saved or logged model "
+            "itself, aldmp-predict --model <the same source>"
         )
     folder = Path(out)
     if folder.exists() and any(folder.iterdir()):
