@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from sklearn.base import BaseEstimator, ClassifierMixin
 
 from aldmp_torch.datasets import TrajectorySet
 from aldmp_torch.errors import ConfigError, ModelError
@@ -150,27 +151,70 @@ def test_tampered_or_unknown_recognizer_files_are_refused(fitted, tmp_path):
         load_model_folder(folder)
 
 
-def test_a_component_without_a_writer_is_refused_before_any_file(fitted, data, tmp_path):
-    from sklearn.neighbors import KNeighborsClassifier
+class NearestMean(ClassifierMixin, BaseEstimator):
+    """A classifier of this test module: no writer is registered for it."""
+
+    def fit(self, X, y):
+        X = np.asarray(X)
+        self.classes_ = np.unique(y)
+        self.means_ = np.stack([X[np.asarray(y) == c].mean(axis=0) for c in self.classes_])
+        return self
+
+    def decision_function(self, X):
+        return -np.linalg.norm(np.asarray(X)[:, None] - self.means_[None], axis=2)
+
+    def predict(self, X):
+        return self.classes_[self.decision_function(X).argmax(axis=1)]
+
+
+def test_a_component_without_a_writer_is_refused_before_any_file(data, tmp_path):
     from sklearn.pipeline import Pipeline
 
     from aldmp_torch.features.views import ArcLengthResampler
 
     train, _ = data
     odd = Pipeline(
-        [
-            ("resample", ArcLengthResampler(n_samples=8, flatten=True)),
-            ("knn", KNeighborsClassifier()),
-        ]
+        [("resample", ArcLengthResampler(n_samples=8, flatten=True)), ("mean", NearestMean())]
     ).fit(train, train.labels)
-    with pytest.raises(ConfigError, match="KNeighborsClassifier.*no writer"):
-        save_model(RecognizerModel.from_fitted(odd, n_dims=12), tmp_path / "knn")
-    assert not (tmp_path / "knn").exists()
-    assert {"pipeline", "arc_length_resampler", "minirocket", "view_ensemble"} <= set(
+    with pytest.raises(ConfigError, match="NearestMean.*no writer"):
+        save_model(RecognizerModel.from_fitted(odd, n_dims=12), tmp_path / "odd")
+    assert not (tmp_path / "odd").exists()
+    assert {"pipeline", "arc_length_resampler", "minirocket", "view_ensemble", "sklearn"} <= set(
         component_types()
     )
     with pytest.raises(ConfigError, match="no writer"):
         encode_component(object(), Writer())
+
+
+def test_ensemble_with_an_aldmp_weights_view_round_trips(data, tmp_path):
+    # a view on AL-DMP weights + an SVM (issue 12, item 4): a registered feature transformer and
+    # scikit-learn estimators (skops, trusted types only) are components too
+    from sklearn.pipeline import Pipeline
+    from sklearn.preprocessing import StandardScaler
+    from sklearn.svm import SVC
+
+    from aldmp_torch.features import ALDMPFeatures
+    from aldmp_torch.recognition import ViewEnsembleClassifier
+
+    train, test = data
+    weights_view = Pipeline(
+        [
+            ("features", ALDMPFeatures(n_basis=6)),
+            ("scale", StandardScaler()),
+            ("svm", SVC(decision_function_shape="ovr")),
+        ]
+    )
+    views = [("path", arc_length_classifier("minirocket", n_kernels=84)), ("aldmp", weights_view)]
+    model = RecognizerModel(ViewEnsembleClassifier(views, cv=2)).fit(train)
+    back = load_model_folder(save_model(model, tmp_path / "m"))
+    pd.testing.assert_frame_equal(
+        model.predict_trajectories(test).to_frame(),
+        back.predict_trajectories(test).to_frame(),
+        check_exact=True,
+    )
+    node = json.loads((tmp_path / "m" / MODEL_FILE).read_text())["recognizer"]
+    kinds = [step[1]["type"] for step in node["views"][1]["steps"]]
+    assert kinds == ["feature_transformer", "sklearn", "sklearn"]
 
 
 def test_aldmp_predict_and_aldmp_export_on_a_saved_recognizer(fitted, data, tmp_path, capsys):

@@ -3,7 +3,9 @@
 A recognizer on raw trajectories (:func:`~aldmp_torch.recognition.recommended_classifier`,
 :func:`~aldmp_torch.recognition.arc_length_classifier`, the DTW 1-NN and MiniRocket peers) is a
 tree of components: pipelines, an :class:`~aldmp_torch.features.views.ArcLengthResampler`, a
-time-series classifier, an ensemble of views. Each component type has one registered
+time-series classifier, an ensemble of views, and for views on AL-DMP weights a registered feature
+transformer (its parameters, as in a feature model) and scikit-learn estimators (skops bytes,
+trusted types only, as ``classifier.skops``). Each component type has one registered
 :class:`Component`: a ``write`` that turns a fitted instance into a JSON node (parameters and
 small fitted values) plus named arrays, and a ``read`` that builds the fitted instance back
 from them. Nothing is pickled: the arrays go into one ``.npz`` file read with
@@ -33,6 +35,7 @@ import numpy as np
 from aldmp_torch.errors import ConfigError, ModelError
 
 __all__ = [
+    "TRUSTED_SKOPS_TYPES",
     "Component",
     "Reader",
     "Writer",
@@ -47,14 +50,27 @@ __all__ = [
 ]
 
 
+#: Types beyond skops' defaults that a stored scikit-learn estimator may contain (calibrated
+#: SVMs); anything else in a skops payload is refused, so loading never builds other objects.
+TRUSTED_SKOPS_TYPES: tuple[str, ...] = (
+    "sklearn.calibration._CalibratedClassifier",
+    "sklearn.calibration._SigmoidCalibration",
+    "sklearn.calibration._TemperatureScaling",
+    "sklearn.isotonic.IsotonicRegression",
+    "sklearn.model_selection._split.StratifiedKFold",
+)
+
+
 @dataclass(frozen=True)
 class Component:
-    """How one component type is stored: its name in the file, its class, writer and reader."""
+    """How one component type is stored: its name in the file, its class (or, for a family of
+    classes, ``match``), writer and reader."""
 
     kind: str
     cls: type
     write: Callable[[Any, Writer], dict[str, Any]]
     read: Callable[[Mapping[str, Any], Reader], Any]
+    match: Callable[[Any], bool] | None = None
 
 
 _BY_KIND: dict[str, Component] = {}
@@ -67,8 +83,12 @@ def register_component(
     *,
     write: Callable[[Any, Writer], dict[str, Any]],
     read: Callable[[Mapping[str, Any], Reader], Any],
+    match: Callable[[Any], bool] | None = None,
 ) -> Component:
     """Register how instances of ``cls`` (exactly that class) are written and read.
+
+    ``match`` (optional) makes the component cover every estimator it accepts instead (a family
+    such as "any registered feature transformer"); exact classes are looked up first.
 
     Raises
     ------
@@ -80,7 +100,7 @@ def register_component(
         raise ConfigError(
             f"component kind {kind!r} is taken by {held.cls.__module__}.{held.cls.__qualname__}"
         )
-    component = Component(kind, cls, write, read)
+    component = Component(kind, cls, write, read, match)
     _BY_KIND[kind] = component
     return component
 
@@ -94,7 +114,10 @@ def component_types() -> dict[str, type]:
 def _component_of(estimator: Any) -> Component | None:
     _register_builtins()
     for component in _BY_KIND.values():
-        if type(estimator) is component.cls:
+        if component.match is None and type(estimator) is component.cls:
+            return component
+    for component in _BY_KIND.values():
+        if component.match is not None and component.match(estimator):
             return component
     return None
 
@@ -489,6 +512,69 @@ def _read_ensemble(node: Mapping[str, Any], r: Reader) -> Any:
     return est
 
 
+# ---------------------------------------------------------------- feature transformers
+
+
+def _is_feature_type(est: Any) -> bool:
+    from aldmp_torch.features.registry import feature_type_name
+
+    return feature_type_name(est) is not None
+
+
+def _write_features(est: Any, w: Writer) -> dict[str, Any]:
+    from aldmp_torch.recognition.trajectory_classifier import feature_spec
+
+    return {"spec": feature_spec(est), "n_dims": int(est.n_dims_)}
+
+
+def _read_features(node: Mapping[str, Any], r: Reader) -> Any:
+    from aldmp_torch.recognition.trajectory_classifier import build_features
+
+    saved = str((node["spec"].get("params") or {}).get("device", "cpu"))
+    device = None
+    if saved.startswith("cuda"):
+        import torch
+
+        device = saved if torch.cuda.is_available() else "cpu"
+    est = build_features(node["spec"], device=device)
+    est.n_dims_ = int(node["n_dims"])
+    return est
+
+
+# ---------------------------------------------------------------- scikit-learn estimators
+
+
+def _is_sklearn(est: Any) -> bool:
+    return type(est).__module__.startswith("sklearn.") and hasattr(est, "get_params")
+
+
+def _write_skops(est: Any, w: Writer) -> dict[str, Any]:
+    import skops.io as sio
+
+    data = sio.dumps(est)
+    extra = sorted(set(sio.get_untrusted_types(data=data)) - set(TRUSTED_SKOPS_TYPES))
+    if extra:
+        raise ConfigError(
+            f"the {type(est).__name__} contains types {extra} that a saved model may not hold"
+        )
+    w.array("skops", np.frombuffer(data, dtype=np.uint8))
+    return {"class": f"{type(est).__module__}.{type(est).__name__}"}
+
+
+def _read_skops(node: Mapping[str, Any], r: Reader) -> Any:
+    import skops.io as sio
+
+    data = r.array("skops").astype(np.uint8).tobytes()
+    untrusted = sio.get_untrusted_types(data=data)
+    refused = sorted(set(untrusted) - set(TRUSTED_SKOPS_TYPES))
+    if refused:
+        raise ModelError(
+            f"the model's {node.get('class')} holds types {refused} that aldmp_torch does not "
+            "load; the model was not saved by aldmp_torch or was tampered with"
+        )
+    return sio.loads(data, trusted=list(untrusted))
+
+
 def _register_builtins() -> None:
     """Register the components of the package (once, on first use: they import recognition)."""
     global _builtins_registered
@@ -514,3 +600,13 @@ def _register_builtins() -> None:
     register_component(
         "view_ensemble", ViewEnsembleClassifier, write=_write_ensemble, read=_read_ensemble
     )
+    # families: any registered feature transformer (parameters + n_dims_, as in a feature
+    # model), any scikit-learn estimator (skops bytes, trusted types only)
+    register_component(
+        "feature_transformer",
+        object,
+        write=_write_features,
+        read=_read_features,
+        match=_is_feature_type,
+    )
+    register_component("sklearn", object, write=_write_skops, read=_read_skops, match=_is_sklearn)

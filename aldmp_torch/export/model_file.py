@@ -45,6 +45,7 @@ import numpy as np
 
 from aldmp_torch.errors import ConfigError, ModelError
 from aldmp_torch.export.components import (
+    TRUSTED_SKOPS_TYPES,
     Reader,
     Writer,
     decode_component,
@@ -92,14 +93,6 @@ MODEL_DIR = "aldmp_model"
 MODEL_FILE = "aldmp_model.json"
 _DIGEST_KEY = "content_sha256"
 
-#: Types beyond skops' defaults that a saved classifier may contain (calibrated SVMs).
-TRUSTED_SKOPS_TYPES: tuple[str, ...] = (
-    "sklearn.calibration._CalibratedClassifier",
-    "sklearn.calibration._SigmoidCalibration",
-    "sklearn.calibration._TemperatureScaling",
-    "sklearn.isotonic.IsotonicRegression",
-    "sklearn.model_selection._split.StratifiedKFold",
-)
 
 _TORCH_CLASSES = ("TorchLogisticRegression", "TorchMLPClassifier")
 
