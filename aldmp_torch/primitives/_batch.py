@@ -365,34 +365,3 @@ def hermite_resample(
     ) / hs
     d2y = ((12 * tau - 6) * (y0 - y1) + (6 * tau - 4) * m0 + (6 * tau - 2) * m1) / (hs * hs)
     return y, dy, d2y
-
-
-def masked_ridge_solve(
-    design: Tensor, targets: Tensor, row_mask: Tensor, regularization: float
-) -> Tensor:
-    """Batched ridge least squares with per-trajectory design matrices and masked rows.
-
-    Solves ``min_b ||M (A b - f)||^2 + lambda ||b||^2`` per trajectory in float64.
-
-    Parameters
-    ----------
-    design : Tensor, shape (B, K, N)
-    targets : Tensor, shape (B, K, d)
-    row_mask : Tensor, shape (B, K) bool
-    regularization : float
-        ``lambda`` relative to ``trace(A^T M A) / N``.
-
-    Returns
-    -------
-    Tensor, shape (B, d, N), in the dtype of ``design``.
-    """
-    a = design.to(torch.float64) * row_mask.unsqueeze(-1)
-    f = targets.to(torch.float64) * row_mask.unsqueeze(-1)
-    gram = a.transpose(1, 2) @ a  # (B, N, N)
-    n = gram.shape[-1]
-    lam = regularization * torch.diagonal(gram, dim1=1, dim2=2).sum(-1) / n
-    lam = lam.clamp_min(1e-12)
-    gram = gram + lam.view(-1, 1, 1) * torch.eye(n, dtype=gram.dtype, device=gram.device)
-    rhs = a.transpose(1, 2) @ f  # (B, N, d)
-    sol = torch.linalg.solve(gram, rhs)  # (B, N, d)
-    return sol.transpose(1, 2).to(design.dtype)

@@ -23,6 +23,7 @@ __all__ = [
     "amplitude_of",
     "scaling_codes",
     "scaling_problems",
+    "scaling_reports",
     "warn_ill_conditioned",
 ]
 
@@ -108,6 +109,14 @@ def scaling_problems(
     codes, scale, coincide = scaling_codes(
         valid, L, start, goal, scaling, require_motion=require_motion, eps=torch.finfo(dtype).eps
     )
+    return codes > 0, scaling_reports(codes, L, scale, coincide, dtype)
+
+
+def scaling_reports(
+    codes: Tensor, L: Tensor, scale: Tensor, coincide: Tensor, dtype: torch.dtype
+) -> list[TrajectoryProblem]:
+    """The problem reports of the codes :func:`scaling_codes` returns (with its ``scale`` and
+    ``coincide``), in the order of the trajectories."""
     problems: list[TrajectoryProblem] = []
     for i in torch.nonzero(codes).flatten().tolist():
         code = Problem(int(codes[i]))
@@ -117,7 +126,7 @@ def scaling_problems(
             problems.append(code.at(i, dims=torch.nonzero(coincide[i]).flatten().tolist()))
         else:
             problems.append(code.at(i))
-    return codes > 0, problems
+    return problems
 
 
 class IllConditionedWarning(UserWarning):

@@ -97,13 +97,16 @@ def spline_tangents(
     c_next = torch.where(inside, 3 * hl / torch.where(inside, hr, one), zero).unsqueeze(1)
     rhs = torch.addcmul(c_prev * diffs[:, :, :-1], c_next, diffs[:, :, 1:])
     # Known end tangents move to the right-hand side: m_0 into row 1, m_{n-1} into row n-2.
-    no = torch.zeros_like(rhs)
-    rhs = rhs - torch.where((ks == 1).unsqueeze(1), lower.unsqueeze(1) * first.unsqueeze(2), no)
-    rhs = rhs - torch.where(couples_last.unsqueeze(1), hl.unsqueeze(1) * last.unsqueeze(2), no)
+    rhs[:, :, 0] -= lower[:, 0:1] * first
+    row = (n_last - 2).clamp_min(0).view(-1, 1, 1).expand(-1, d, 1)
+    coupling = hl.gather(1, (n_last - 2).clamp_min(0))
+    rhs.scatter_add_(2, row, -(coupling.unsqueeze(1) * last.unsqueeze(2)))
     m_inner = solve(lower, diag, upper, rhs)
     m = torch.cat([first.unsqueeze(2), m_inner, last.unsqueeze(2)], dim=2)
     idx = (lengths - 1).view(-1, 1, 1).expand(-1, d, 1)
     spline = m.scatter(2, idx, last.unsqueeze(2))
-    # K <= 3 (the padded length, as a tensor so that a trace keeps it symbolic): Bessel.
+    if not (torch.jit.is_tracing() or torch.compiler.is_compiling()):
+        return bessel_tangents(diffs, h, lengths) if k <= 3 else spline
+    # In a trace, K <= 3 (the padded length) is a tensor, so that the graph keeps it symbolic.
     k_t = torch.ones_like(h[0]).sum() + 1
     return torch.where(k_t <= 3, bessel_tangents(diffs, h, lengths), spline)

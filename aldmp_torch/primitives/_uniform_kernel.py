@@ -1,6 +1,6 @@
 """Fused CPU kernel of the uniform AL-DMP method (numba), one trajectory per loop iteration.
 
-:func:`aldmp_torch.primitives.aldmp._fit_uniform` and the helpers it uses express the uniform
+:func:`~aldmp_torch.primitives._aldmp_core.uniform_weights` and its helpers express the uniform
 method as about forty batched tensor passes plus a sequential tridiagonal sweep; on a CPU each pass
 streams the whole chunk through memory. This module does the same per-trajectory work (validation,
 pause detection, thinning, compaction, the C2 spline or Bessel tangents over chord length, the
@@ -335,7 +335,7 @@ def speed_weights(
 ):
     """Ridge least squares of eq. (28) for trajectory ``b``, written to ``v_out[b]``.
 
-    As the torch code (``aldmp._fit_speed``): at every sample the phase of its arc length along
+    As the torch reference (``_aldmp_core``): at every sample the phase of its arc length along
     the moving path (eq. 24), the speed of the segment that starts there (eq. 19; the last sample
     repeats the last segment), the target ``(s_dot - 1) / x`` and the normalised basis; the ridge
     term is ``regularization`` times the mean diagonal of the normal matrix (at least 1e-12).

@@ -336,10 +336,10 @@ def _fit_dmp_kernel(positions, timestamps, lengths, cfg: DMPConfig, dt: float, o
     own precision). Rows whose results the output dtype cannot represent are deferred as well,
     so that the torch code words their problem.
     """
+    from ._aldmp_core import project_uniform_targets
     from ._params import scatter_deferred
     from ._threads import run_in_threads
     from ._time_kernel import STATUS_OK, _input_arrays, dmp_targets
-    from .aldmp import _project_targets
 
     def reference(pos, t, n, on_error):
         return _fit_dmp_chunk(pos, t, n, cfg, dt=dt, on_error=on_error)
@@ -376,7 +376,7 @@ def _fit_dmp_kernel(positions, timestamps, lengths, cfg: DMPConfig, dt: float, o
     start = pos[:, 0].to(f64, copy=True)  # a view of the input otherwise: rows are scattered in
     goal = _gather_last(pos, lengths).to(f64)
     amp = amplitude_of(cfg.scaling, start, goal, L)
-    w = _project_targets(f, goal, amp, cfg)
+    w = project_uniform_targets(f, goal, amp, cfg)
     results = {
         "weights": w,
         "goal": goal,

@@ -1,30 +1,27 @@
 """Traceable (branch-free) fits of AL-DMPs, DMPs and B-splines: status codes, no exceptions.
 
-The library's fits (:func:`~aldmp_torch.primitives.fit_aldmp` and friends) branch on the data
-and solve the cubic-spline tangents of eq. (23)'s interpolant by a Thomas sweep, a Python loop
-over the samples; tracing that loop would bake one trajectory length into a graph with
-thousands of nodes. The modules here compute the same mathematics with shapes-only control
-flow, so that they trace and export (the ONNX feature graph of ``aldmp-export`` is one of them
-plus the feature transformer's normalisation, :mod:`aldmp_torch.features.graph`):
+The feature mathematics exists once: each fit's core (``_aldmp_core.py``, ``dmp.dmp_core``,
+``bspline.bspline_core``) has shapes-only control flow and takes its linear solvers as an
+argument. The library's fits (:func:`~aldmp_torch.primitives.fit_aldmp` and friends) run it
+eagerly, with the Thomas sweep and LU (:data:`~._linalg.EAGER`), between their validation with
+problem reports and their ``on_error`` policy. The modules here run the same core with the
+traceable solvers (:data:`~._linalg.TRACEABLE`: prefix scans instead of the loop over the
+samples, an unrolled Gauss-Jordan elimination instead of LU), so that they trace and export
+(the ONNX feature graph of ``aldmp-export`` is one of them plus the feature transformer's
+normalisation, :mod:`aldmp_torch.features.graph`):
 
-- every branch is taken for all trajectories and the results selected (``torch.where``), bad
-  trajectories get a :class:`~aldmp_torch.problems.Problem` code instead of an exception;
-- the tridiagonal spline system
-  :math:`h_k m_{k-1} + 2(h_{k-1}+h_k) m_k + h_{k-1} m_{k+1} = r_k` is solved by parallel prefix
-  scans: the forward elimination's :math:`c'_k = u_k / (d_k - l_k c'_{k-1})` is a linear
-  fractional map of :math:`c'_{k-1}`, so the prefix products of the 2x2 matrices
-  :math:`[[0, u_k], [-l_k, d_k]]` give all :math:`c'_k` (normalised after every step); the
-  :math:`d'_k` and the back substitution are affine recurrences, scanned as pairs
-  ``(a, b)``. ``log2`` steps instead of ``K``, any length ``K`` (up to :data:`SCAN_STEPS`);
-- the ridge projections of eqs. (21)-(22), which depend only on the parameters, are constants;
-- the speed fit (eq. 28) and the adaptive method's per-trajectory least squares use a batched
-  Gauss-Jordan elimination unrolled over the basis size (SPD normal matrices, no pivoting).
+- validation is :func:`prepare_status`: bad trajectories get a
+  :class:`~aldmp_torch.problems.Problem` code instead of a report, and are replaced by a
+  harmless straight line; the degeneracies found later (no motion, start == goal, too few
+  moving samples) are the cores' own problem codes, returned as the status;
+- the ridge projections of eqs. (21)-(22), which depend only on the parameters, are buffers
+  (computed by the fits' own functions).
 
-Everything else calls the library's own functions. Each module's ``forward(positions (B, K, d),
-timestamps (B, K), lengths (B,))`` returns ``(weights, blocks, status)``: the weights (or control
-points) ``(B, d, N)``, a dict of the per-trajectory quantities (``length``, ``duration``,
-``start``, ``goal``, ``displacement``, ``speed``) and the status ``(B,)`` (0: fitted). The
-results match the library's fits within float round-off (tests/test_export_standalone.py).
+Each module's ``forward(positions (B, K, d), timestamps (B, K), lengths (B,))`` returns
+``(weights, blocks, status)``: the weights (or control points) ``(B, d, N)``, a dict of the
+per-trajectory quantities (``length``, ``duration``, ``start``, ``goal``, ``displacement``,
+``speed``) and the status ``(B,)`` (0: fitted). The results match the library's fits within
+float round-off (tests/test_export_standalone.py).
 """
 
 from __future__ import annotations
@@ -34,12 +31,20 @@ from torch import Tensor
 
 from ..errors import ConfigError
 from ..problems import Problem
+from ._aldmp_config import ALDMPConfig
+from ._aldmp_core import (
+    adaptive_weights,
+    compacted_path,
+    moving_path,
+    path_codes,
+    speed_weights,
+    uniform_projection,
+    uniform_weights,
+)
 from ._batch import _gather_last, chord_arc_length
 from ._linalg import SCAN_STEPS, TRACEABLE, ridge_solve, spd_solve, tridiagonal_solve
-from ._scaling import scaling_codes
-from ._spline import bessel_tangents, spline_tangents
-from .aldmp import ALDMPConfig, _chord_lengths, _compact_time, _moving_segments, amplitude_of
-from .basis import normalized_basis, ridge_projection
+from ._scaling import amplitude_of, scaling_codes
+from ._spline import spline_tangents
 from .bspline import BSplineConfig, bspline_core, bspline_projection
 from .dmp import DMPConfig, dmp_core, dmp_path, dmp_projection
 
@@ -115,7 +120,9 @@ def prepare_status(pos: Tensor, t: Tensor, n: Tensor, min_samples: int = 3):
 
 
 class TraceableALDMP(torch.nn.Module):
-    """Branch-free :func:`~aldmp_torch.primitives.fit_aldmp` (weights, L, T, y0, g, speed).
+    """Branch-free :func:`~aldmp_torch.primitives.fit_aldmp` (weights, L, T, y0, g, speed):
+    :func:`prepare_status` and the fit's own core (:mod:`aldmp_torch.primitives._aldmp_core`)
+    with the traceable solvers.
 
     Parameters
     ----------
@@ -135,157 +142,33 @@ class TraceableALDMP(torch.nn.Module):
                 "implements the interpolants only); export a model with interpolation='spline'"
             )
         self.config, self.dtype, self.want_speed = cfg, dtype, bool(want_speed)
-        u = torch.linspace(0.0, 1.0, cfg.resample_size, dtype=dtype)
-        x = torch.exp(-cfg.alpha_x * u)
-        proj = ridge_projection(normalized_basis(x, cfg.n_basis, cfg.alpha_x), cfg.regularization)
+        u, x, proj = uniform_projection(cfg, dtype)
         self.register_buffer("u", u)
         self.register_buffer("x", x)
-        self.register_buffer("proj", proj / x.unsqueeze(1))
+        self.register_buffer("proj", proj)
 
     def forward(self, positions: Tensor, t: Tensor, n: Tensor):
         cfg = self.config
-        pos, t, n, mask, status = prepare_status(positions, t, n, cfg.min_samples)
-        dtype = pos.dtype
-        pt = pos.transpose(1, 2)
-        chords = _chord_lengths(pt[:, :, 1:] - pt[:, :, :-1])
-        keep, n_moving, duration, _, L_raw, s_mov = _moving_segments(
-            chords,
-            t,
-            n,
-            cfg.stationary_threshold,
-            cfg.thinning_step if cfg.method == "uniform" else 0.0,
-        )
-        start0, goal0 = pos[:, 0], _gather_last(pos, n)
-        scale = torch.maximum(start0.abs().amax(-1), goal0.abs().amax(-1)).clamp_min(1e-30)
-        eps = torch.finfo(dtype).eps
-        ok = status == 0
-        zero = ok & (L_raw <= 100 * eps * scale)
-        few = ok & ~zero & (n_moving < cfg.min_samples)
-        zero_code = torch.where(
-            L_raw > 0,
-            torch.full_like(status, Problem.BELOW_ROUNDING),
-            torch.full_like(status, Problem.NEVER_MOVES),
-        )
-        status = torch.where(zero, zero_code, status)
-        status = torch.where(few, torch.full_like(status, Problem.FEW_MOVING), status)
-        if cfg.scaling == "goal":
-            amp0 = (goal0 - start0).abs()
-            degenerate = (status == 0) & (amp0 <= 1e-6 * L_raw.unsqueeze(-1)).any(-1)
-            status = torch.where(degenerate, torch.full_like(status, Problem.START_IS_GOAL), status)
-
-        kept = keep & mask
-        clen = kept.sum(1)
-        pt = _compact_time(kept, n, pt)
-        diffs = pt[:, :, 1:] - pt[:, :, :-1]
-        seg = _chord_lengths(diffs)
-        pair = torch.arange(1, pt.shape[2], device=pt.device) < clen.unsqueeze(1)
-        seg = torch.where(pair, seg, torch.zeros_like(seg))
-        s = torch.cat([torch.zeros_like(seg[:, :1]), torch.cumsum(seg, dim=1)], dim=1)
-        # L (eq. 18): length of the moving polyline; the kept samples' parameter is rescaled to it
-        L = _gather_last(s_mov, n)
-        rescale = L / _gather_last(s, clen).clamp_min(torch.finfo(s.dtype).tiny)
-        s = s * rescale.unsqueeze(1)
-        seg = seg * rescale.unsqueeze(1)
-        start = pt[:, :, 0]
-        goal = pt.gather(2, (clen - 1).clamp_min(0).view(-1, 1, 1).expand(-1, pt.shape[1], 1))
-        goal = goal[:, :, 0]
+        pos, t, n, _, status = prepare_status(positions, t, n, cfg.min_samples)
+        path = moving_path(pos, t, n, cfg)
+        codes, _, _ = path_codes(status == 0, path, cfg, torch.finfo(pos.dtype).eps)
+        status = torch.where(codes > 0, codes, status)
+        pt, clen, diffs, seg, s, L, start, goal = compacted_path(path, n)
         amp = amplitude_of(cfg.scaling, start, goal, L)
         if cfg.method == "uniform":
-            w = self._aldmp_uniform(pt, diffs, seg, s, clen, L, goal, amp)
+            w, _ = uniform_weights(pt, diffs, seg, s, clen, L, goal, amp, cfg, self.proj, TRACEABLE)
         else:
-            w = self._aldmp_adaptive(pt.transpose(1, 2), clen, s, L, goal, amp)
+            w, _ = adaptive_weights(pt, clen, s, L, goal, amp, cfg, TRACEABLE)
         blocks = {
             "length": L,
-            "duration": duration,
+            "duration": path.duration,
             "start": start,
             "goal": goal,
             "displacement": goal - start,
         }
         if self.want_speed:
-            blocks["speed"] = self._speed(s_mov, t, n, L)
+            blocks["speed"] = speed_weights(path.s_mov, t, n, L, cfg, TRACEABLE)
         return w, blocks, status
-
-    def _aldmp_uniform(self, pt, diffs, seg, s, clen, L, goal, amp) -> Tensor:
-        """:func:`~aldmp_torch.primitives.aldmp._fit_uniform` (weights only)."""
-        cfg = self.config
-        b, d, k = pt.shape
-        dtype = pt.dtype
-        n_out = cfg.resample_size
-        hseg = seg.clamp_min(torch.finfo(dtype).tiny)
-        if cfg.interpolation == "spline":
-            tangents = spline_tangents_scan(diffs, hseg, clen)
-        else:
-            tangents = bessel_tangents(diffs, hseg, clen)
-        f64 = torch.float64
-        s, L = s.to(f64), L.to(f64)
-        u = self.u.to(f64)
-        targets = u.unsqueeze(0) * L.unsqueeze(1)
-        hi = (clen - 2).clamp_min(0).unsqueeze(1)
-        idx = torch.searchsorted(s, targets, right=True) - 1
-        idx = torch.minimum(idx.clamp_min(0), hi)
-        h0 = hseg.to(f64).gather(1, idx)
-        tau = ((targets - s.gather(1, idx)) / h0).clamp(0.0, 1.0)
-        t2 = tau * tau
-        t3 = t2 * tau
-        h01, h10, h11 = -2 * t3 + 3 * t2, t3 - 2 * t2 + tau, t3 - t2
-        dh01, dh10, dh11 = -6 * t2 + 6 * tau, 3 * t2 - 4 * tau + 1, 3 * t2 - 2 * tau
-        d2h01, d2h10, d2h11 = -12 * tau + 6, 6 * tau - 4, 6 * tau - 2
-        Lc = L.unsqueeze(1)
-        az, ab = cfg.alpha_z, cfg.alpha_z * cfg.beta
-        c_d = (Lc * Lc * d2h01 / (h0 * h0) + az * Lc * dh01 / h0 + ab * h01).to(dtype)
-        c_m0 = (Lc * Lc * d2h10 / h0 + az * Lc * dh10 + ab * h10 * h0).to(dtype)
-        c_m1 = (Lc * Lc * d2h11 / h0 + az * Lc * dh11 + ab * h11 * h0).to(dtype)
-        gi = idx.unsqueeze(1).expand(b, d, n_out)
-        f = ab * pt.gather(2, gi)
-        f = f + c_d.unsqueeze(1) * diffs.gather(2, gi)
-        f = f + c_m0.unsqueeze(1) * tangents.gather(2, gi)
-        f = f + c_m1.unsqueeze(1) * tangents.gather(2, gi + 1)
-        proj = self.proj
-        w = (f.reshape(b * d, n_out) @ proj).reshape(b, d, -1)
-        w = w - ab * goal.unsqueeze(-1) * proj.sum(0)
-        return w / amp.unsqueeze(-1)
-
-    def _aldmp_adaptive(self, cpos, clen, s, L, goal, amp) -> Tensor:
-        """:func:`~aldmp_torch.primitives.aldmp._fit_adaptive` (weights only), eq. (20)."""
-        cfg = self.config
-        b, k, d = cpos.shape
-        ks = torch.arange(k, device=cpos.device).unsqueeze(0).expand(b, k)
-        mask = ks < clen.unsqueeze(1)
-        delta = cfg.delta * L.unsqueeze(1)
-        s_search = torch.where(mask, s, torch.full_like(s, float("inf")))
-        fwd = torch.searchsorted(s_search, s + delta, right=False)
-        bwd = torch.searchsorted(s_search, s - delta, right=True) - 1
-        fwd_ok = fwd < clen.unsqueeze(1)
-        bwd_ok = bwd >= 0
-        use_fwd = fwd_ok & (~bwd_ok | ((fwd - ks) <= (ks - bwd)))
-        j = torch.where(use_fwd, fwd, bwd.clamp_min(0))
-        nxt = torch.where(ks + 1 < clen.unsqueeze(1), ks + 1, ks - 1)
-        j = torch.where(fwd_ok | bwd_ok, j, nxt).clamp(0, k - 1)
-        ds = s.gather(1, j) - s
-        ds = torch.where(ds.abs() > 0, ds, torch.ones_like(ds))
-        jd = j.unsqueeze(-1).expand(-1, -1, d)
-        dy = (cpos.gather(1, jd) - cpos) / ds.unsqueeze(-1)
-        d2y = (dy.gather(1, jd) - dy) / ds.unsqueeze(-1)
-        x = torch.exp(-cfg.alpha_x * (s / L.unsqueeze(1)))
-        Lb = L.view(-1, 1, 1)
-        f = Lb * Lb * d2y - cfg.alpha_z * (cfg.beta * (goal.unsqueeze(1) - cpos) - Lb * dy)
-        f = f / (amp.unsqueeze(1) * x.unsqueeze(-1))
-        design = normalized_basis(x, cfg.n_basis, cfg.alpha_x)
-        return ridge_solve(design, f, mask, cfg.regularization, TRACEABLE.spd)
-
-    def _speed(self, s: Tensor, ct: Tensor, clen: Tensor, L: Tensor) -> Tensor:
-        """:func:`~aldmp_torch.primitives.aldmp._fit_speed`, eqs. (19), (27)-(28)."""
-        cfg = self.config
-        b, k = s.shape
-        ar = torch.arange(k, device=s.device).unsqueeze(0)
-        mask = ar < clen.unsqueeze(1)
-        x = torch.exp(-cfg.alpha_x * s / L.unsqueeze(1))
-        seg_speed = (s[:, 1:] - s[:, :-1]) / (ct[:, 1:] - ct[:, :-1]).clamp_min(1e-300)
-        seg_idx = torch.minimum(ar.expand(b, k), (clen - 2).clamp_min(0).unsqueeze(1))
-        speed = seg_speed.gather(1, seg_idx)
-        design = normalized_basis(x, cfg.n_speed_basis, cfg.alpha_x)
-        target = ((speed - 1.0) / x).unsqueeze(-1)
-        return ridge_solve(design, target, mask, cfg.regularization, TRACEABLE.spd)[:, 0]
 
 
 class TraceableDMP(torch.nn.Module):
