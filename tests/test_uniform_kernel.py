@@ -206,8 +206,9 @@ def test_speed_basis_sums_match_the_softmax(m, alpha_x):
     """The speed fit's basis (runs of samples a basis function matters on, no shift by the
     largest logit, the vectorised exponential) against ``normalized_basis`` of the torch code,
     on phases that fall along the samples, with pauses (repeated arc lengths)."""
+    from aldmp_torch.primitives._aldmp_core import speed_weights as _fit_speed
     from aldmp_torch.primitives._uniform_kernel import speed_weights
-    from aldmp_torch.primitives.aldmp import ALDMPConfig, _fit_speed
+    from aldmp_torch.primitives.aldmp import ALDMPConfig
     from aldmp_torch.primitives.basis import basis_centers, basis_widths
 
     rng = np.random.default_rng(m)
