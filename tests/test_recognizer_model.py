@@ -204,7 +204,16 @@ def test_ensemble_with_an_aldmp_weights_view_round_trips(data, tmp_path):
             ("svm", SVC(decision_function_shape="ovr")),
         ]
     )
-    views = [("path", arc_length_classifier("minirocket", n_kernels=84)), ("aldmp", weights_view)]
+    from aldmp_torch.recognition import TorchLogisticRegression
+
+    torch_view = Pipeline(
+        [("features", ALDMPFeatures(n_basis=6)), ("logreg", TorchLogisticRegression(max_iter=50))]
+    )
+    views = [
+        ("path", arc_length_classifier("minirocket", n_kernels=84)),
+        ("aldmp", weights_view),
+        ("torch", torch_view),
+    ]
     model = RecognizerModel(ViewEnsembleClassifier(views, cv=2)).fit(train)
     back = load_model_folder(save_model(model, tmp_path / "m"))
     pd.testing.assert_frame_equal(
@@ -215,6 +224,10 @@ def test_ensemble_with_an_aldmp_weights_view_round_trips(data, tmp_path):
     node = json.loads((tmp_path / "m" / MODEL_FILE).read_text())["recognizer"]
     kinds = [step[1]["type"] for step in node["views"][1]["steps"]]
     assert kinds == ["feature_transformer", "sklearn", "sklearn"]
+    assert [step[1]["type"] for step in node["views"][2]["steps"]] == [
+        "feature_transformer",
+        "torch_logreg",
+    ]
 
 
 def test_aldmp_predict_and_aldmp_export_on_a_saved_recognizer(fitted, data, tmp_path, capsys):

@@ -35,6 +35,7 @@ import numpy as np
 from aldmp_torch.errors import ConfigError, ModelError
 
 __all__ = [
+    "TORCH_CLASSIFIERS",
     "TRUSTED_SKOPS_TYPES",
     "Component",
     "Reader",
@@ -47,6 +48,8 @@ __all__ = [
     "load_arrays",
     "register_component",
     "save_arrays",
+    "torch_classifier_from",
+    "torch_classifier_state",
 ]
 
 
@@ -512,6 +515,68 @@ def _read_ensemble(node: Mapping[str, Any], r: Reader) -> Any:
     return est
 
 
+# ---------------------------------------------------------------- torch classifiers
+
+#: The torch classifiers of aldmp_torch.recognition stored as arrays (in feature models too).
+TORCH_CLASSIFIERS = ("TorchLogisticRegression", "TorchMLPClassifier")
+
+
+def torch_classifier_state(clf: Any) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The JSON fields and named arrays of a fitted torch classifier (weights, biases,
+    standardisation; hyperparameters in the JSON)."""
+    arrays = {"mean": np.asarray(clf.mean_), "scale": np.asarray(clf.scale_)}
+    for i, (w, b) in enumerate(zip(clf.coefs_, clf.intercepts_, strict=True)):
+        arrays[f"coef_{i}"] = np.asarray(w, dtype=np.float64)
+        arrays[f"intercept_{i}"] = np.asarray(b, dtype=np.float64)
+    node = {
+        "class": type(clf).__name__,
+        "params": _params(clf),
+        "n_layers": len(clf.coefs_),
+        "n_features_in": int(clf.n_features_in_),
+        "classes": classes_record(clf.classes_),
+    }
+    return node, arrays
+
+
+def torch_classifier_from(node: Mapping[str, Any], array: Callable[[str], np.ndarray]) -> Any:
+    """The fitted torch classifier of :func:`torch_classifier_state`'s fields; ``array(name)``
+    gives each array. A model saved on CUDA loads on the CPU when CUDA is not available."""
+    from aldmp_torch.recognition import classifiers as clf_module
+
+    if node.get("class") not in TORCH_CLASSIFIERS:
+        raise ModelError(f"unknown torch classifier {node.get('class')!r} in the model")
+    params = _cpu_if_no_cuda(dict(node.get("params") or {}))
+    if isinstance(params.get("hidden_layer_sizes"), list):
+        params["hidden_layer_sizes"] = tuple(params["hidden_layer_sizes"])
+    try:
+        est = getattr(clf_module, node["class"])(**params)
+    except TypeError as exc:
+        raise ModelError(
+            f"the saved {node['class']} parameters do not fit this version of aldmp_torch ({exc})"
+        ) from None
+    n = int(node["n_layers"])
+    est.coefs_ = [array(f"coef_{i}") for i in range(n)]
+    est.intercepts_ = [array(f"intercept_{i}") for i in range(n)]
+    est.mean_, est.scale_ = array("mean"), array("scale")
+    est.classes_ = classes_from(node["classes"])
+    est.n_features_in_ = int(node["n_features_in"])
+    if node["class"] == "TorchLogisticRegression":
+        est.coef_ = est.coefs_[0].T.copy()
+        est.intercept_ = est.intercepts_[0].copy()
+    return est
+
+
+def _write_torch(est: Any, w: Writer) -> dict[str, Any]:
+    node, arrays = torch_classifier_state(est)
+    for name, value in arrays.items():
+        w.array(name, value)
+    return node
+
+
+def _read_torch(node: Mapping[str, Any], r: Reader) -> Any:
+    return torch_classifier_from(node, r.array)
+
+
 # ---------------------------------------------------------------- feature transformers
 
 
@@ -587,6 +652,10 @@ def _register_builtins() -> None:
     from aldmp_torch.recognition.cnn import TorchCNN1DClassifier
     from aldmp_torch.recognition.ensemble import ViewEnsembleClassifier
     from aldmp_torch.recognition.peers import DTW1NNClassifier, MiniRocketClassifier
+    from aldmp_torch.recognition.torch_classifiers import (
+        TorchLogisticRegression,
+        TorchMLPClassifier,
+    )
 
     register_component("pipeline", Pipeline, write=_write_pipeline, read=_read_pipeline)
     register_component(
@@ -600,6 +669,8 @@ def _register_builtins() -> None:
     register_component(
         "view_ensemble", ViewEnsembleClassifier, write=_write_ensemble, read=_read_ensemble
     )
+    for kind, cls in (("torch_logreg", TorchLogisticRegression), ("torch_mlp", TorchMLPClassifier)):
+        register_component(kind, cls, write=_write_torch, read=_read_torch)
     # families: any registered feature transformer (parameters + n_dims_, as in a feature
     # model), any scikit-learn estimator (skops bytes, trusted types only)
     register_component(

@@ -45,6 +45,7 @@ import numpy as np
 
 from aldmp_torch.errors import ConfigError, ModelError
 from aldmp_torch.export.components import (
+    TORCH_CLASSIFIERS,
     TRUSTED_SKOPS_TYPES,
     Reader,
     Writer,
@@ -52,6 +53,8 @@ from aldmp_torch.export.components import (
     encode_component,
     load_arrays,
     save_arrays,
+    torch_classifier_from,
+    torch_classifier_state,
 )
 from aldmp_torch.export.components import classes_from as _classes_from
 from aldmp_torch.export.components import classes_record as _classes_record
@@ -94,7 +97,7 @@ MODEL_FILE = "aldmp_model.json"
 _DIGEST_KEY = "content_sha256"
 
 
-_TORCH_CLASSES = ("TorchLogisticRegression", "TorchMLPClassifier")
+_TORCH_CLASSES = TORCH_CLASSIFIERS
 
 
 #: The MLflow model's input, one row per sample (see :func:`model_signature`).
@@ -204,21 +207,9 @@ def _encode_classifier(clf: Any, folder: Path) -> dict[str, Any]:
         return {"type": "softmax_fallback", "inner": _encode_classifier(clf.estimator_, folder)}
     name = type(clf).__name__
     if name in _TORCH_CLASSES and type(clf).__module__.startswith("aldmp_torch."):
-        arrays = {"mean": np.asarray(clf.mean_), "scale": np.asarray(clf.scale_)}
-        for i, (w, b) in enumerate(zip(clf.coefs_, clf.intercepts_, strict=True)):
-            arrays[f"coef_{i}"] = np.asarray(w, dtype=np.float64)
-            arrays[f"intercept_{i}"] = np.asarray(b, dtype=np.float64)
+        node, arrays = torch_classifier_state(clf)
         np.savez(folder / "classifier.npz", **arrays)
-        params = {k: _jsonable(v) for k, v in clf.get_params(deep=False).items()}
-        return {
-            "type": "torch",
-            "class": name,
-            "params": params,
-            "file": "classifier.npz",
-            "n_layers": len(clf.coefs_),
-            "n_features_in": int(clf.n_features_in_),
-            "classes": _classes_record(clf.classes_),
-        }
+        return {"type": "torch", **node, "file": "classifier.npz"}
     import skops.io as sio
 
     est = _strip_grid_search(clf)
@@ -267,39 +258,18 @@ def _decode_classifier(
             )
         return sio.loads(data, trusted=list(untrusted))
     if kind == "torch":
-        from aldmp_torch.recognition import classifiers as clf_module
-
         if node.get("class") not in _TORCH_CLASSES:
             raise ModelError(f"unknown torch classifier {node.get('class')!r} in the model")
-        cls = getattr(clf_module, node["class"])
-        params = dict(node.get("params") or {})
-        if "hidden_layer_sizes" in params and isinstance(params["hidden_layer_sizes"], list):
-            params["hidden_layer_sizes"] = tuple(params["hidden_layer_sizes"])
-        if str(params.get("device", "cpu")).startswith("cuda"):
-            import torch
-
-            if not torch.cuda.is_available():
-                params["device"] = "cpu"
-        try:
-            est = cls(**params)
-        except TypeError as exc:
-            raise ModelError(
-                f"the saved {node['class']} parameters do not fit this version of aldmp_torch "
-                f"({exc})"
-            ) from None
         raw = read_listed_file(folder, dict(files), node.get("file"), what="classifier file")
         with np.load(io.BytesIO(raw), allow_pickle=False) as data:
-            n = int(node["n_layers"])
-            est.coefs_ = [np.array(data[f"coef_{i}"]) for i in range(n)]
-            est.intercepts_ = [np.array(data[f"intercept_{i}"]) for i in range(n)]
-            est.mean_ = np.array(data["mean"])
-            est.scale_ = np.array(data["scale"])
-        est.classes_ = _classes_from(node["classes"])
-        est.n_features_in_ = int(node["n_features_in"])
-        if node["class"] == "TorchLogisticRegression":
-            est.coef_ = est.coefs_[0].T.copy()
-            est.intercept_ = est.intercepts_[0].copy()
-        return est
+            arrays = {k: np.array(data[k]) for k in data.files}
+
+        def array(key: str) -> np.ndarray:
+            if key not in arrays:
+                raise ModelError(f"the classifier file lacks {key!r}; the model is damaged")
+            return arrays[key]
+
+        return torch_classifier_from(node, array)
     if kind == "calibrated":
         from sklearn.base import clone
 
