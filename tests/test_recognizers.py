@@ -125,3 +125,17 @@ def test_cost_tolerance_prefers_the_cheaper_subset():
     cost = sum(loose.view_cost_[n] for n in loose.selected_)
     assert len(loose.selected_) == 1 and cost == min(loose.view_cost_.values())
     assert loose.oof_accuracy_["ensemble"] >= max(exact.oof_accuracy_.values()) - 0.5
+
+
+def test_recommended_classifier_sums_position_and_tangent_views_by_default():
+    model = recommended_classifier()
+    assert model.select == "all" and model.voting == "soft"
+    outputs = [view.named_steps["resample"].output for _, view in model.views]
+    assert outputs.count("tangent") == outputs.count("position") == 4
+    ts = _shapes()
+    y = np.asarray(ts.labels)
+    small = recommended_classifier(
+        views={"body": {}, "body_tangent": {"output": "tangent"}}, n_samples=16, n_kernels=84, cv=3
+    ).fit(ts, y)
+    assert small.selected_ == ["body", "body_tangent"] and small.calibrated_
+    assert small.score(ts, y) > 0.9

@@ -14,6 +14,7 @@ from aldmp_torch.features.views import (
     body_centred,
     most_moving_joints,
     select_joints,
+    unit_tangents,
 )
 
 
@@ -114,3 +115,33 @@ def test_transformer_views_and_shapes():
         ArcLengthResampler(16).fit_transform(np.stack([X[0], X[0]])),
         ArcLengthResampler(16).fit_transform([X[0], X[0]]),
     )
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 1000), st.lists(st.integers(1, 4), min_size=29, max_size=29))
+def test_tangent_view_is_unit_and_invariant_to_retiming(seed, repeats):
+    x = _skeleton(seed=seed)
+    retimed = _refine(x, np.asarray(repeats))
+    view = ArcLengthResampler(24, output="tangent").fit([x])
+    a, b = view.transform([x])[0], view.transform([retimed])[0]
+    assert a.shape == (24, 12)
+    np.testing.assert_allclose(np.linalg.norm(a, axis=1), 1.0)
+    np.testing.assert_allclose(a, b, atol=1e-9)
+    # the steps of the (n + 1)-point resampled path, each divided by its length
+    path = arc_length_resample(x, 25)
+    steps = np.diff(path, axis=0)
+    np.testing.assert_allclose(a, steps / np.linalg.norm(steps, axis=1, keepdims=True))
+
+
+def test_tangent_view_is_invariant_to_translation_and_scale_and_per_joint_unit():
+    x = _skeleton()
+    view = ArcLengthResampler(16, output="tangent").fit([x])
+    np.testing.assert_allclose(view.transform([3.0 * x + 5.0]), view.transform([x]), atol=1e-12)
+    per = ArcLengthResampler(16, output="tangent", arc_length="per_joint").fit([x])
+    out = per.transform([x])[0].reshape(16, 4, 3)
+    np.testing.assert_allclose(np.linalg.norm(out, axis=2), 1.0)
+    assert per.get_feature_names_out()[0] == "t000_c0"
+    # a path that never moves has zero tangents, not NaN
+    np.testing.assert_array_equal(unit_tangents(np.zeros((5, 3))), np.zeros((4, 3)))
+    with pytest.raises(ConfigError, match="output"):
+        ArcLengthResampler(16, output="velocity").fit([x])

@@ -14,6 +14,16 @@ divides by the body size (root mean square distance of the joints from the refer
 over the frames of the trajectory), ``keep_root=True`` appends the reference's own path (3 more
 columns) so that the motion of the whole body is not lost.
 
+Positions or unit tangents
+--------------------------
+``output="position"`` (default) gives the resampled path itself; ``output="tangent"`` gives its
+unit tangent ``dx/ds`` (the direction of travel along the arc length) at the same number of
+samples: the path is resampled at ``n_samples + 1`` points and every step is divided by its own
+length. Tangents are invariant to re-timing like the positions, and also to where the path is
+and how large it is; on MSR Action3D an ensemble of position and tangent views was 2 points
+more accurate in subject-grouped cross-validation on the training subjects than positions alone
+(issue 12, ``scripts/select_recognizer.py``).
+
 Arc length in joint space versus per joint
 ------------------------------------------
 ``arc_length="joint"`` (default) uses one arc length for the whole view: the length of the path
@@ -40,16 +50,20 @@ from .registry import register_feature
 
 __all__ = [
     "ARC_LENGTH_MODES",
+    "VIEW_OUTPUTS",
     "ArcLengthResampler",
     "arc_length_resample",
     "body_centred",
     "most_moving_joints",
     "select_joints",
     "trajectory_list",
+    "unit_tangents",
 ]
 
 #: Values of ``arc_length`` (see the module docstring).
 ARC_LENGTH_MODES = ("joint", "per_joint")
+#: Values of ``output`` (see the module docstring).
+VIEW_OUTPUTS = ("position", "tangent")
 _CENTRES = ("centroid",)
 
 
@@ -205,6 +219,31 @@ def arc_length_resample(
     return pts[idx] * (1.0 - w) + pts[idx + 1] * w
 
 
+def unit_tangents(path: np.ndarray, block: int | None = None) -> np.ndarray:
+    """Unit tangents of a polyline: every step divided by its length (0 for a step of length 0).
+
+    Parameters
+    ----------
+    path : ndarray, shape (n + 1, d)
+        A path resampled uniformly in arc length (:func:`arc_length_resample`).
+    block : int, optional
+        Normalise every block of ``block`` columns on its own (the per-joint arc length);
+        default: the whole row.
+
+    Returns
+    -------
+    ndarray, shape (n, d)
+        ``dx/ds`` at the ``n`` steps: unit rows (or unit blocks).
+    """
+    steps = np.diff(path, axis=0)
+    if block is None or block >= steps.shape[1]:
+        norm = np.linalg.norm(steps, axis=1, keepdims=True)
+    else:
+        shaped = steps.reshape(steps.shape[0], -1, block)
+        norm = np.repeat(np.linalg.norm(shaped, axis=2), block, axis=1)
+    return steps / np.where(norm > 0, norm, 1.0)
+
+
 @register_feature
 class ArcLengthResampler(TransformerMixin, BaseEstimator):
     """A view of each trajectory resampled uniformly in arc length (speed invariant).
@@ -231,7 +270,10 @@ class ArcLengthResampler(TransformerMixin, BaseEstimator):
     arc_length : {"joint", "per_joint"}, default="joint"
         One arc length over the view's joint space, or one per joint.
     normalize : {"none", "start"}, default="start"
-        ``"start"`` translates every output path to start at the origin.
+        ``"start"`` translates every output path to start at the origin (positions only).
+    output : {"position", "tangent"}, default="position"
+        The resampled path, or its unit tangent ``dx/ds`` at ``n_samples`` points (see the
+        module docstring; per joint with ``arc_length="per_joint"``).
     flatten : bool, default=False
         Return ``(n, n_samples * d_view)`` rows (sample-major) for feature-vector classifiers
         instead of the ``(n, n_samples, d_view)`` panel time-series classifiers take.
@@ -257,6 +299,7 @@ class ArcLengthResampler(TransformerMixin, BaseEstimator):
         arc_length: str = "joint",
         normalize: str = "start",
         flatten: bool = False,
+        output: str = "position",
     ):
         self.n_samples = n_samples
         self.joints = joints
@@ -267,6 +310,7 @@ class ArcLengthResampler(TransformerMixin, BaseEstimator):
         self.arc_length = arc_length
         self.normalize = normalize
         self.flatten = flatten
+        self.output = output
 
     def _check(self) -> None:
         if isinstance(self.n_samples, bool) or not isinstance(self.n_samples, int | np.integer):
@@ -279,6 +323,8 @@ class ArcLengthResampler(TransformerMixin, BaseEstimator):
             )
         if self.normalize not in ("none", "start"):
             raise ConfigError(f"normalize must be 'none' or 'start', got {self.normalize!r}")
+        if self.output not in VIEW_OUTPUTS:
+            raise ConfigError(f"output must be one of {VIEW_OUTPUTS}, got {self.output!r}")
         if self.keep_root and self.centre is None:
             raise ConfigError("keep_root=True needs a centre ('centroid' or a joint index)")
 
@@ -339,19 +385,30 @@ class ArcLengthResampler(TransformerMixin, BaseEstimator):
         if problems:
             raise InvalidTrajectoryError(problems)
         jd = self._joint_dim(self.n_dims_)
-        out = np.empty((len(trajectories), int(self.n_samples), self.n_dims_out_))
+        n = int(self.n_samples)
+        tangent = self.output == "tangent"
+        block = jd if self.arc_length == "per_joint" else None
+        out = np.empty((len(trajectories), n, self.n_dims_out_))
         for i, x in enumerate(trajectories):
             path = arc_length_resample(
-                self.view(x), int(self.n_samples), arc_length=self.arc_length, joint_dim=jd
+                self.view(x), n + 1 if tangent else n, arc_length=self.arc_length, joint_dim=jd
             )
-            out[i] = path - path[:1] if self.normalize == "start" else path
+            if tangent:
+                out[i] = unit_tangents(path, block)
+            else:
+                out[i] = path - path[:1] if self.normalize == "start" else path
         return out.reshape(out.shape[0], -1) if self.flatten else out
 
     def get_feature_names_out(self, input_features=None) -> np.ndarray:
-        """``p<sample>_c<column>`` for the flattened output (sample-major)."""
+        """``p<sample>_c<column>`` (``t...`` for tangents) for the flattened output (sample-major)."""
         check_is_fitted(self, "joints_")
+        kind = "t" if self.output == "tangent" else "p"
         return np.asarray(
-            [f"p{k:03d}_c{c}" for k in range(int(self.n_samples)) for c in range(self.n_dims_out_)],
+            [
+                f"{kind}{k:03d}_c{c}"
+                for k in range(int(self.n_samples))
+                for c in range(self.n_dims_out_)
+            ],
             dtype=object,
         )
 

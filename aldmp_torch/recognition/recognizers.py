@@ -9,17 +9,31 @@ that the classifier sees paths uniform in arc length: re-timing a trajectory doe
 input (up to the resampling of the samples themselves).
 
 - :func:`arc_length_classifier`: one view + MiniRocket, DTW 1-NN or the torch 1-D CNN;
-- :func:`recommended_classifier`: the recognizer to pick, an ensemble of arc-length MiniRocket
-  views (whole body, the most moving joint, body-centred joints with the body's own path, the
-  five most moving body-centred joints with the body's path) whose subset is chosen in ``fit``
-  by subject-grouped cross-validation on the training data.
+- :func:`recommended_classifier`: the recognizer to pick, an ensemble of eight arc-length
+  MiniRocket views (whole body, the most moving joint, body-centred joints with the body's own
+  path, the five most moving body-centred joints with the body's path; each as positions and as
+  unit tangents along the arc length) whose min-max normalised scores are summed.
 
 How the defaults were chosen
 ----------------------------
-By subject-grouped 5-fold cross-validation on the training subjects (odd) of MSR Action3D only
-(``scripts/select_recognizer.py``, never on the test subjects): 64 samples beat 32
-(out-of-fold accuracy of the best subset 91.5 % vs 90.1 %), and 2,000 MiniRocket kernels were as
-accurate as 10,000 (91.5 % both) at a fifth of the cost.
+By nested, subject-grouped cross-validation on the training subjects (odd) of MSR Action3D only
+(``scripts/select_recognizer.py``, never on the test subjects; outer folds hold out one training
+subject, the procedure that builds the ensemble sees only the other four). Nested accuracy in %,
+original / 2x faster / 2x slower / worst re-timed, seeds 0 and 1 of the kernels:
+
+- positions + tangents, all eight views summed (the default): 92.3 / 91.9 / 92.3 / 88.7 and
+  92.6 / 93.3 / 93.0 / 90.5;
+- the same eight views, subset chosen by inner out-of-fold accuracy: 92.3 / 91.5 / 91.9 / 86.6
+  and 90.5 / 92.3 / 91.2 / 88.7; with a logistic stacker: 93.0 / 92.3 / 93.0 / 87.7 and
+  92.6 / 90.5 / 91.9 / 86.6;
+- the four position views, cheapest subset within one point (the previous default):
+  88.7 / 89.1 / 88.7 / 83.8 and 87.3 / 87.0 / 87.7 / 83.1; all four summed: 90.8 / 89.1 /
+  90.1 / 85.6 and 89.4 / 89.4 / 89.8 / 86.3.
+
+Choosing a subset on about 230 trajectories overfits the inner folds (it lost 1-3 points against
+summing every view), so the default uses every view (``select="all"``); the tangent views add
+about 2 points. Earlier runs of the same script chose 64 samples over 32 and 2,000 MiniRocket
+kernels per view (10,000 were no better in the ensemble at five times the cost).
 """
 
 from __future__ import annotations
@@ -42,12 +56,22 @@ __all__ = [
 #: Classifiers :func:`arc_length_classifier` can put behind the resampler.
 RECOGNIZER_KINDS = ("minirocket", "dtw", "cnn")
 
-#: The candidate views of :func:`recommended_classifier` (ArcLengthResampler parameters).
+#: The views of :func:`recommended_classifier` (ArcLengthResampler parameters): four joint
+#: choices, each as positions and as unit tangents along the arc length.
 RECOMMENDED_VIEWS: dict[str, dict[str, Any]] = {
     "body": {},
     "hand": {"joints": 1},
     "centred_root": {"centre": "centroid", "keep_root": True},
     "centred_top5_root": {"joints": 5, "centre": "centroid", "keep_root": True},
+    "body_tangent": {"output": "tangent"},
+    "hand_tangent": {"joints": 1, "output": "tangent"},
+    "centred_root_tangent": {"centre": "centroid", "keep_root": True, "output": "tangent"},
+    "centred_top5_root_tangent": {
+        "joints": 5,
+        "centre": "centroid",
+        "keep_root": True,
+        "output": "tangent",
+    },
 }
 
 
@@ -78,6 +102,7 @@ def arc_length_classifier(
     scale: bool = False,
     keep_root: bool = False,
     arc_length: str = "joint",
+    output: str = "position",
     random_state: int | None = 0,
     **params: Any,
 ) -> Pipeline:
@@ -89,8 +114,9 @@ def arc_length_classifier(
         :class:`~aldmp_torch.recognition.peers.MiniRocketClassifier` (2,000 kernels),
         :class:`~aldmp_torch.recognition.peers.DTW1NNClassifier` (band 0.1) or
         :class:`~aldmp_torch.recognition.cnn.TorchCNN1DClassifier`.
-    n_samples, joints, joint_dim, centre, scale, keep_root, arc_length
-        Of the :class:`~aldmp_torch.features.views.ArcLengthResampler`.
+    n_samples, joints, joint_dim, centre, scale, keep_root, arc_length, output
+        Of the :class:`~aldmp_torch.features.views.ArcLengthResampler` (``output="tangent"``
+        for unit tangents along the arc length instead of positions).
     random_state : int or None
         Seeds the classifier.
     **params
@@ -104,6 +130,7 @@ def arc_length_classifier(
         scale=scale,
         keep_root=keep_root,
         arc_length=arc_length,
+        output=output,
     )
     clf = _time_series_classifier(kind, n_samples, random_state, dict(params))
     return Pipeline([("resample", resampler), ("classifier", clf)])
@@ -115,7 +142,7 @@ def recommended_classifier(
     kind: str = "minirocket",
     n_samples: int = 64,
     joint_dim: int = 3,
-    select: str = "cv",
+    select: str = "all",
     voting: str = "soft",
     cost_tolerance: float = 0.01,
     calibrate: bool = True,
@@ -129,10 +156,11 @@ def recommended_classifier(
     arc-length-resampled MiniRocket views of :data:`RECOMMENDED_VIEWS`: the whole body, the most
     moving joint (the acting hand, found from the training data), the body-centred joints with
     the centroid's own path, and the five most moving body-centred joints with the centroid's
-    path. ``fit`` picks the cheapest subset of views within one point of the best out-of-fold
-    accuracy (folds grouped by subject when the input is a TrajectorySet with groups, or
-    ``groups`` is given), sums their
-    min-max normalised scores and calibrates a softmax temperature for ``predict_proba``.
+    path, each as positions and as unit tangents ``dx/ds``. ``fit`` sums the views' min-max
+    normalised scores (``select="all"``; ``select="cv"`` picks a subset by out-of-fold accuracy
+    instead, which was less accurate in nested cross-validation, see the module docstring) and
+    calibrates a softmax temperature for ``predict_proba`` on out-of-fold scores (folds grouped
+    by subject when the input is a TrajectorySet with groups, or ``groups`` is given).
     No skeleton layout is needed: ``joint_dim`` says how many columns one joint has; input whose
     dimension is not a multiple of it is one joint (every view then sees the whole path).
 
@@ -143,11 +171,12 @@ def recommended_classifier(
     kind : {"minirocket", "dtw", "cnn"}, default="minirocket"
     n_samples : int, default=64
     joint_dim : int, default=3
+    select : {"all", "cv"}, default="all"
+        Sum every view, or the subset chosen on out-of-fold scores.
     cost_tolerance : float, default=0.01
-        The cheapest subset of views whose out-of-fold accuracy is within one point of the
-        best one is used (one point is 3 of MSR's 284 training trajectories, within the noise
-        of the folds), so that prediction stays cheap.
-    select, voting, calibrate, cv, random_state
+        With ``select="cv"``: the cheapest subset of views whose out-of-fold accuracy is within
+        this much (0.01 = one point) of the best one.
+    voting, calibrate, cv, random_state
         Of the ensemble.
     **params
         Parameters of every view's classifier.
