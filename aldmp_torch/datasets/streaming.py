@@ -42,7 +42,8 @@ are not contiguous, or that has rows without an id, is read whole (memory of tha
 rows grouped by id: sort such data for bounded memory.
 
 A bad trajectory is kept in its batch with ``valid=False`` and its problems, so that the caller
-decides (raise, skip, mark). The checks are vectorised over all rows of a batch; only flagged
+decides (raise, skip, mark); :func:`apply_policy` (re-exported from the loaders) is
+``load_long``'s ``on_error`` policy for a reader that collected them. The checks are vectorised over all rows of a batch; only flagged
 trajectories go through the per-trajectory functions that word their problems.
 """
 
@@ -58,6 +59,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from aldmp_torch.datasets._report import apply_policy
 from aldmp_torch.datasets._samples import find_sample_problems
 from aldmp_torch.datasets.long_format import (
     choose_columns,
@@ -74,6 +76,7 @@ __all__ = [
     "ReadUnit",
     "ParquetTrajectorySource",
     "plan_units",
+    "apply_policy",
 ]
 
 PathLike = str | os.PathLike

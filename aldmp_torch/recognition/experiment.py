@@ -49,11 +49,11 @@ from aldmp_torch.recognition.experiment_data import (
     _check_class_counts,
     _dataset_params,
     _split_settings,
-    check_data,
     clear_cache,
     load_dataset,
     make_splits,
 )
+from aldmp_torch.recognition.experiment_data import check_data as _check_loaded_data
 from aldmp_torch.recognition.experiment_features import compute_features
 from aldmp_torch.recognition.experiment_models import (
     _classifier_factory,
@@ -74,6 +74,7 @@ from aldmp_torch.recognition.experiment_results import (
     result_key,
     summarize,
 )
+from aldmp_torch.recognition.experiment_stream import check_streamed, is_streamed, stream_features
 from aldmp_torch.recognition.experiment_warps import make_test_sets
 from aldmp_torch.runlog import NullLogger, RunLogger
 
@@ -99,6 +100,21 @@ __all__ = [
     "TABLE_METRICS",
     "COST_COLUMNS",
 ]
+
+
+def check_data(cfg: Mapping[str, Any]) -> None:
+    """Refuse data errors before a tracked run is created.
+
+    An in-memory data set is loaded and its class counts checked
+    (:func:`~aldmp_torch.recognition.experiment_data.check_data`); a streamed one is planned
+    (its layout and columns) and what needs the samples refused
+    (:func:`~aldmp_torch.recognition.experiment_stream.check_streamed`), its samples are read in
+    :func:`run`.
+    """
+    if is_streamed(cfg["dataset"]):
+        check_streamed(cfg)
+    else:
+        _check_loaded_data(cfg)
 
 
 def _log_confusions(
@@ -263,8 +279,13 @@ def run(cfg: Mapping[str, Any], logger: RunLogger | None = None) -> dict[str, fl
 
     # 1. data and warped copies ------------------------------------------------------------
     t0 = time.perf_counter()
-    log.info("loading the data set %s ...", cfg["dataset"].get("name", ""))
-    ts = load_dataset(cfg["dataset"])
+    streamed = is_streamed(cfg["dataset"])
+    if streamed:  # features batch by batch: the samples are never held (experiment_stream)
+        log.info("streaming the data set %s ...", cfg["dataset"].get("name", ""))
+        ts, test_sets, X, feature_seconds, stream_seconds = stream_features(cfg, features, show)
+    else:
+        log.info("loading the data set %s ...", cfg["dataset"].get("name", ""))
+        ts = load_dataset(cfg["dataset"])
     labels_all = np.asarray(ts.labels)
     log.info(
         "loaded %d trajectories, %d classes, %d dims in %.1f s",
@@ -283,11 +304,19 @@ def run(cfg: Mapping[str, Any], logger: RunLogger | None = None) -> dict[str, fl
         source={"loader": cfg["dataset"].get("loader")},
         profile={k.split(".", 1)[1]: v for k, v in dataset_params.items()},
     )
-    test_sets = make_test_sets(ts, cfg)
-    logger.log_metrics({"time/load_and_warp": time.perf_counter() - t0})
+    if streamed:
+        logger.log_metrics(
+            {
+                f"time/features{'' if t == ORIGINAL else f'_{t}'}/{f}": s
+                for (f, t), s in stream_seconds.items()
+            }
+        )
+    else:
+        test_sets = make_test_sets(ts, cfg)
+        logger.log_metrics({"time/load_and_warp": time.perf_counter() - t0})
 
-    # 2. features, once per feature type and test set ----------------------------------------
-    X, feature_seconds = _compute_all_features(features, test_sets, ts, logger, show)
+        # 2. features, once per feature type and test set ------------------------------------
+        X, feature_seconds = _compute_all_features(features, test_sets, ts, logger, show)
     used = _usable_rows(ts, test_sets, X, logger)
     labels = labels_all[used]
     groups = None if ts.groups is None else np.asarray(ts.groups)[used]

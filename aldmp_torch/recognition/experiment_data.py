@@ -160,12 +160,12 @@ def make_splits(
 
 def _dataset_params(cfg: Mapping[str, Any], ts: Any) -> dict[str, Any]:
     classes, counts = np.unique(ts.labels, return_counts=True)
-    lengths = np.array([len(p) for p in ts.positions])
+    lengths = np.asarray(ts.lengths)
     return {
         "dataset.fingerprint": ts.fingerprint(),
         "dataset.n_trajectories": len(ts),
         "dataset.n_classes": int(classes.shape[0]),
-        "dataset.dim": int(ts.positions[0].shape[1]) if len(ts) else 0,
+        "dataset.dim": int(ts.dim) if len(ts) else 0,
         "dataset.min_class_size": int(counts.min()),
         "dataset.length_min": int(lengths.min()),
         "dataset.length_median": float(np.median(lengths)),
