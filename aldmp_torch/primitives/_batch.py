@@ -124,6 +124,77 @@ def relative_timestamps(t: Tensor) -> Tensor:
     return t - t0
 
 
+def validation_codes(
+    positions: Tensor, t: Tensor, lengths: Tensor, min_samples: int, check_time: bool = True
+) -> tuple[Tensor, Tensor, Tensor]:
+    """The checks of every fit's input, branch-free (the eager fits and the feature graph).
+
+    In this order: fewer than ``min_samples`` samples (:attr:`~Problem.TOO_FEW_SAMPLES`),
+    non-finite positions (or timestamps, with ``check_time``) among the valid samples
+    (:attr:`~Problem.NON_FINITE`), timestamps that do not increase strictly
+    (:attr:`~Problem.NOT_INCREASING`; only with ``check_time``: generated timestamps increase
+    by construction).
+
+    Parameters
+    ----------
+    positions : Tensor, shape (B, K, d)
+    t : Tensor, shape (B, K)
+    lengths : Tensor, shape (B,)
+
+    Returns
+    -------
+    codes : Tensor of int64, shape (B,)
+        0 or the first problem's code.
+    nonfinite : Tensor of bool, shape (B, K)
+        The valid samples that are not finite.
+    non_increasing : Tensor of bool, shape (B, K-1)
+        The steps ``t[k] -> t[k+1]`` that do not increase, of trajectories with no earlier
+        problem.
+    """
+    k = positions.shape[1]
+    mask = torch.arange(k, device=positions.device).unsqueeze(0) < lengths.unsqueeze(1)
+    few = lengths < min_samples
+    codes = torch.where(few, int(Problem.TOO_FEW_SAMPLES), torch.zeros_like(lengths))
+    finite = torch.isfinite(positions).all(-1)
+    if check_time:
+        finite = finite & torch.isfinite(t)
+    nonfinite = ~finite & mask
+    codes = torch.where(nonfinite.any(1) & ~few, int(Problem.NON_FINITE), codes)
+    steps = torch.nan_to_num(t[:, 1:] - t[:, :-1], nan=1.0)
+    non_increasing = (steps <= 0) & mask[:, 1:] & (codes == 0).unsqueeze(1)
+    if not check_time:
+        non_increasing = torch.zeros_like(non_increasing)
+    codes = torch.where(non_increasing.any(1), int(Problem.NOT_INCREASING), codes)
+    return codes, nonfinite, non_increasing
+
+
+def neutralise(pos: Tensor, t: Tensor, lengths: Tensor, bad: Tensor):
+    """Replace the trajectories flagged ``bad`` by a unit straight line over all K samples
+    (uniform timestamps), so that the batched math stays finite for everyone; branch-free."""
+    b, k, d = pos.shape
+    ramp = torch.arange(k, device=pos.device).to(pos.dtype)
+    line = ramp / ramp.amax(dim=0).clamp_min(1.0)  # linspace(0, 1, K) with K from the input
+    dummy = line.view(1, -1, 1) + torch.arange(d, dtype=pos.dtype, device=pos.device).view(1, 1, -1)
+    pos = torch.where(bad.view(-1, 1, 1), dummy.expand_as(pos), pos)
+    uniform_t = torch.arange(k, device=t.device).to(t.dtype).expand_as(t)
+    t = torch.where(bad.view(-1, 1), uniform_t, t)
+    lengths = torch.where(bad, torch.zeros_like(lengths) + k, lengths)
+    return pos, t, lengths
+
+
+def fill_padding(pos: Tensor, t: Tensor, lengths: Tensor) -> tuple[Tensor, Tensor]:
+    """Padding filled with the last valid sample (positions) and unit time steps after the last
+    valid timestamp (so that timestamps increase over the whole padded length); branch-free."""
+    k = pos.shape[1]
+    ar = torch.arange(k, device=pos.device).unsqueeze(0)
+    mask = ar < lengths.unsqueeze(1)
+    last = _gather_last(pos, lengths)
+    pos = torch.where(mask.unsqueeze(-1), pos, last.unsqueeze(1))
+    t_last = _gather_last(t, lengths)
+    steps = (ar - lengths.unsqueeze(1) + 1).to(t.dtype)
+    return pos, torch.where(mask, t, t_last.unsqueeze(1) + steps)
+
+
 def prepare_batch(
     positions,
     timestamps=None,
@@ -169,49 +240,28 @@ def prepare_batch(
             1,
         )
         k = positions.shape[1]
-    mask = torch.arange(k, device=device).unsqueeze(0) < lengths_t.unsqueeze(1)
+    codes, nonfinite, non_increasing = validation_codes(
+        positions, t, lengths_t, min_samples, check_time=timestamps is not None
+    )
     problems: list[TrajectoryProblem] = []
-    bad = lengths_t < min_samples
-    for i in torch.nonzero(bad).flatten().tolist():
-        problems.append(Problem.TOO_FEW_SAMPLES.at(i, n=int(lengths_t[i]), min_samples=min_samples))
-    # A sum is NaN/Inf when any term is: one pass over the positions instead of two. Rows that
-    # look non-finite (also a finite sum that overflows) are confirmed elementwise.
-    finite = torch.isfinite(positions.sum(-1))
-    if timestamps is not None:
-        finite = finite & torch.isfinite(t)
-    if not bool(finite.all()):
-        rows = torch.nonzero(~finite.all(1)).flatten()
-        exact = torch.isfinite(positions[rows]).all(-1)
-        if timestamps is not None:
-            exact = exact & torch.isfinite(t[rows])
-        finite = finite.clone()
-        finite[rows] = exact
-    nonfinite = (~finite) & mask
-    has_nonfinite = nonfinite.any(1) & ~bad
-    if has_nonfinite.any():
-        first = nonfinite.to(torch.int8).argmax(1)
-        for i in torch.nonzero(has_nonfinite).flatten().tolist():
-            problems.append(Problem.NON_FINITE.at(i, sample=int(first[i])))
-    bad = bad | has_nonfinite
-    if k > 1 and timestamps is not None:  # generated timestamps are increasing by construction
-        pair_mask = mask[:, 1:] & ~bad.unsqueeze(1)
-        non_increasing = (torch.nan_to_num(t[:, 1:] - t[:, :-1], nan=1.0) <= 0) & pair_mask
-        has_ni = non_increasing.any(1)
-        if has_ni.any():
-            first = non_increasing.to(torch.int8).argmax(1)
-            for i in torch.nonzero(has_ni).flatten().tolist():
-                j = int(first[i]) + 1
+    bad = codes > 0
+    if bool(bad.any()):
+        first_nonfinite = nonfinite.to(torch.int8).argmax(1)
+        first_step = non_increasing.to(torch.int8).argmax(1)
+        for i in torch.nonzero(bad).flatten().tolist():
+            code = int(codes[i])
+            if code == Problem.TOO_FEW_SAMPLES:
+                n_i = int(lengths_t[i])
+                problems.append(Problem.TOO_FEW_SAMPLES.at(i, n=n_i, min_samples=min_samples))
+            elif code == Problem.NON_FINITE:
+                problems.append(Problem.NON_FINITE.at(i, sample=int(first_nonfinite[i])))
+            else:  # the first step that does not increase
+                j = int(first_step[i]) + 1
                 problems.append(_non_increasing_problem(raw_t, t, i, j, relative_time))
-            bad = bad | has_ni
-    pos, t, lengths_t = _neutralise(positions, t, lengths_t, bad)
-    # Fill padding with the last valid sample (positions) and continue time with unit steps.
+        positions, t, lengths_t = neutralise(positions, t, lengths_t, bad)
+    pos = positions
     if (lengths_t < k).any():
-        mask = torch.arange(k, device=device).unsqueeze(0) < lengths_t.unsqueeze(1)
-        last = _gather_last(pos, lengths_t)
-        pos = torch.where(mask.unsqueeze(-1), pos, last.unsqueeze(1))
-        t_last = _gather_last(t, lengths_t)
-        steps = (torch.arange(k, device=device).unsqueeze(0) - lengths_t.unsqueeze(1) + 1).to(dtype)
-        t = torch.where(mask, t, t_last.unsqueeze(1) + steps)
+        pos, t = fill_padding(pos, t, lengths_t)
     problems.sort(key=lambda p: p.index)
     return Batch(pos, t, lengths_t, ~bad, problems)
 
@@ -277,25 +327,11 @@ def cast_results(
     return out, valid, sorted(problems + new, key=lambda p: p.index)
 
 
-def _neutralise(pos: Tensor, t: Tensor, lengths: Tensor, bad: Tensor):
-    """Replace the trajectories flagged ``bad`` by a unit straight line over all K samples."""
-    if not bad.any():
-        return pos, t, lengths
-    b, k, d = pos.shape
-    line = torch.linspace(0.0, 1.0, k, dtype=pos.dtype, device=pos.device)
-    dummy = (line.unsqueeze(-1) + torch.arange(d, dtype=pos.dtype, device=pos.device)).expand(k, d)
-    pos = torch.where(bad.view(b, 1, 1), dummy.unsqueeze(0), pos)
-    uniform_t = torch.arange(k, dtype=t.dtype, device=t.device).expand(b, k)
-    t = torch.where(bad.view(b, 1), uniform_t, t)
-    lengths = torch.where(bad, torch.full_like(lengths, k), lengths)
-    return pos, t, lengths
-
-
 def mark_bad(batch: Batch, bad: Tensor, problems: list[TrajectoryProblem]) -> Batch:
     """Add problems found after preparation and neutralise those trajectories."""
     if not bad.any():
         return batch
-    pos, t, lengths = _neutralise(batch.positions, batch.timestamps, batch.lengths, bad)
+    pos, t, lengths = neutralise(batch.positions, batch.timestamps, batch.lengths, bad)
     allp = sorted(batch.problems + problems, key=lambda p: p.index)
     return Batch(pos, t, lengths, batch.valid & ~bad, allp)
 

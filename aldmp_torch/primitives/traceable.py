@@ -30,7 +30,6 @@ import torch
 from torch import Tensor
 
 from ..errors import ConfigError
-from ..problems import Problem
 from ._aldmp_config import ALDMPConfig
 from ._aldmp_core import (
     adaptive_weights,
@@ -41,7 +40,7 @@ from ._aldmp_core import (
     uniform_projection,
     uniform_weights,
 )
-from ._batch import _gather_last, chord_arc_length
+from ._batch import chord_arc_length, fill_padding, neutralise, validation_codes
 from ._linalg import SCAN_STEPS, TRACEABLE, ridge_solve, spd_solve, tridiagonal_solve
 from ._scaling import amplitude_of, scaling_codes
 from ._spline import spline_tangents
@@ -84,38 +83,18 @@ def spline_tangents_scan(diffs: Tensor, h: Tensor, lengths: Tensor) -> Tensor:
 
 
 def prepare_status(pos: Tensor, t: Tensor, n: Tensor, min_samples: int = 3):
-    """:func:`~aldmp_torch.primitives._batch.prepare_batch` as masks and status codes.
+    """:func:`~aldmp_torch.primitives._batch.prepare_batch` as masks and status codes: the same
+    checks (:func:`~aldmp_torch.primitives._batch.validation_codes`), neutralisation and
+    padding, without the reports.
 
     Returns ``positions, timestamps, lengths, mask, status``: the bad trajectories (status
     :class:`~aldmp_torch.problems.Problem` codes > 0) replaced by a harmless straight line,
     the padding filled with the last sample.
     """
-    b, k, d = pos.shape
-    ar = torch.arange(k, device=pos.device).unsqueeze(0)
-    mask = ar < n.unsqueeze(1)
-    status = torch.zeros_like(n)
-    few = n < min_samples
-    finite = torch.isfinite(pos).all(-1) & torch.isfinite(t)
-    nonfinite = ((~finite) & mask).any(1) & ~few
-    steps = torch.nan_to_num(t[:, 1:] - t[:, :-1], nan=1.0)
-    non_increasing = ((steps <= 0) & mask[:, 1:]).any(1) & ~few & ~nonfinite
-    status = torch.where(few, torch.full_like(status, Problem.TOO_FEW_SAMPLES), status)
-    status = torch.where(nonfinite, torch.full_like(status, Problem.NON_FINITE), status)
-    status = torch.where(non_increasing, torch.full_like(status, Problem.NOT_INCREASING), status)
-    bad = status > 0
-    # bad trajectories become a harmless straight line over all K samples
-    ramp = ar[0].to(pos.dtype)
-    line = ramp / ramp.amax(dim=0).clamp_min(1.0)  # linspace(0, 1, K) with K from the input
-    dummy = line.view(1, -1, 1) + torch.arange(d, dtype=pos.dtype).view(1, 1, -1)
-    pos = torch.where(bad.view(-1, 1, 1), dummy.expand_as(pos), pos)
-    t = torch.where(bad.view(-1, 1), ar.to(t.dtype).expand_as(t), t)
-    n = torch.where(bad, torch.zeros_like(n) + pos.shape[1], n)
-    mask = ar < n.unsqueeze(1)
-    last = _gather_last(pos, n)
-    pos = torch.where(mask.unsqueeze(-1), pos, last.unsqueeze(1))
-    t_last = _gather_last(t, n)
-    fill = (ar - n.unsqueeze(1) + 1).to(t.dtype)
-    t = torch.where(mask, t, t_last.unsqueeze(1) + fill)
+    status, _, _ = validation_codes(pos, t, n, min_samples)
+    pos, t, n = neutralise(pos, t, n, status > 0)
+    pos, t = fill_padding(pos, t, n)
+    mask = torch.arange(pos.shape[1], device=pos.device).unsqueeze(0) < n.unsqueeze(1)
     return pos, t, n, mask, status
 
 
