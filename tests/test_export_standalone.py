@@ -105,6 +105,10 @@ FEATURES = {
         smoothing=1.5,
     ),
     "aldmp_adaptive": lambda: ALDMPFeatures(n_basis=6, method="adaptive", dtype="float64"),
+    "aldmp_penalized": lambda: ALDMPFeatures(n_basis=6, interpolation="penalized"),
+    "aldmp_penalized64": lambda: ALDMPFeatures(
+        n_basis=6, interpolation="penalized", dtype="float64", scaling="goal"
+    ),
     "aldmp_goal": lambda: ALDMPFeatures(n_basis=6, scaling="goal"),
     "dmp": lambda: DMPFeatures(n_basis=8, extra=("duration", "goal"), normalize="length"),
     "dmp64_goal": lambda: DMPFeatures(n_basis=8, dtype="float64", scaling="goal"),
@@ -158,6 +162,11 @@ def test_feature_graph_matches_the_library(name):
 
 EXPORTS = {
     "aldmp_linear_svm": (lambda: ALDMPFeatures(n_basis=6), "linear_svm", {}),
+    "aldmp_penalized_svm": (
+        lambda: ALDMPFeatures(n_basis=6, interpolation="penalized"),
+        "linear_svm",
+        {},
+    ),
     "dmp_rbf_proba": (lambda: DMPFeatures(n_basis=6), "rbf_svm", {"with_proba": True, "cv": 3}),
     "bspline_logreg": (lambda: BSplineFeatures(n_basis=6), "logreg_torch", {}),
     "dmp_mlp": (
@@ -435,13 +444,3 @@ def test_cli_exports_a_saved_model(small_export, tmp_path, test_set, capsys):
     assert got.valid.all()
     assert main([str(tmp_path / "nothing"), str(tmp_path / "out2")]) == 2
     assert "error:" in capsys.readouterr().err
-
-
-def test_the_penalized_spline_is_refused_by_the_feature_graph():
-    from aldmp_torch.errors import ConfigError
-
-    transformer = ALDMPFeatures(n_basis=6, interpolation="penalized")
-    positions, times = synthetic_trajectories(2, n=16, seed=3)
-    transformer.fit(TrajectorySet(positions, timestamps=times))
-    with pytest.raises(ConfigError, match="interpolation='penalized'"):
-        FeatureGraph(transformer)

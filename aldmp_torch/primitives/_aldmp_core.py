@@ -13,11 +13,12 @@ on a batch whose bad trajectories are already neutralised (``_batch.prepare_batc
 3. :func:`compacted_path`: the kept samples moved to the front, their chord parameter
    rescaled to ``L``;
 4. :func:`uniform_weights` (the interpolants of ``method="uniform"``, eqs. 21-24) or
-   :func:`adaptive_weights` (eq. 20), and :func:`speed_weights` (eqs. 19, 27-28).
+   :func:`adaptive_weights` (eq. 20), and :func:`speed_weights` (eqs. 19, 27-28);
+   ``interpolation="penalized"`` skips step 3: :func:`path_ends` and :func:`penalized_weights`
+   (the penalised least-squares spline through every moving sample).
 
 Only shapes steer the control flow, so the functions trace; the linear solvers are an argument
-(:data:`~._linalg.EAGER` or :data:`~._linalg.TRACEABLE`). The penalised spline
-(``interpolation="penalized"``) is not here: see ``aldmp._fit_penalized``.
+(:data:`~._linalg.EAGER` or :data:`~._linalg.TRACEABLE`).
 """
 
 from __future__ import annotations
@@ -49,6 +50,9 @@ __all__ = [
     "uniform_weights",
     "adaptive_weights",
     "speed_weights",
+    "path_ends",
+    "penalized_constants",
+    "penalized_weights",
 ]
 
 
@@ -388,3 +392,56 @@ def speed_weights(s, ct, clen, L, cfg, solvers: Solvers = EAGER) -> Tensor:
     design = design_matrix(cfg.basis, x, cfg.n_speed_basis, **cfg.basis_options)
     target = ((speed - 1.0) / x).unsqueeze(-1)
     return ridge_solve(design, target, mask, cfg.regularization, solvers.spd)[:, 0]
+
+
+def path_ends(path: MovingPath, n: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """``L`` (eq. 18, the moving path), start ``y0`` and goal ``g`` without compaction (the
+    penalised spline uses every sample)."""
+    return _gather_last(path.s_mov, n), path.start, path.goal
+
+
+def penalized_constants(cfg, device=None) -> tuple[Tensor, Tensor, Tensor]:
+    """What the penalised spline fit shares across the batch (float64): ``q`` (J, M + 3), the
+    map from coefficients to ``y_pp + a_z y_p + a_z b_z y`` at the grid ``u``, the row ``e1_0``
+    (M + 3,) giving ``y_p(0)``, and the penalty band (:func:`~._smoothing_spline.penalty_band`)."""
+    from ._smoothing_spline import basis_matrices, penalty_band
+
+    m = cfg.intervals
+    u = torch.linspace(0.0, 1.0, cfg.resample_size, dtype=torch.float64, device=device)
+    e0, e1, e2 = basis_matrices(u, m)
+    q = e2 + cfg.alpha_z * e1 + (cfg.alpha_z * cfg.beta) * e0
+    return q, e1[0], penalty_band(m, cfg.spline_bandwidth**4, device)
+
+
+def penalized_weights(
+    path: MovingPath, n: Tensor, L: Tensor, goal: Tensor, amp: Tensor, cfg, constants=None
+):
+    """Step 4, ``interpolation="penalized"``: weights from the penalised least-squares spline
+    over ``p = s / L`` (all samples).
+
+    Every valid sample is used at the arc length of the moving path, with the quadrature weight
+    ``(c_{k-1} + c_k) / 2`` of its two chords (pauses weigh almost nothing); see
+    :mod:`._smoothing_spline`. ``f = y_pp + a_z y_p + a_z b_z y`` on the uniform grid in ``p``,
+    where ``y_p = L y'`` and ``y_pp = L^2 y''``, then the projection of eqs. (21)-(24).
+    ``constants``: :func:`penalized_constants` (computed here when None).
+
+    Returns
+    -------
+    weights : Tensor, shape (B, d, N)
+    z0 : Tensor, shape (B, d)
+    """
+    from ._smoothing_spline import fit_penalized_spline
+
+    pos = path.pt.transpose(1, 2)
+    b, k, d = pos.shape
+    f64 = torch.float64
+    q, e1_0, band = constants if constants is not None else penalized_constants(cfg, pos.device)
+    pair = torch.arange(1, k, device=pos.device).unsqueeze(0) < n.unsqueeze(1)
+    c = torch.where(pair, path.chords, torch.zeros_like(path.chords)).to(f64)
+    zero = torch.zeros_like(c[:, :1])
+    omega = 0.5 * (torch.cat([zero, c], 1) + torch.cat([c, zero], 1))
+    p = path.s_mov.to(f64) / L.to(f64).clamp_min(torch.finfo(f64).tiny).unsqueeze(1)
+    coef = fit_penalized_spline(pos, p, omega, cfg.intervals, cfg.spline_bandwidth**4, band)
+    f = torch.einsum("jc,bcd->bdj", q, coef).to(pos.dtype)
+    z0 = (e1_0 @ coef).to(pos.dtype)  # y_p(0) = L y'(0)
+    return project_uniform_targets(f, goal, amp, cfg), z0

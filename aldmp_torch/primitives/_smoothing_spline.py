@@ -132,13 +132,24 @@ def _entry(lower, row, i: int, k: int) -> Tensor:
     return lower[i][o]
 
 
+def penalty_band(n_intervals: int, penalty: float, device=None) -> Tensor:
+    """``penalty`` times the upper band (M + 3, 4) of :func:`roughness_matrix`, float64."""
+    return penalty * _band(roughness_matrix(n_intervals, torch.float64, device))
+
+
 def fit_penalized_spline(
-    values: Tensor, p: Tensor, weights: Tensor, n_intervals: int, penalty: float
+    values: Tensor,
+    p: Tensor,
+    weights: Tensor,
+    n_intervals: int,
+    penalty: float,
+    band_penalty: Tensor | None = None,
 ) -> Tensor:
     """Coefficients (B, M + 3, d) of the penalised least-squares spline (module docstring).
 
     ``weights`` (B, K) are normalised here (padding must carry weight 0); the solve is in float64
-    (banded Cholesky: the normal matrix of cubic B-splines has bandwidth 3).
+    (banded Cholesky: the normal matrix of cubic B-splines has bandwidth 3). ``band_penalty``:
+    :func:`penalty_band` when already computed (a constant of the feature graph).
     """
     b, k, d = values.shape
     f64 = torch.float64
@@ -163,6 +174,8 @@ def fit_penalized_spline(
     rhs = torch.zeros(b, n_coef, d, dtype=f64, device=p.device)
     idx = cols.reshape(b, -1, 1).expand(-1, -1, d)
     rhs = rhs.scatter_add(1, idx, rhs_vals.reshape(b, -1, d))
-    band = band + penalty * _band(roughness_matrix(n_intervals, f64, p.device))
+    if band_penalty is None:
+        band_penalty = penalty_band(n_intervals, penalty, p.device)
+    band = band + band_penalty
     band[:, :, 0] += 1e-12  # keeps spans without samples (and a zero penalty) well posed
     return banded_cholesky_solve(band, rhs) + origin

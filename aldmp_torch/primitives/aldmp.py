@@ -65,14 +65,14 @@ from ._aldmp_core import (
     compacted_path,
     moving_path,
     path_codes,
-    project_uniform_targets,
+    path_ends,
+    penalized_weights,
     speed_weights,
     uniform_projection,
     uniform_weights,
 )
 from ._aldmp_kernel import fit_chunk_kernel, use_uniform_kernel
 from ._batch import (
-    _gather_last,
     cast_results,
     coerce_inputs,
     mark_bad,
@@ -316,10 +316,9 @@ def _fit_chunk(
     raise_or_keep(batch.problems, on_error)
     n = batch.lengths
     if cfg.method == "uniform" and cfg.interpolation == "penalized":
-        L = _gather_last(path.s_mov, n)
-        start, goal = batch.positions[:, 0], _gather_last(batch.positions, n)
+        L, start, goal = path_ends(path, n)
         amp = amplitude_of(cfg.scaling, start, goal, L)
-        w, z0 = _fit_penalized(batch.positions, path.chords, path.s_mov, n, L, goal, amp, cfg)
+        w, z0 = penalized_weights(path, n, L, goal, amp, cfg)
     else:
         pt, clen, diffs, seg, s, L, start, goal = compacted_path(path, n)
         amp = amplitude_of(cfg.scaling, start, goal, L)
@@ -369,30 +368,3 @@ def _path_problems(
             Problem.FEW_MOVING.at(i, n_moving=int(path.n_moving[i]), min_samples=cfg.min_samples)
         )
     return codes > 0, sorted(problems, key=lambda p: p.index)
-
-
-def _fit_penalized(pos, chords, s_mov, lengths, L, goal, amp, cfg: ALDMPConfig):
-    """Weights from the penalised least-squares spline over ``p = s / L`` (all samples).
-
-    Every valid sample is used at the arc length of the moving path, with the quadrature weight
-    ``(c_{k-1} + c_k) / 2`` of its two chords (pauses weigh almost nothing); see
-    :mod:`._smoothing_spline`. ``f = y_pp + a_z y_p + a_z b_z y`` on the uniform grid in ``p``,
-    where ``y_p = L y'`` and ``y_pp = L^2 y''``, then the projection of eqs. (21)-(24).
-    """
-    from ._smoothing_spline import basis_matrices, fit_penalized_spline
-
-    b, k, d = pos.shape
-    f64 = torch.float64
-    pair = torch.arange(1, k, device=pos.device).unsqueeze(0) < lengths.unsqueeze(1)
-    c = torch.where(pair, chords, torch.zeros_like(chords)).to(f64)
-    zero = torch.zeros_like(c[:, :1])
-    omega = 0.5 * (torch.cat([zero, c], 1) + torch.cat([c, zero], 1))
-    p = s_mov.to(f64) / L.to(f64).clamp_min(torch.finfo(f64).tiny).unsqueeze(1)
-    m = cfg.intervals
-    coef = fit_penalized_spline(pos, p, omega, m, cfg.spline_bandwidth**4)  # (B, M + 3, d)
-    u = torch.linspace(0.0, 1.0, cfg.resample_size, dtype=f64, device=pos.device)
-    e0, e1, e2 = basis_matrices(u, m)
-    q = e2 + cfg.alpha_z * e1 + (cfg.alpha_z * cfg.beta) * e0
-    f = torch.einsum("jc,bcd->bdj", q, coef).to(pos.dtype)
-    z0 = (e1[0] @ coef).to(pos.dtype)  # y_p(0) = L y'(0)
-    return project_uniform_targets(f, goal, amp, cfg), z0

@@ -29,13 +29,15 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from ..errors import ConfigError
 from ._aldmp_config import ALDMPConfig
 from ._aldmp_core import (
     adaptive_weights,
     compacted_path,
     moving_path,
     path_codes,
+    path_ends,
+    penalized_constants,
+    penalized_weights,
     speed_weights,
     uniform_projection,
     uniform_weights,
@@ -115,16 +117,17 @@ class TraceableALDMP(torch.nn.Module):
     def __init__(self, config: ALDMPConfig, dtype: torch.dtype, want_speed: bool = False):
         super().__init__()
         cfg = config.check()
-        if getattr(cfg, "interpolation", None) == "penalized":
-            raise ConfigError(
-                "no feature graph for ALDMPFeatures(interpolation='penalized') (the graph "
-                "implements the interpolants only); export a model with interpolation='spline'"
-            )
         self.config, self.dtype, self.want_speed = cfg, dtype, bool(want_speed)
         u, x, proj = uniform_projection(cfg, dtype)
         self.register_buffer("u", u)
         self.register_buffer("x", x)
         self.register_buffer("proj", proj)
+        self.penalized = cfg.method == "uniform" and cfg.interpolation == "penalized"
+        if self.penalized:  # the spline's constants (the roughness band, the grid's basis)
+            for name, value in zip(
+                ("pen_q", "pen_e1", "pen_band"), penalized_constants(cfg), strict=True
+            ):
+                self.register_buffer(name, value)
 
     def forward(self, positions: Tensor, t: Tensor, n: Tensor):
         cfg = self.config
@@ -132,12 +135,21 @@ class TraceableALDMP(torch.nn.Module):
         path = moving_path(pos, t, n, cfg)
         codes, _, _ = path_codes(status == 0, path, cfg, torch.finfo(pos.dtype).eps)
         status = torch.where(codes > 0, codes, status)
+        if self.penalized:
+            L, start, goal = path_ends(path, n)
+            amp = amplitude_of(cfg.scaling, start, goal, L)
+            consts = (self.pen_q, self.pen_e1, self.pen_band)
+            w, _ = penalized_weights(path, n, L, goal, amp, cfg, consts)
+            return w, self._blocks(path, t, n, L, start, goal), status
         pt, clen, diffs, seg, s, L, start, goal = compacted_path(path, n)
         amp = amplitude_of(cfg.scaling, start, goal, L)
         if cfg.method == "uniform":
             w, _ = uniform_weights(pt, diffs, seg, s, clen, L, goal, amp, cfg, self.proj, TRACEABLE)
         else:
             w, _ = adaptive_weights(pt, clen, s, L, goal, amp, cfg, TRACEABLE)
+        return w, self._blocks(path, t, n, L, start, goal), status
+
+    def _blocks(self, path, t, n, L, start, goal) -> dict:
         blocks = {
             "length": L,
             "duration": path.duration,
@@ -146,8 +158,8 @@ class TraceableALDMP(torch.nn.Module):
             "displacement": goal - start,
         }
         if self.want_speed:
-            blocks["speed"] = speed_weights(path.s_mov, t, n, L, cfg, TRACEABLE)
-        return w, blocks, status
+            blocks["speed"] = speed_weights(path.s_mov, t, n, L, self.config, TRACEABLE)
+        return blocks
 
 
 class TraceableDMP(torch.nn.Module):
