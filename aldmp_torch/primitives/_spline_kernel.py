@@ -21,6 +21,7 @@ This module imports nothing from the package, so that it can be loaded on its ow
 from __future__ import annotations
 
 import hashlib
+import math
 
 try:  # numba is a dependency, but the torch backends must keep working without it
     import numba
@@ -91,6 +92,55 @@ def kernel_jit(fn=None, *, depends=(), fastmath=False, inline="never"):
     if depends:
         disp._cache = _VersionedCache(fn, source_version(*depends))
     return disp
+
+
+@kernel_jit
+def copy_with_chords(pos, b, n, y, dif, chords, limit):
+    """``y[:n] = pos[b, :n]`` in float64, then :func:`steps_and_chords` of it (returned).
+
+    The sum is infinite (the caller defers the path) when a squared chord exceeds ``limit``:
+    ``np.finfo(pos.dtype).max`` where the torch reference squares in the input dtype (it then
+    refits in float64 and reports results its dtype cannot hold), ``math.inf`` where it works
+    in float64.
+    """
+    d = pos.shape[2]
+    src = pos[b].reshape(pos.shape[1] * d)
+    flat_y = y.reshape(y.shape[0] * d)
+    for i in range(n * d):
+        flat_y[i] = float(src[i])
+    total = steps_and_chords(y, n, dif, chords)
+    if total * total > limit:  # cheap screen: the largest chord is at most the sum
+        for k in range(n - 1):
+            if chords[k] * chords[k] > limit:
+                return math.inf
+    return total
+
+
+@kernel_jit
+def steps_and_chords(y, n, dif, chords):
+    """The steps ``dif[k] = y[k + 1] - y[k]`` and the chord lengths ``chords[k] = |dif[k]|`` for
+    ``k < n - 1``; returns their sum, which is not finite when a value is NaN or infinite (or
+    the squares overflow).
+
+    ``y`` (K, d) and ``dif`` (K, d) are C-contiguous: the steps run over the flattened rows and
+    the squares a dimension at a time, so that LLVM vectorises them.
+    """
+    d = y.shape[1]
+    flat_y = y.reshape(y.shape[0] * d)
+    flat_dif = dif.reshape(dif.shape[0] * d)
+    for i in range((n - 1) * d):
+        flat_dif[i] = flat_y[i + d] - flat_y[i]
+    for k in range(n - 1):
+        chords[k] = 0.0
+    for j in range(d):
+        for k in range(n - 1):
+            chords[k] += dif[k, j] * dif[k, j]
+    for k in range(n - 1):
+        chords[k] = math.sqrt(chords[k])
+    total = 0.0
+    for k in range(n - 1):
+        total += chords[k]
+    return total
 
 
 @kernel_jit

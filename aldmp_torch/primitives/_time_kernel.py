@@ -27,6 +27,7 @@ from ._spline_kernel import (
     HAVE_NUMBA,
     bessel_tangents,
     c2_tangents,
+    copy_with_chords,
     end_slopes,
     hermite_eval,
     kernel_jit,
@@ -93,6 +94,8 @@ def time_targets(
     n_out = out.shape[2]
     ab = alpha_z * beta
     tt = np.empty(k_pad)
+    chords = np.empty(k_pad)
+    input_max = np.finfo(pos.dtype).max  # squares beyond it: the torch code decides
     y = np.empty((k_pad, d))
     dif = np.empty((k_pad, d))
     h = np.empty(k_pad)
@@ -124,18 +127,9 @@ def time_targets(
             for k in range(n):
                 tt[k] = k * dt
         # Chords (a NaN/Inf position, or an overflow, makes the total non-finite: defer).
-        for k in range(n):
-            for j in range(d):
-                y[k, j] = float(pos[b, k, j])
-        total = 0.0
+        total = copy_with_chords(pos, b, n, y, dif, chords, input_max)
         for k in range(n - 1):
             h[k] = tt[k + 1] - tt[k]
-            acc = 0.0
-            for j in range(d):
-                e = y[k + 1, j] - y[k, j]
-                dif[k, j] = e
-                acc += e * e
-            total += math.sqrt(acc)
         if not math.isfinite(total):
             continue
         if near_degenerate(pos, b, n, total, eps, check_length, check_goal, 2.0):
@@ -281,6 +275,7 @@ def dmp_targets(
     d = pos.shape[2]
     ab = alpha_z * beta
     tt = np.empty(k_pad)
+    chords = np.empty(k_pad)
     y = np.empty((k_pad, d))
     dif = np.empty((k_pad, d))
     h = np.empty(k_pad)
@@ -308,17 +303,7 @@ def dmp_targets(
                 increasing = False
         if not increasing:
             continue
-        total = 0.0
-        for k in range(n):
-            for j in range(d):
-                y[k, j] = float(pos[b, k, j])
-        for k in range(n - 1):
-            acc = 0.0
-            for j in range(d):
-                e = y[k + 1, j] - y[k, j]
-                dif[k, j] = e
-                acc += e * e
-            total += math.sqrt(acc)
+        total = copy_with_chords(pos, b, n, y, dif, chords, math.inf)
         if not math.isfinite(total):  # NaN/Inf positions (or an overflow): torch decides
             continue
         if near_degenerate(pos, b, n, total, eps, check_length, check_goal, 2.0):

@@ -32,10 +32,12 @@ from ._spline_kernel import (
     HAVE_NUMBA,
     bessel_tangents,
     c2_tangents,
+    copy_with_chords,
     end_slopes,
     hermite_eval,
     kernel_jit,
     near_degenerate,
+    steps_and_chords,
 )
 
 __all__ = ["HAVE_NUMBA", "STATUS_DEFER", "STATUS_OK", "speed_weights", "uniform_targets"]
@@ -117,9 +119,12 @@ def uniform_targets(
     n_out = f_out.shape[2]
     ab = alpha_z * beta
     chords = np.empty(k_pad)
+    input_max = np.finfo(pos.dtype).max  # squares beyond it: the torch code decides
     smov = np.empty(k_pad)
     keep = np.empty(k_pad, dtype=np.bool_)
     thin = np.empty(k_pad, dtype=np.bool_)
+    y_all = np.empty((k_pad, d))
+    dif_all = np.empty((k_pad, d))
     y = np.empty((k_pad, d))
     dif = np.empty((k_pad, d))
     h = np.empty(k_pad)
@@ -152,14 +157,7 @@ def uniform_targets(
             if not increasing:
                 continue
         # Pauses (stationary segments) and the arc length along the moving path.
-        total = 0.0
-        for k in range(n - 1):
-            acc = 0.0
-            for j in range(d):
-                e = float(pos[b, k + 1, j]) - float(pos[b, k, j])
-                acc += e * e
-            chords[k] = math.sqrt(acc)
-            total += chords[k]
+        total = copy_with_chords(pos, b, n, y_all, dif_all, chords, input_max)
         if not math.isfinite(total):  # a NaN/Inf position (or an overflow): torch decides
             continue
         gap = threshold * total / (n - 1)
@@ -214,19 +212,13 @@ def uniform_targets(
             keep[before] = False
         # Compaction and the chord-length parameter, rescaled to L.
         c = 0
-        for k in range(n):
-            if keep[k]:
-                for j in range(d):
-                    y[c, j] = pos[b, k, j]
-                c += 1
+        for k in range(n):  # branch-free: a sample not kept is overwritten by the next one
+            for j in range(d):
+                y[c, j] = y_all[k, j]
+            c += 1 if keep[k] else 0
+        steps_and_chords(y, c, dif, h)
         s[0] = 0.0
         for i in range(c - 1):
-            acc = 0.0
-            for j in range(d):
-                e = y[i + 1, j] - y[i, j]
-                dif[i, j] = e
-                acc += e * e
-            h[i] = math.sqrt(acc)
             s[i + 1] = s[i] + h[i]
         rescale = length / max(s[c - 1], _TINY)
         for i in range(c - 1):
