@@ -276,3 +276,17 @@ def test_ensemble_labels_and_probabilities_from_one_pass(fitted, data):
         labels, proba = est.predict_with_proba(test)
         np.testing.assert_array_equal(labels, est.predict(test))
         np.testing.assert_array_equal(proba, est.predict_proba(test))
+
+
+def test_recognizer_names_and_tags(fitted):
+    from aldmp_torch.export.model_file import describe, model_tags
+    from aldmp_torch.recognition.recognizer_model import recognizer_name
+
+    al = fitted["al_minirocket"]
+    assert recognizer_name(al.recognizer_) == "Pipeline(ArcLengthResampler, MiniRocketClassifier)"
+    ensemble = fitted["recommended"].recognizer_
+    assert recognizer_name(ensemble) == f"ViewEnsembleClassifier({', '.join(ensemble.selected_)})"
+    tags = model_tags(al)
+    assert tags["aldmp.recognizer"].startswith("Pipeline(") and "aldmp.features.class" not in tags
+    assert tags["aldmp.input.coord_names"] == json.dumps(NAMES)
+    assert describe(al)["recognizer"] == tags["aldmp.recognizer"]

@@ -145,7 +145,9 @@ def model_tags(model: TrajectoryClassifier, prefix: str = "aldmp") -> dict[str, 
     """MLflow tags describing a model: package version, feature parameters (or the
     recognizer's class for a recognizer on raw trajectories), input."""
     if _is_recognizer(model):
-        what = {f"{prefix}.recognizer.class": type(model.recognizer_).__name__}
+        from aldmp_torch.recognition.recognizer_model import recognizer_name
+
+        what = {f"{prefix}.recognizer": recognizer_name(model.recognizer_)}
     else:
         what = {
             f"{prefix}.features.class": model.feature_params_["class"],
@@ -499,8 +501,10 @@ def copy_model_folder(source: str | os.PathLike, dest: str | os.PathLike) -> Pat
 
 def describe(model: TrajectoryClassifier) -> dict[str, Any]:
     """Short JSON-serializable description (for CLIs)."""
+    from aldmp_torch.recognition.recognizer_model import recognizer_name
+
     what: dict[str, Any] = (
-        {"recognizer": type(model.recognizer_).__name__}
+        {"recognizer": recognizer_name(model.recognizer_)}
         if _is_recognizer(model)
         else {"features": model.feature_params_, "n_features": model.n_features_}
     )

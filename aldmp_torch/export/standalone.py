@@ -165,10 +165,9 @@ def export_standalone(
     from aldmp_torch.export.runtime import ExportedClassifier
 
     if getattr(model, "recognizer_", None) is not None:
-        recognizer = model.recognizer_
-        name = type(recognizer).__name__
-        if hasattr(recognizer, "steps"):
-            name += f"({', '.join(type(step).__name__ for _, step in recognizer.steps)})"
+        from aldmp_torch.recognition.recognizer_model import recognizer_name
+
+        name = recognizer_name(model.recognizer_)
         raise ModelError(
             f"{name} is a recognizer on raw trajectories, and "
             "aldmp-export has no ONNX graph for it (it exports feature transformers + feature "

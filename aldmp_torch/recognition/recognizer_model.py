@@ -30,10 +30,22 @@ from aldmp_torch.errors import ConfigError, DataError, TrajectoryProblem, check_
 from aldmp_torch.recognition.peers import as_trajectory_list, check_trajectories
 from aldmp_torch.recognition.trajectory_classifier import TrajectoryClassifier
 
-__all__ = ["RecognizerModel", "recognizer_score_kind"]
+__all__ = ["RecognizerModel", "recognizer_name", "recognizer_score_kind"]
 
 #: Samples a trajectory needs to be classified by a raw-trajectory recognizer.
 _MIN_SAMPLES = 2
+
+
+def recognizer_name(recognizer: Any) -> str:
+    """A short name of a recognizer: its class, with a pipeline's steps or an ensemble's views,
+    e.g. ``"Pipeline(ArcLengthResampler, MiniRocketClassifier)"``."""
+    name = type(recognizer).__name__
+    if hasattr(recognizer, "steps"):
+        return f"{name}({', '.join(type(step).__name__ for _, step in recognizer.steps)})"
+    views = getattr(recognizer, "estimators_", None)
+    if isinstance(views, dict) and views:
+        return f"{name}({', '.join(views)})"
+    return name
 
 
 def recognizer_score_kind(recognizer: Any) -> str:
