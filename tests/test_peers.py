@@ -206,3 +206,18 @@ def test_minirocket_default_length_ignores_one_overlong_trajectory():
     model = MiniRocketClassifier(n_kernels=84, random_state=0).fit(X, y)
     assert model.length_ == 30
     assert model.decision_function(X).shape == (10, 2)
+
+
+def test_trajectories_of_the_target_length_are_taken_as_they_are():
+    # the fast path (arc-length views are already n_samples long) equals the interpolation at
+    # the nodes it replaces, to the last bit
+    rng = np.random.default_rng(0)
+    X = [rng.normal(size=(64, 5)) * 10.0 ** rng.uniform(-5, 5) for _ in range(20)]
+    nodes = np.linspace(0.0, 1.0, 64)
+    interpolated = np.stack(
+        [np.stack([np.interp(nodes, nodes, x[:, j]) for j in range(5)], axis=1) for x in X]
+    )
+    for mode in ("resample", "pad"):
+        out = to_fixed_length(X, 64, mode)
+        np.testing.assert_array_equal(out, np.stack(X))
+        np.testing.assert_array_equal(out, interpolated)

@@ -190,6 +190,9 @@ def to_fixed_length(
     out = np.empty((len(trajectories), length, trajectories[0].shape[1]))
     for i, x in enumerate(trajectories):
         n = x.shape[0]
+        if n == length:  # already that long (e.g. arc-length views): the samples themselves
+            out[i] = x
+            continue
         if mode == "pad" and n <= length:
             out[i, :n] = x
             out[i, n:] = x[-1]
