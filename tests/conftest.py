@@ -344,3 +344,50 @@ def _isolated_logging():
     for handler in list(package.handlers):
         if handler not in saved[3]:
             package.removeHandler(handler)
+
+
+# --- one ONNX feature export per configuration and session --------------------------------------
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _one_feature_export_per_configuration():
+    """Export each feature configuration's ONNX graph once per test session.
+
+    The torch exporter (``torch.export`` + onnxscript) takes tens of seconds for the AL-DMP and
+    DMP graphs, and the export tests build many models that share a feature configuration. The
+    graph is a function of the transformer's class, parameters and ``n_dims_`` only
+    (:class:`~aldmp_torch.features.graph.FeatureGraph` reads nothing else), so the first real
+    export of a configuration is reused by the later models of the session: written to their
+    folders byte for byte, with its manifest entry.
+    """
+    import copy
+    import json
+    from pathlib import Path
+
+    from aldmp_torch.export import standalone
+
+    real = standalone.export_features_onnx
+    done: dict[str, tuple[bytes, dict]] = {}
+
+    def export_once(transformer, path):
+        key = json.dumps(
+            [
+                type(transformer).__module__,
+                type(transformer).__qualname__,
+                transformer.get_params(deep=False),
+                int(transformer.n_dims_),
+            ],
+            sort_keys=True,
+            default=str,
+        )
+        path = Path(path)
+        if key not in done:
+            entry = real(transformer, path)
+            done[key] = (path.read_bytes(), entry)
+        data, entry = done[key]
+        path.write_bytes(data)
+        return {**copy.deepcopy(entry), "file": path.name}
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(standalone, "export_features_onnx", export_once)
+        yield

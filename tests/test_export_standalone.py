@@ -222,6 +222,55 @@ def test_export_reports_bad_trajectories_by_id(exported, test_set):
         load(folder).predict([np.zeros((5, 3))])
 
 
+def test_onnx_feature_graph_runs_one_trajectory_and_short_batches(exported, test_set):
+    """The exporter assumes sizes >= 2 where a size of 1 would broadcast differently; ONNX has
+    no such guards: one trajectory, and batches padded to 3, 4 or 5 samples, give the eager
+    graph's features and statuses."""
+    import onnxruntime as ort
+
+    model, folder = exported
+    graph = FeatureGraph(model.features_).eval()
+    session = ort.InferenceSession(
+        str(folder / "features.onnx"), providers=["CPUExecutionProvider"]
+    )
+    dtype = np.float32 if model.features_.dtype == "float32" else np.float64
+    batches = [(test_set.positions[:1], test_set.timestamps[:1])]
+    for k in (3, 4, 5):
+        batches.append(
+            ([p[:k] for p in test_set.positions[:3]], [t[:k] for t in test_set.timestamps[:3]])
+        )
+    for positions, times in batches:
+        pos, tim, lengths = pad_batch(positions, times, dtype)
+        got, status = session.run(None, {"positions": pos, "timestamps": tim, "lengths": lengths})
+        with torch.no_grad():
+            ref, ref_status = graph(*map(torch.from_numpy, (pos, tim, lengths)))
+        np.testing.assert_array_equal(status, ref_status.numpy())
+        tol = 1e-5 if dtype == np.float32 else 1e-10
+        scale = max(np.nanmax(np.abs(ref.numpy()), initial=0.0), 1.0)
+        np.testing.assert_allclose(got, ref.numpy(), rtol=0, atol=tol * scale)
+
+
+def test_float64_constants_of_the_graph_are_not_rounded_to_float32(exported):
+    """The operator library builds scalar constants in float32 and casts them: 1e-300 (the
+    floor of the scans' rescaling) would become 0 in the float64 DMP graph. Ours keeps them."""
+    import onnx
+    from onnx import numpy_helper
+
+    model, folder = exported
+    if not isinstance(model.features_, DMPFeatures):  # the DMP fit runs in float64
+        pytest.skip("float64 constants: the DMP graph")
+    graph = onnx.load(str(folder / "features.onnx")).graph
+    values = [
+        numpy_helper.to_array(a.t)
+        for node in graph.node
+        if node.op_type == "Constant"
+        for a in node.attribute
+        if a.name == "value"
+    ]
+    doubles = [v for v in values if v.dtype == np.float64 and v.size == 1]
+    assert any(float(v) == 1e-300 for v in doubles)
+
+
 def test_export_runs_without_torch_sklearn_or_the_package(exported, tmp_path, test_set):
     model, folder = exported
     csv = tmp_path / "data.csv"
@@ -261,7 +310,7 @@ def test_export_runs_without_torch_sklearn_or_the_package(exported, tmp_path, te
 
 @pytest.fixture(scope="module")
 def small_export(train, tmp_path_factory):
-    model = TrajectoryClassifier(BSplineFeatures(n_basis=5), make_classifier("linear_svm"))
+    model = TrajectoryClassifier(BSplineFeatures(n_basis=6), make_classifier("linear_svm"))
     model.fit(train)
     base = tmp_path_factory.mktemp("small")
     return model, export_standalone(model, base / "exp", archive=True), base
@@ -398,7 +447,7 @@ def test_archive_loads_and_is_checked(small_export, test_set):
 )
 def test_two_classes(train, test_set, tmp_path, kind, options, layout):
     two = train.subset(np.flatnonzero(train.labels != "circle"))
-    model = TrajectoryClassifier(DMPFeatures(n_basis=5), make_classifier(kind, **options))
+    model = TrajectoryClassifier(DMPFeatures(n_basis=6), make_classifier(kind, **options))
     model.fit(two)
     if layout is None:  # skl2onnx gets binary calibrated SVMs wrong: refused, not exported
         with pytest.raises(ModelError, match="two-class"):
@@ -421,7 +470,7 @@ def test_uncalibrated_fallback_probabilities(train, test_set, tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         model = TrajectoryClassifier(
-            DMPFeatures(n_basis=5), make_classifier("linear_svm", with_proba=True)
+            DMPFeatures(n_basis=6), make_classifier("linear_svm", with_proba=True)
         ).fit(train.subset(rows))
     runtime = load(export_standalone(model, tmp_path / "e"))
     assert runtime.manifest["classifier"]["score_postprocess"] == "softmax"

@@ -1,14 +1,21 @@
 """The ONNX feature graph of a fitted transformer (:func:`export_features_onnx`).
 
-The graph is :class:`~aldmp_torch.features.graph.FeatureGraph`, traced with the TorchScript-based
-ONNX exporter (``searchsorted`` becomes a comparison count, booleans are counted and selected
-through integers: ONNX and onnxruntime have no operator for them). Its manifest entry records
-the status codes and the problem templates of :mod:`aldmp_torch.problems`.
+The graph is :class:`~aldmp_torch.features.graph.FeatureGraph`, exported from the code that runs
+by the current torch exporter (``torch.onnx.export(..., dynamo=True)``: :func:`torch.export.export`
+with dynamic batch and sample axes, translated by onnxscript). Three operators get their own
+translation: ``searchsorted`` becomes a count of comparisons (ONNX has no such operator),
+``where`` between booleans selects through ``uint8`` (onnxruntime's ``Where`` has no boolean
+kernel), and ``scalar_tensor`` is a constant of its own dtype (the operator library's rounds
+float64 scalars to float32). Its manifest entry records the status codes and the problem
+templates of :mod:`aldmp_torch.problems`.
 """
 
 from __future__ import annotations
 
+import logging
 import warnings
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -21,75 +28,122 @@ from aldmp_torch.problems import status_table, template_table
 
 __all__ = ["OPSET", "export_features_onnx"]
 
-#: ONNX opset of the exported graphs.
-OPSET = 17
-
-_SYMBOLICS_REGISTERED = False
+#: ONNX opset of the exported graphs (that of the exporter's operator library).
+OPSET = 18
 
 
-def _searchsorted_symbolic(g, sorted_seq, values, out_int32, right, side, sorter):
+def _searchsorted(sorted_sequence, self, out_int32=False, right=False, side=None, sorter=None):
     """ONNX for ``torch.searchsorted`` on a sorted last axis: count of ``sorted <(=) value``."""
-    from torch.onnx import symbolic_helper
+    import onnx
+    from onnxscript import opset18 as op
 
-    right_v = symbolic_helper._maybe_get_const(right, "b")
-    side_v = symbolic_helper._maybe_get_const(side, "s")
-    use_right = right_v is True or side_v == "right"
-    seq = g.op("Unsqueeze", sorted_seq, g.op("Constant", value_t=torch.tensor([-2])))
-    val = g.op("Unsqueeze", values, g.op("Constant", value_t=torch.tensor([-1])))
-    hit = g.op("LessOrEqual", seq, val) if use_right else g.op("Less", seq, val)
-    count = g.op("Cast", hit, to_i=7)  # int64
-    return g.op("ReduceSum", count, g.op("Constant", value_t=torch.tensor([-1])), keepdims_i=0)
-
-
-def _cumsum_symbolic(g, values, dim, dtype):
-    """``torch.cumsum`` also on booleans (ONNX CumSum takes numbers only: count in int64)."""
-    from torch.onnx import symbolic_opset11
-
-    if values.type().scalarType() == "Bool":
-        values = g.op("Cast", values, to_i=7)
-    return symbolic_opset11.cumsum(g, values, dim, dtype)
-
-
-def _where_symbolic(g, condition, self=None, other=None, _outputs=None):
-    """``torch.where`` also between booleans (onnxruntime's Where has no bool kernel)."""
-    from torch.onnx import symbolic_opset9
-
-    boolean = self is not None and all(
-        v.type().scalarType() == "Bool" for v in (self, other) if hasattr(v, "type")
+    seq = op.Unsqueeze(sorted_sequence, op.Constant(value_ints=[-2]))
+    val = op.Unsqueeze(self, op.Constant(value_ints=[-1]))
+    hit = op.LessOrEqual(seq, val) if (right or side == "right") else op.Less(seq, val)
+    count = op.ReduceSum(
+        op.Cast(hit, to=onnx.TensorProto.INT64), op.Constant(value_ints=[-1]), keepdims=0
     )
-    if not boolean:
-        return symbolic_opset9.where(g, condition, self, other, _outputs)
-    if condition.type().scalarType() != "Bool":
-        condition = g.op("Cast", condition, to_i=9)
-    picked = g.op(
-        "Where", condition, g.op("Cast", self, to_i=2), g.op("Cast", other, to_i=2)
-    )  # uint8
-    return g.op("Cast", picked, to_i=9)
+    return op.Cast(count, to=onnx.TensorProto.INT32) if out_int32 else count
 
 
-def _register_symbolics() -> None:
-    global _SYMBOLICS_REGISTERED
-    if not _SYMBOLICS_REGISTERED:
-        torch.onnx.register_custom_op_symbolic("aten::searchsorted", _searchsorted_symbolic, OPSET)
-        torch.onnx.register_custom_op_symbolic("aten::cumsum", _cumsum_symbolic, OPSET)
-        torch.onnx.register_custom_op_symbolic("aten::where", _where_symbolic, OPSET)
-        _SYMBOLICS_REGISTERED = True
+def _where(condition, self, other):
+    """``torch.where``, also between booleans (selected as ``uint8``)."""
+    import onnx
+    import onnx_ir as ir
+    from onnxscript import opset18 as op
+
+    if self.dtype == ir.DataType.BOOL and other.dtype == ir.DataType.BOOL:
+        u8 = onnx.TensorProto.UINT8
+        picked = op.Where(condition, op.Cast(self, to=u8), op.Cast(other, to=u8))
+        return op.Cast(picked, to=onnx.TensorProto.BOOL)
+    return op.Where(condition, self, other)
 
 
-def _onnx_export(module: torch.nn.Module, args: tuple, path: Path, **kwargs: Any) -> None:
-    """The TorchScript-based ONNX exporter (dynamic shapes without onnxscript), quietly."""
-    _register_symbolics()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        torch.onnx.export(
+def _scalar_tensor(s, dtype=None, layout=None, device=None, pin_memory=None):
+    """``torch.scalar_tensor`` as a constant of its own dtype (the operator library's builds a
+    float32 constant and casts it, which rounds a float64 scalar to float32)."""
+    import onnx_ir as ir
+    from onnxscript import opset18 as op
+
+    dtype = ir.DataType.FLOAT if dtype is None else ir.DataType(dtype)
+    if isinstance(s, bool | int | float):
+        return op.Constant(value=ir.tensor(s, dtype=dtype))
+    return op.Cast(s, to=dtype)
+
+
+@contextmanager
+def _quiet_exporter() -> Iterator[None]:
+    """Two messages of the exporter's internals that name nothing of the model: its note that
+    torchvision's operators are not registered, and torch.export's own use of a deprecated
+    pytree name (torch 2.13)."""
+    registration = logging.getLogger("torch.onnx._internal.exporter._registration")
+    level = registration.level
+    registration.setLevel(logging.ERROR)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings(
+                "ignore",
+                message=r"`isinstance\(treespec, LeafSpec\)` is deprecated",
+                category=FutureWarning,
+            )
+            yield
+    finally:
+        registration.setLevel(level)
+
+
+def _onnx_export(
+    module: torch.nn.Module,
+    args: tuple,
+    path: Path,
+    *,
+    input_names: Sequence[str],
+    output_names: Sequence[str],
+    dynamic_axes: dict[str, dict[int, str]],
+) -> None:
+    """Export ``module`` with the torch exporter (``dynamo=True``) to ``path``.
+
+    ``dynamic_axes`` names the dynamic axes of the inputs (``{input: {axis: name}}``). They are
+    ``Dim.DYNAMIC``: the exporter derives their relations and ranges from the code (it assumes
+    sizes of at least 2 where a size of 1 would broadcast differently; ONNX has no such guards,
+    and the tests run batches of one trajectory and of 3 and 4 samples). The nodes' metadata
+    (source file and line of every operation, paths of the exporting machine) is dropped, so an
+    export depends on the model only.
+    """
+    from torch.export import Dim
+
+    shapes = {
+        name: {axis: Dim.DYNAMIC for axis in axes}
+        for name, axes in dynamic_axes.items()
+        if name in input_names
+    }
+    translations = {
+        torch.ops.aten.searchsorted.Tensor: _searchsorted,
+        torch.ops.aten.where.self: _where,
+        torch.ops.aten.scalar_tensor.default: _scalar_tensor,
+    }
+    with _quiet_exporter():
+        # torch.export first, with its own guards (torch.onnx.export would defer them to runtime
+        # asserts, which leaves the sizes of the end-slope slices unsimplified and fails)
+        exported = torch.export.export(
             module,
             args,
-            str(path),
-            dynamo=False,
-            opset_version=OPSET,
-            do_constant_folding=True,
-            **kwargs,
+            dynamic_shapes={name: shapes.get(name) for name in input_names},
+            strict=False,
         )
+        program = torch.onnx.export(
+            exported,
+            args,
+            dynamo=True,
+            input_names=list(input_names),
+            output_names=list(output_names),
+            custom_translation_table=translations,
+            opset_version=OPSET,
+            optimize=False,  # onnxruntime optimises the graph itself when it loads it
+            verbose=False,
+        )
+    for node in program.model.graph.all_nodes():
+        node.metadata_props.clear()
+    program.save(str(path))
 
 
 def _example_batch(n_dims: int, dtype: torch.dtype) -> tuple[Tensor, Tensor, Tensor]:

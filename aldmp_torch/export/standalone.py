@@ -108,6 +108,7 @@ def _versions() -> dict[str, str]:
         "scikit-learn",
         "onnx",
         "onnxruntime",
+        "onnxscript",
         "skl2onnx",
     ):
         try:
