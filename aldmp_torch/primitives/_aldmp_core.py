@@ -414,7 +414,14 @@ def penalized_constants(cfg, device=None) -> tuple[Tensor, Tensor, Tensor]:
 
 
 def penalized_weights(
-    path: MovingPath, n: Tensor, L: Tensor, goal: Tensor, amp: Tensor, cfg, constants=None
+    path: MovingPath,
+    n: Tensor,
+    L: Tensor,
+    goal: Tensor,
+    amp: Tensor,
+    cfg,
+    constants=None,
+    proj: Tensor | None = None,
 ):
     """Step 4, ``interpolation="penalized"``: weights from the penalised least-squares spline
     over ``p = s / L`` (all samples).
@@ -423,7 +430,8 @@ def penalized_weights(
     ``(c_{k-1} + c_k) / 2`` of its two chords (pauses weigh almost nothing); see
     :mod:`._smoothing_spline`. ``f = y_pp + a_z y_p + a_z b_z y`` on the uniform grid in ``p``,
     where ``y_p = L y'`` and ``y_pp = L^2 y''``, then the projection of eqs. (21)-(24).
-    ``constants``: :func:`penalized_constants` (computed here when None).
+    ``constants``: :func:`penalized_constants`, ``proj``: that of :func:`uniform_projection`
+    (each computed here when None; the feature graph passes both, as constants of its module).
 
     Returns
     -------
@@ -444,4 +452,6 @@ def penalized_weights(
     coef = fit_penalized_spline(pos, p, omega, cfg.intervals, cfg.spline_bandwidth**4, band)
     f = torch.einsum("jc,bcd->bdj", q, coef).to(pos.dtype)
     z0 = (e1_0 @ coef).to(pos.dtype)  # y_p(0) = L y'(0)
-    return project_uniform_targets(f, goal, amp, cfg), z0
+    if proj is None:
+        return project_uniform_targets(f, goal, amp, cfg), z0
+    return project_targets(f, goal, amp, proj, cfg), z0

@@ -139,7 +139,7 @@ class TraceableALDMP(torch.nn.Module):
             L, start, goal = path_ends(path, n)
             amp = amplitude_of(cfg.scaling, start, goal, L)
             consts = (self.pen_q, self.pen_e1, self.pen_band)
-            w, _ = penalized_weights(path, n, L, goal, amp, cfg, consts)
+            w, _ = penalized_weights(path, n, L, goal, amp, cfg, consts, self.proj)
             return w, self._blocks(path, t, n, L, start, goal), status
         pt, clen, diffs, seg, s, L, start, goal = compacted_path(path, n)
         amp = amplitude_of(cfg.scaling, start, goal, L)
