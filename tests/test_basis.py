@@ -177,3 +177,62 @@ def test_ridge_projection_recovers_exact_coefficients():
     torch.testing.assert_close(p.T @ (a @ b), b, rtol=1e-6, atol=1e-6)
     p_default = ridge_projection(a, 1e-8)
     assert torch.linalg.vector_norm(p_default.T @ (a @ b) - b) < 1e-3 * torch.linalg.vector_norm(b)
+
+
+# --------------------------------------------------------------------------------------------
+# the basis registry: every fit takes its design matrices from basis.BASES
+# --------------------------------------------------------------------------------------------
+
+
+def test_every_config_names_a_registered_basis():
+    from aldmp_torch.primitives import ALDMPConfig, BSplineConfig, DMPConfig
+    from aldmp_torch.primitives.basis import BASES, design_matrix
+
+    u = torch.linspace(0.0, 1.0, 30, dtype=torch.float64)
+    for cfg in (ALDMPConfig(n_basis=7), DMPConfig(n_basis=7), BSplineConfig(n_basis=7)):
+        assert cfg.basis in BASES
+        design = design_matrix(cfg.basis, u, cfg.n_basis, **cfg.basis_options)
+        assert design.shape == (30, 7)
+        torch.testing.assert_close(design.sum(-1), torch.ones(30, dtype=torch.float64))
+    with pytest.raises(ValueError, match="unknown basis 'nope'.*bspline"):
+        design_matrix("nope", u, 5)
+
+
+@pytest.mark.parametrize("method", ["uniform", "adaptive"])
+def test_a_registered_basis_reaches_every_part_of_the_fit(monkeypatch, method):
+    """A family added to BASES and named by a config is what the fit, its speed profile, the
+    feature graph and the rollout use: here a copy of the Gaussians with the phase mirrored,
+    so every use shows."""
+    from dataclasses import dataclass
+
+    from aldmp_torch.primitives import ALDMPConfig, fit_aldmp, rollout_aldmp
+    from aldmp_torch.primitives import basis as basis_module
+    from aldmp_torch.primitives.traceable import TraceableALDMP
+
+    def mirrored(x, n_basis, alpha_x):
+        return normalized_basis(x, n_basis, alpha_x).flip(-1)
+
+    monkeypatch.setitem(basis_module.BASES, "mirrored", mirrored)
+
+    @dataclass(frozen=True)
+    class MirroredConfig(ALDMPConfig):
+        @property
+        def basis(self) -> str:
+            return "mirrored"
+
+    s = torch.linspace(0, 1, 60, dtype=torch.float64)
+    pos = torch.stack([s, torch.sin(3 * s), s**2], -1)[None]
+    t = (s + 0.3 * s**2)[None]
+    opts = dict(n_basis=8, n_speed_basis=6, method=method)
+    ref = fit_aldmp(pos, t, config=ALDMPConfig(**opts), backend="torch")
+    got = fit_aldmp(pos, t, config=MirroredConfig(**opts), backend="auto")  # the kernel refuses
+    # the mirrored design matrix has its columns reversed: so have the least-squares weights
+    torch.testing.assert_close(got.weights, ref.weights.flip(-1), rtol=1e-6, atol=1e-9)
+    torch.testing.assert_close(got.speed_weights, ref.speed_weights.flip(-1), rtol=1e-6, atol=1e-9)
+    graph_w, _, status = TraceableALDMP(MirroredConfig(**opts), torch.float64)(
+        pos, t, torch.tensor([60])
+    )
+    assert status.tolist() == [0]
+    torch.testing.assert_close(graph_w, got.weights, rtol=1e-6, atol=1e-9)
+    a, b = rollout_aldmp(ref, 0.01), rollout_aldmp(got, 0.01)
+    torch.testing.assert_close(b.positions, a.positions, rtol=1e-6, atol=1e-9)

@@ -158,7 +158,14 @@ def phase_of_fraction(fraction: Tensor, alpha_x: float) -> Tensor:
     return torch.exp(-alpha_x * fraction)
 
 
-def forcing_term(x: Tensor, weights: Tensor, amplitude: Tensor, alpha_x: float) -> Tensor:
+def forcing_term(
+    x: Tensor,
+    weights: Tensor,
+    amplitude: Tensor,
+    alpha_x: float,
+    basis: str = "gaussian",
+    basis_options: dict | None = None,
+) -> Tensor:
     """Forcing term ``F(x)`` of eq. (4), batched.
 
     Parameters
@@ -170,28 +177,41 @@ def forcing_term(x: Tensor, weights: Tensor, amplitude: Tensor, alpha_x: float) 
         The diagonal scaling: ``g - y0`` in the paper's eq. (4) (``scaling="goal"``), ``L`` for
         ``scaling="length"``, 1 for ``scaling="none"``.
     alpha_x : float
+    basis, basis_options : str, dict, optional
+        The basis family of the weights (:data:`BASES`, the fit's ``config.basis`` and
+        ``config.basis_options``; default: the Gaussians of eq. 4 with ``alpha_x``).
 
     Returns
     -------
     Tensor, shape (B, d)
     """
-    psi = normalized_basis(x, weights.shape[-1], alpha_x)  # (B, N)
+    options = {"alpha_x": alpha_x} if basis_options is None else basis_options
+    psi = design_matrix(basis, x, weights.shape[-1], **options)  # (B, N)
     return amplitude * torch.einsum("bdn,bn->bd", weights, psi) * x.unsqueeze(-1)
 
 
-def speed_profile(x: Tensor, speed_weights: Tensor, alpha_x: float) -> Tensor:
+def speed_profile(
+    x: Tensor,
+    speed_weights: Tensor,
+    alpha_x: float,
+    basis: str = "gaussian",
+    basis_options: dict | None = None,
+) -> Tensor:
     """Speed ``s_dot(x) = 1 + (sum_i v_i Psi_i(x) / sum_i Psi_i(x)) x``, eq. (27).
 
     Parameters
     ----------
     x : Tensor, shape (B,) or (B, T)
     speed_weights : Tensor, shape (B, M)
+    basis, basis_options : str, dict, optional
+        As in :func:`forcing_term`.
 
     Returns
     -------
     Tensor, same shape as ``x``
     """
-    psi = normalized_basis(x, speed_weights.shape[-1], alpha_x)
+    options = {"alpha_x": alpha_x} if basis_options is None else basis_options
+    psi = design_matrix(basis, x, speed_weights.shape[-1], **options)
     if x.dim() == 1:
         return 1.0 + (psi * speed_weights).sum(-1) * x
     return 1.0 + torch.einsum("btm,bm->bt", psi, speed_weights) * x

@@ -102,7 +102,8 @@ def rollout_aldmp(
     if callable(speed):
         speed_fn = speed
     elif speed is None:
-        speed_fn = lambda ph: speed_profile(ph, params.speed_weights, cfg.alpha_x)  # noqa: E731
+        options = (cfg.basis, cfg.basis_options)
+        speed_fn = lambda ph: speed_profile(ph, params.speed_weights, cfg.alpha_x, *options)  # noqa: E731
     else:
         const = _per_batch(speed, b, y, "speed")
         speed_fn = lambda ph: const  # noqa: E731
@@ -125,7 +126,9 @@ def _aldmp_steps(params, y, z, x, t, active, lengths, step, floor, limit, speed_
     L = params.length
     ys, vs, ts, xs = [y], [], [t], [x]
     for _ in range(n):
-        f = forcing_term(x, params.weights, params.amplitude, cfg.alpha_x)
+        f = forcing_term(
+            x, params.weights, params.amplitude, cfg.alpha_x, cfg.basis, cfg.basis_options
+        )
         Lc = L.unsqueeze(-1)
         z_s = (cfg.alpha_z * (cfg.beta * (params.goal - y) - z) + f) / Lc  # eq. (9)
         y_s = z / Lc  # eq. (10)
@@ -189,7 +192,9 @@ def rollout_dmp(
     with intra_op_threads(threads_for(b * params.weights.shape[-1] * d, y.device)):
         for _ in range(n_steps):
             active = t < horizon - 0.5 * step
-            f = forcing_term(x, params.weights, params.amplitude, cfg.alpha_x)
+            f = forcing_term(
+                x, params.weights, params.amplitude, cfg.alpha_x, cfg.basis, cfg.basis_options
+            )
             z_t = (cfg.alpha_z * (cfg.beta * (params.goal - y) - z) + f) / tc  # eq. (1)
             y_t = z / tc  # eq. (2)
             x_t = -cfg.alpha_x * x / tau  # eq. (3)
