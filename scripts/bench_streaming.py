@@ -15,6 +15,10 @@ RSS = ``VmHWM`` of ``/proc/self/status`` at the end of that process):
   memory (``--kernel-n`` trajectories, no timestamps: its fastest input; the reference rate),
   the faster of torch's default threads and one thread;
 - ``stream local``: ``aldmp-features IN OUT`` (``write_features``, engine local) on all ``--n``;
+- ``aldmp-run`` (``--experiment-n`` > 0): the recognition experiment (AL-DMP features of the
+  original and the paper-warped set, an SGD classifier, one split) on the first
+  ``--experiment-n`` trajectories, once streamed (``dataset=parquet_stream``) and once in memory
+  (``load_long``): time and peak RSS;
 - ``stream ray`` (``--ray-n`` > 0): the same on the first ``--ray-n`` trajectories with
   ``--engine ray`` on a local instance of ``--ray-cpus`` CPUs, and the local engine on the same
   subset, for Ray's overhead.
@@ -131,6 +135,24 @@ elif job["kind"] == "kernel":
         t = time.perf_counter(); tr.extract(X); runs.append(time.perf_counter() - t)
     out["seconds"] = min(runs); out["threads_seconds"] = runs
     out["n"] = job["n"]
+elif job["kind"] == "experiment":
+    from aldmp_torch.recognition import experiment as ex
+    from aldmp_torch.runlog import NullLogger
+    loader = {"_target_": "aldmp_torch.datasets.generic.load_long", "path": job["data"]}
+    if job["streamed"]:
+        loader = {"_target_": "aldmp_torch.datasets.streaming.ParquetTrajectorySource",
+                  "path": job["data"], "batch_trajectories": job["batch"]}
+    cfg = {"task": "recognition", "name": "bench", "progress": False, "print_table": False,
+           "model_logging": False, "dataset": {"name": "bench", "loader": loader},
+           "features": {"aldmp": {"_target_": "aldmp_torch.features.ALDMPFeatures"}},
+           "classifier": {"lin": {"_target_": "sklearn.linear_model.SGDClassifier",
+                                  "params": {"loss": "hinge"}, "scale": True}},
+           "split": {"protocol": "ratio", "ratios": [0.5], "seeds": [0]},
+           "warp": {"tests": {"warped": {"_target_": "aldmp_torch.datasets.warps.warp_set",
+                                         "warp": "paper"}}}}
+    t = time.perf_counter(); final = ex.run(cfg, NullLogger())
+    out["seconds"] = time.perf_counter() - t; out["n"] = job["n"]
+    out["accuracy"] = final["accuracy/aldmp/lin/r0.5/mean"]
 else:
     from aldmp_torch.streaming import write_features
     if job["engine"] == "local":  # warm the kernel's compilation up outside the timing
@@ -164,6 +186,13 @@ def main() -> None:
     p.add_argument("--batch", type=int, default=4096)
     p.add_argument("--kernel-n", type=int, default=20_000)
     p.add_argument("--ray-n", type=int, default=0)
+    p.add_argument(
+        "--experiment-n",
+        type=int,
+        default=0,
+        help="also run the recognition experiment (AL-DMP, paper warp, SGD) on this many, "
+        "streamed and in memory",
+    )
     p.add_argument("--ray-cpus", type=int, default=2)
     p.add_argument("--repeat", type=int, default=1, help="runs of each figure; the fastest counts")
     p.add_argument("--workdir", default="/tmp/aldmp_bench_streaming")
@@ -202,6 +231,26 @@ def main() -> None:
         (f"in-memory kernel ({args.kernel_n} in one array)", kernel),
         ("stream local (aldmp-features)", local),
     ]
+    if args.experiment_n:
+        sub = make_data(
+            work / f"data_{args.experiment_n}x{args.length}x{args.dim}",
+            args.experiment_n,
+            args.length,
+            args.dim,
+        )
+        for streamed in (True, False):
+            result = child(
+                {
+                    **common,
+                    "kind": "experiment",
+                    "data": str(sub),
+                    "n": args.experiment_n,
+                    "streamed": streamed,
+                }
+            )
+            what = "dataset=parquet_stream" if streamed else "in memory (load_long)"
+            rows.append((f"aldmp-run, {what}, {args.experiment_n}", result))
+            print(f"  aldmp-run {what}: accuracy {result['accuracy']:.4f}")
     if args.ray_n:
         sub = make_data(
             work / f"data_{args.ray_n}x{args.length}x{args.dim}", args.ray_n, args.length, args.dim
