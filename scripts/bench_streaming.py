@@ -114,6 +114,7 @@ if job["kind"] == "raw":
     out["seconds"] = time.perf_counter() - t; out["n"] = rows // job["length"]
 elif job["kind"] == "loader":
     from aldmp_torch.datasets.streaming import ParquetTrajectorySource
+    import pyarrow.compute, pyarrow.parquet  # one-off imports (seconds on a loaded machine)
     t = time.perf_counter(); n = 0
     for batch in ParquetTrajectorySource(job["data"], batch_trajectories=job["batch"]):
         n += len(batch)
