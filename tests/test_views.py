@@ -145,3 +145,49 @@ def test_tangent_view_is_invariant_to_translation_and_scale_and_per_joint_unit()
     np.testing.assert_array_equal(unit_tangents(np.zeros((5, 3))), np.zeros((4, 3)))
     with pytest.raises(ConfigError, match="output"):
         ArcLengthResampler(16, output="velocity").fit([x])
+
+
+@settings(max_examples=20, deadline=None)
+@given(
+    st.integers(0, 10_000),
+    st.sampled_from(["joint", "per_joint"]),
+    st.sampled_from(["position", "tangent"]),
+    st.booleans(),
+)
+def test_batched_transform_equals_the_one_trajectory_reference(seed, arc_length, output, scale):
+    # ragged lengths (padding inside a batch), pauses (repeated samples), a still trajectory
+    rng = np.random.default_rng(seed)
+    xs = []
+    for k in range(7):
+        x = _skeleton(n_frames=int(rng.integers(2, 40)), seed=seed + k)
+        if k == 3:
+            x = np.repeat(x, rng.integers(1, 4, size=len(x)), axis=0)
+        xs.append(x)
+    xs.append(np.repeat(xs[0][:1], 5, axis=0))
+    view = ArcLengthResampler(
+        12,
+        joints=2,
+        centre="centroid",
+        scale=scale,
+        keep_root=True,
+        arc_length=arc_length,
+        output=output,
+    ).fit(xs)
+    tangent = output == "tangent"
+    for x, got in zip(xs, view.transform(xs), strict=True):
+        path = arc_length_resample(view.view(x), 13 if tangent else 12, arc_length=arc_length)
+        if tangent:
+            want = unit_tangents(path, 3 if arc_length == "per_joint" else None)
+        else:
+            want = path - path[:1]
+        np.testing.assert_allclose(got, want, atol=1e-12)
+
+
+def test_transform_of_ragged_trajectories_keeps_their_order_and_body_sizes():
+    xs = [_skeleton(n_frames=n, seed=n) for n in (30, 5, 17, 1, 40, 9, 23)]
+    view = ArcLengthResampler(10, centre="centroid", scale=True).fit(xs)
+    whole = view.transform(xs)
+    for x, row in zip(xs, whole, strict=True):
+        path = arc_length_resample(view.view(x), 10)
+        np.testing.assert_allclose(row, path - path[:1], atol=1e-12)
+        np.testing.assert_allclose(row, view.transform([x])[0], atol=1e-12)

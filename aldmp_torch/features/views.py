@@ -92,15 +92,15 @@ def _n_joints(d: int, joint_dim: int) -> int:
 
 
 def select_joints(x: np.ndarray, joints: Sequence[int], joint_dim: int = 3) -> np.ndarray:
-    """Columns of ``joints`` (0-based joint indices), shape ``(T, len(joints) * joint_dim)``."""
-    n = _n_joints(x.shape[1], joint_dim)
+    """Columns of ``joints`` (0-based joint indices), shape ``(..., T, len(joints) * joint_dim)``."""
+    n = _n_joints(x.shape[-1], joint_dim)
     bad = [j for j in joints if not 0 <= int(j) < n]
     if bad:
         raise ConfigError(
             f"joints {bad} are out of range for {n} joints of {joint_dim} coordinates"
         )
     cols = [int(j) * joint_dim + k for j in joints for k in range(joint_dim)]
-    return x[:, cols]
+    return x[..., cols]
 
 
 def body_centred(
@@ -110,6 +110,7 @@ def body_centred(
     centre: str | int = "centroid",
     scale: bool = False,
     keep_root: bool = False,
+    lengths: np.ndarray | None = None,
 ) -> np.ndarray:
     """Joints relative to a per-frame reference, without any skeleton layout.
 
@@ -125,6 +126,9 @@ def body_centred(
         joints from the reference, averaged over the frames (one number per trajectory).
     keep_root : bool
         Append the reference's path (``joint_dim`` columns, not scaled) after the joints.
+    lengths : ndarray of int, optional
+        ``x`` holds several trajectories one after another (rows), of these lengths: the body
+        size is then one number per trajectory. Default: ``x`` is one trajectory.
 
     Returns
     -------
@@ -142,8 +146,12 @@ def body_centred(
         root = joints[:, int(centre)]
     rel = joints - root[:, None, :]
     if scale:
-        size = float(np.sqrt((rel**2).sum(axis=2).mean()))
-        rel = rel / (size if size > 0 else 1.0)
+        per_frame = (rel**2).sum(axis=2).mean(axis=1)  # (T,)
+        counts = np.asarray([x.shape[0]] if lengths is None else lengths, dtype=np.int64)
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        size = np.sqrt(np.add.reduceat(per_frame, starts) / counts) if x.shape[0] else counts
+        size = np.repeat(np.where(size > 0, size, 1.0), counts)
+        rel = rel / size[:, None, None]
     out = rel.reshape(x.shape[0], -1)
     return np.concatenate([out, root], axis=1) if keep_root else out
 
@@ -224,24 +232,82 @@ def unit_tangents(path: np.ndarray, block: int | None = None) -> np.ndarray:
 
     Parameters
     ----------
-    path : ndarray, shape (n + 1, d)
-        A path resampled uniformly in arc length (:func:`arc_length_resample`).
+    path : ndarray, shape (..., n + 1, d)
+        A path resampled uniformly in arc length (:func:`arc_length_resample`), or a batch.
     block : int, optional
         Normalise every block of ``block`` columns on its own (the per-joint arc length);
         default: the whole row.
 
     Returns
     -------
-    ndarray, shape (n, d)
+    ndarray, shape (..., n, d)
         ``dx/ds`` at the ``n`` steps: unit rows (or unit blocks).
     """
-    steps = np.diff(path, axis=0)
-    if block is None or block >= steps.shape[1]:
-        norm = np.linalg.norm(steps, axis=1, keepdims=True)
+    steps = np.diff(path, axis=-2)
+    if block is None or block >= steps.shape[-1]:
+        norm = np.linalg.norm(steps, axis=-1, keepdims=True)
     else:
-        shaped = steps.reshape(steps.shape[0], -1, block)
-        norm = np.repeat(np.linalg.norm(shaped, axis=2), block, axis=1)
+        shaped = steps.reshape(*steps.shape[:-1], -1, block)
+        norm = np.repeat(np.linalg.norm(shaped, axis=-1), block, axis=-1)
     return steps / np.where(norm > 0, norm, 1.0)
+
+
+def _resample_rows_py(
+    values: np.ndarray, offsets: np.ndarray, n_samples: int, out: np.ndarray
+) -> None:
+    """:func:`arc_length_resample` of trajectories stored one after another (numba kernel).
+
+    ``values`` (N, d): the rows of every trajectory, trajectory ``b`` in rows
+    ``offsets[b]:offsets[b + 1]``; ``out`` (B, n_samples, d) receives the paths. The same rule
+    as the reference: the chord arc length, the last sample at or before every target (samples
+    that do not move add nothing), linear interpolation; a path that never moves is its first
+    sample repeated. ``tests/test_views.py`` checks it against :func:`arc_length_resample`.
+    """
+    d = values.shape[1]
+    for b in range(offsets.shape[0] - 1):
+        lo = offsets[b]
+        count = offsets[b + 1] - lo
+        s = np.zeros(max(count, 1))
+        for t in range(1, count):
+            acc = 0.0
+            for k in range(d):
+                step = values[lo + t, k] - values[lo + t - 1, k]
+                acc += step * step
+            s[t] = s[t - 1] + np.sqrt(acc)
+        total = s[count - 1] if count > 0 else 0.0
+        if count < 2 or total <= 0.0:
+            for j in range(n_samples):
+                for k in range(d):
+                    out[b, j, k] = values[lo, k]
+            continue
+        i = 0
+        for j in range(n_samples):
+            target = total if j == n_samples - 1 else total * (j / (n_samples - 1))
+            while i < count - 2 and s[i + 1] <= target:
+                i += 1
+            span = s[i + 1] - s[i]
+            w = (target - s[i]) / span if span > 0.0 else 0.0
+            for k in range(d):
+                out[b, j, k] = values[lo + i, k] * (1.0 - w) + values[lo + i + 1, k] * w
+
+
+try:  # numba is a dependency; without it the same code runs as (slow) Python
+    import numba
+
+    try:
+        _resample_rows_kernel = numba.njit(nogil=True, cache=True)(_resample_rows_py)
+    except RuntimeError:  # pragma: no cover - no writable cache location
+        _resample_rows_kernel = numba.njit(nogil=True)(_resample_rows_py)
+except ImportError:  # pragma: no cover
+    _resample_rows_kernel = _resample_rows_py
+
+
+def _resample_rows(values: np.ndarray, offsets: np.ndarray, n_samples: int) -> np.ndarray:
+    out = np.empty((offsets.shape[0] - 1, n_samples, values.shape[1]))
+    _resample_rows_kernel(
+        np.ascontiguousarray(values, dtype=np.float64), offsets, int(n_samples), out
+    )
+    return out
 
 
 @register_feature
@@ -358,18 +424,25 @@ class ArcLengthResampler(TransformerMixin, BaseEstimator):
         self.n_dims_out_ = len(self.joints_) * jd + (jd if self.keep_root else 0)
         return self
 
-    def view(self, x: np.ndarray) -> np.ndarray:
-        """The view of one trajectory before resampling, shape (T, n_dims_out_)."""
+    def view(self, x: np.ndarray, lengths: np.ndarray | None = None) -> np.ndarray:
+        """The view before resampling, (T, d) -> (T, n_dims_out_); ``lengths``: ``x`` holds
+        several trajectories one after another, of these lengths (see :func:`body_centred`)."""
         jd = self._joint_dim(self.n_dims_)
         root = None
         if self.centre is not None:
-            full = body_centred(x, jd, centre=self.centre, scale=self.scale, keep_root=True)
+            full = body_centred(
+                x, jd, centre=self.centre, scale=self.scale, keep_root=True, lengths=lengths
+            )
             x, root = full[:, :-jd], full[:, -jd:]
         out = select_joints(x, self.joints_, jd)
         return np.concatenate([out, root], axis=1) if self.keep_root else out
 
     def transform(self, X) -> np.ndarray:
-        """Arc-length-resampled views, shape (n, n_samples, d_view) (or flattened)."""
+        """Arc-length-resampled views, shape (n, n_samples, d_view) (or flattened).
+
+        All trajectories at once: their views row by row, then one compiled pass
+        (``_resample_rows``) that equals :func:`arc_length_resample` of every view.
+        """
         check_is_fitted(self, "joints_")
         self._check()
         trajectories = trajectory_list(X)
@@ -387,16 +460,25 @@ class ArcLengthResampler(TransformerMixin, BaseEstimator):
         jd = self._joint_dim(self.n_dims_)
         n = int(self.n_samples)
         tangent = self.output == "tangent"
+        m = n + 1 if tangent else n
         block = jd if self.arc_length == "per_joint" else None
-        out = np.empty((len(trajectories), n, self.n_dims_out_))
-        for i, x in enumerate(trajectories):
-            path = arc_length_resample(
-                self.view(x), n + 1 if tangent else n, arc_length=self.arc_length, joint_dim=jd
+        lengths = np.asarray([x.shape[0] for x in trajectories], dtype=np.int64)
+        offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
+        views = self.view(np.concatenate(trajectories, axis=0), lengths)
+        if block is None:
+            paths = _resample_rows(views, offsets, m)
+        else:
+            paths = np.concatenate(
+                [
+                    _resample_rows(views[:, j : j + jd], offsets, m)
+                    for j in range(0, views.shape[1], jd)
+                ],
+                axis=-1,
             )
-            if tangent:
-                out[i] = unit_tangents(path, block)
-            else:
-                out[i] = path - path[:1] if self.normalize == "start" else path
+        if tangent:
+            out = unit_tangents(paths, block)
+        else:
+            out = paths - paths[:, :1] if self.normalize == "start" else paths
         return out.reshape(out.shape[0], -1) if self.flatten else out
 
     def get_feature_names_out(self, input_features=None) -> np.ndarray:
