@@ -250,7 +250,9 @@ def _codes(column: Any) -> tuple[np.ndarray, Any]:
         array = pc.dictionary_encode(array)
     dictionary = array.dictionary
     indices = array.indices if array.null_count == 0 else array.indices.fill_null(-1)
-    codes = np.asarray(indices.to_numpy(), dtype=np.int64)
+    codes = np.asarray(indices.to_numpy())  # arrow's int32 buffer, not copied
+    if codes.dtype.kind != "i":
+        codes = codes.astype(np.int64)
     if pc.count_distinct(dictionary).as_py() != len(dictionary):  # one value listed twice
         unique = pc.unique(dictionary)
         remap = np.asarray(pc.index_in(dictionary, value_set=unique).to_numpy(), dtype=np.int64)
@@ -290,15 +292,28 @@ def _all_finite(values: np.ndarray) -> bool:
     return bool(np.isfinite(values.sum())) or bool(np.isfinite(values).all())
 
 
-def _floats(column: Any) -> np.ndarray:
-    """A numeric column as float64 (nulls NaN), without a copy where arrow allows it."""
+def _scatter(column: Any, out: np.ndarray, dest: np.ndarray | None) -> None:
+    """Write a numeric column into ``out`` (nulls NaN), chunk by chunk, without merging chunks.
+
+    Row ``r`` of the column goes to ``out[r]`` (``dest`` None) or ``out[dest[r]]``; each chunk
+    is read as a numpy view of arrow's buffer where arrow allows it (one copy in all).
+    """
     import pyarrow as pa
 
-    array = _single(column)
-    if array.null_count:
-        array = array.cast(pa.float64()).fill_null(np.nan)
-    out = np.asarray(array.to_numpy(zero_copy_only=False))
-    return out if out.dtype == np.float64 else out.astype(np.float64)
+    chunks = column.chunks if isinstance(column, pa.ChunkedArray) else [column]
+    row = 0
+    for chunk in chunks:
+        n = len(chunk)
+        if n == 0:
+            continue
+        if chunk.null_count:
+            chunk = chunk.cast(pa.float64()).fill_null(np.nan)
+        values = chunk.to_numpy(zero_copy_only=False)
+        if dest is None:
+            out[row : row + n] = values
+        else:
+            out[dest[row : row + n]] = values
+        row += n
 
 
 # ------------------------------------------------------------------------------ planning
@@ -773,23 +788,43 @@ class ParquetTrajectorySource:
         n_rows, b = table.num_rows, starts.size
         lengths = np.diff(np.append(starts, n_rows)).astype(np.int64)
         k = int(lengths.max())
-        inner = starts[1:] - 1  # steps between two trajectories (not checked)
-        # rows flagged by a vectorised check; the wording is left to the one validator
-        flag_rows: list[np.ndarray] = []
-        coords = [_floats(table.column(c)) for c in cols["coords"]]
-        for values in coords:
-            if not _all_finite(values):
-                flag_rows.append(np.flatnonzero(~np.isfinite(values)))
-        times = None
+        inner = starts[1:] - 1  # steps between two trajectories (label/subject codes)
+        # The padded batch is written first, chunk by chunk of each column, with one scatter
+        # (no merged columns, no per-column float64 copy); the checks then run on it (padding
+        # repeats the last sample, so it adds nothing to a finiteness check).
+        equal = bool((lengths == k).all())
+        dest = None if equal else np.arange(n_rows) + np.repeat(np.arange(b) * k - starts, lengths)
+        if equal:
+            pad_i = pad_s = None
+        else:
+            pad_i, pad_s = np.nonzero(np.arange(k)[None, :] >= lengths[:, None])
+        d = len(cols["coords"])
+        padded = np.empty((b, k, d), dtype=np.float64)
+        flat = padded.reshape(b * k, d)
+        for j, name in enumerate(cols["coords"]):
+            _scatter(table.column(name), flat[:, j], dest)
+        if pad_i is not None:
+            padded[pad_i, pad_s] = padded[pad_i, lengths[pad_i] - 1]
+        flagged: set[int] = set(known)
+        if not _all_finite(padded):
+            flagged.update(np.unique(np.nonzero(~np.isfinite(padded))[0]).tolist())
+        padded_t = None
         if cols["time"] is not None:
-            times = _floats(table.column(cols["time"]))
-            if not _all_finite(times):
-                flag_rows.append(np.flatnonzero(~np.isfinite(times)))
-            steps = np.diff(times)
-            steps[inner] = 1.0
-            if not steps.min(initial=1.0) > 0:  # also NaN
-                flag_rows.append(np.flatnonzero(~(steps > 0)) + 1)
+            padded_t = np.empty((b, k), dtype=np.float64)
+            _scatter(table.column(cols["time"]), padded_t.reshape(b * k), dest)
+            if pad_i is not None:
+                padded_t[pad_i, pad_s] = padded_t[pad_i, lengths[pad_i] - 1]
+            if not _all_finite(padded_t):
+                flagged.update(np.unique(np.nonzero(~np.isfinite(padded_t))[0]).tolist())
+            rising = padded_t[:, 1:] > padded_t[:, :-1]  # False for NaN too
+            if pad_i is not None:
+                rising[pad_i, pad_s - 1] = True  # steps into the padding (not checked)
+            if not rising.all():
+                flagged.update(np.unique(np.nonzero(~rising)[0]).tolist())
+        elif self.dt is not None:
+            padded_t = np.minimum(np.arange(k)[None, :], lengths[:, None] - 1) * self.dt
 
+        flag_rows: list[np.ndarray] = []
         per_trajectory: dict[str, tuple[np.ndarray, Any] | None] = {}
         values_of: dict[str, np.ndarray | None] = {}
         for what, name in (("label", cols["label"]), ("subject", cols["group"])):
@@ -802,8 +837,8 @@ class ParquetTrajectorySource:
                 per_trajectory[what] = None
                 continue
             codes, dictionary = _codes(column)
-            changed = np.diff(codes)
-            changed[inner] = 0
+            changed = codes[1:] != codes[:-1]
+            changed[inner] = False
             if changed.any():
                 flag_rows.append(np.flatnonzero(changed) + 1)
             if dictionary is not None and (codes < 0).any():
@@ -811,7 +846,7 @@ class ParquetTrajectorySource:
             values_of[what] = _values(codes[starts], dictionary)
             per_trajectory[what] = (codes, dictionary)
 
-        flagged = set(known) | set(np.flatnonzero(lengths < self.min_samples).tolist())
+        flagged.update(np.flatnonzero(lengths < self.min_samples).tolist())
         if flag_rows:
             owners = np.searchsorted(starts, np.concatenate(flag_rows), side="right") - 1
             flagged.update(np.unique(owners).tolist())
@@ -832,9 +867,11 @@ class ParquetTrajectorySource:
                 if entry is not None:
                     _, problem = per_trajectory_value(_values(entry[0][a:e], entry[1]), what)
                     found += [problem] if problem is not None else []
-            positions = np.stack([c[a:e] for c in coords], axis=1)
+            n_i = e - a
             found += find_sample_problems(
-                positions, None if times is None else times[a:e], min_samples=self.min_samples
+                padded[i, :n_i],
+                None if cols["time"] is None else padded_t[i, :n_i],  # type: ignore[index]
+                min_samples=self.min_samples,
             )
             for p in found:
                 row = p.row
@@ -850,26 +887,6 @@ class ParquetTrajectorySource:
         valid = np.ones(b, dtype=bool)
         valid[np.asarray([p.index for p in problems], dtype=np.int64)] = False
 
-        # the padded batch: one gather per column (the last sample repeated)
-        d = len(coords)
-        padded = np.empty((b, k, d), dtype=np.float64)
-        if bool((lengths == k).all()):  # equal lengths: the rows are the padded batch already
-            take = None
-            for j, values in enumerate(coords):
-                padded[:, :, j] = values.reshape(b, k)
-        else:
-            take = starts[:, None] + np.minimum(np.arange(k)[None, :], lengths[:, None] - 1)
-            for j, values in enumerate(coords):
-                padded[:, :, j] = values[take]
-        if times is not None:
-            padded_t = times.reshape(b, k) if take is None else times[take]
-            if not padded_t.flags.writeable:  # arrow's own buffer: torch wants writable memory
-                padded_t = padded_t.copy()
-        elif self.dt is not None:
-            steps = np.minimum(np.arange(k)[None, :], lengths[:, None] - 1)
-            padded_t = steps.astype(np.float64) * self.dt
-        else:
-            padded_t = None
         return TrajectoryBatch(
             padded_positions=padded,
             padded_timestamps=padded_t,
