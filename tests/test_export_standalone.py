@@ -177,7 +177,18 @@ EXPORTS = {
 }
 
 
-@pytest.fixture(scope="module", params=sorted(EXPORTS))
+#: Exports of a feature configuration no other test exports (each takes about a minute with the
+#: torch exporter; tests/conftest.py exports a configuration once per session).
+SLOW_EXPORTS = {"aldmp_penalized_svm"}
+
+
+@pytest.fixture(
+    scope="module",
+    params=[
+        pytest.param(name, marks=pytest.mark.slow) if name in SLOW_EXPORTS else name
+        for name in sorted(EXPORTS)
+    ],
+)
 def exported(request, train, tmp_path_factory):
     make_features, kind, options = EXPORTS[request.param]
     with warnings.catch_warnings():
