@@ -396,3 +396,26 @@ def test_skipped_problems_survive_the_parquet_round_trip_as_objects(bad_csv, tmp
     assert back.equals(ts)
     codes = {p.trajectory_id: p.code for p in back.metadata["skipped"]}
     assert codes["back"] is Problem.NOT_INCREASING and codes["relabel"] is Problem.VALUE_CHANGES
+
+
+@pytest.mark.parametrize("bad_cell", [False, True])
+def test_csv_numbers_are_read_exactly(tmp_path, bad_cell):
+    # pandas' default parser (and to_numeric) is one unit in the last place off for about a
+    # third of full-precision numbers: the loader must give back exactly what was written
+    rng = np.random.default_rng(3)
+    values = rng.normal(size=(400, 3)) * 10.0 ** rng.integers(-8, 8, size=(400, 1))
+    ids = np.repeat(["a", "b", "c", "d"], 100)
+    frame = pd.DataFrame(
+        {"trajectory_id": ids, "t": np.tile(np.arange(100) * 0.01, 4), "label": np.repeat([0, 1, 0, 1], 100)}
+    )
+    for k, name in enumerate("xyz"):
+        frame[name] = [repr(float(v)) for v in values[:, k]]
+    if bad_cell:
+        frame.loc[150, "y"] = "oops"  # trajectory "b": the other cells of y stay exact
+    path = tmp_path / "exact.csv"
+    frame.to_csv(path, index=False)
+    ts = load_long(path, on_error="skip") if bad_cell else load_long(path)
+    for tid in ts.ids.tolist():
+        rows = ids == tid
+        np.testing.assert_array_equal(ts.positions[ts.index_of(tid)], values[rows])
+    assert ("b" in ts.ids.tolist()) is not bad_cell

@@ -169,7 +169,9 @@ def _read_frame(
     try:
         if fmt == "csv":
             # ids are text as written: "nan", "NA" or "007" are ids, an empty cell is none
-            df = pd.read_csv(f, converters={id_column: str})
+            # float_precision="round_trip": pandas' default parser is off by one unit in the
+            # last place for about a third of full-precision numbers
+            df = pd.read_csv(f, converters={id_column: str}, float_precision="round_trip")
         else:
             df = pd.read_parquet(f)
     except Exception as exc:  # noqa: BLE001 - pandas raises many types for unreadable files
@@ -194,7 +196,16 @@ def _number_like(series: Any) -> tuple[np.ndarray, np.ndarray]:
             return series.to_numpy(), np.zeros(len(series), dtype=bool)
         values = series.to_numpy(dtype=np.float64, na_value=np.nan)
         return values, np.zeros(len(series), dtype=bool)
-    values = pd.to_numeric(series, errors="coerce").to_numpy(dtype=np.float64, na_value=np.nan)
+    numbers = pd.to_numeric(series, errors="coerce")
+    values = numbers.to_numpy(dtype=np.float64, na_value=np.nan).copy()
+    good = numbers.notna().to_numpy()
+    # to_numeric rounds like pandas' default CSV parser (one unit in the last place for about a
+    # third of full-precision numbers): the cells it accepts are converted again, exactly
+    try:
+        exact = series.to_numpy(dtype=object)[good].astype(np.float64)
+    except (TypeError, ValueError):  # a cell to_numeric reads and float() does not: keep its value
+        exact = values[good]
+    values[good] = exact
     present = series.notna().to_numpy() & (series.astype(str).str.strip() != "").to_numpy()
     return values, present & np.isnan(values)
 

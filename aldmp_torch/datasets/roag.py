@@ -116,7 +116,7 @@ def load_roag(
     for f in files:
         participant = f.name.split("_")[0]
         try:
-            df = pd.read_csv(f)
+            df = pd.read_csv(f, float_precision="round_trip")  # exact numbers
         except Exception as exc:  # noqa: BLE001 - pandas raises many types for unreadable files
             file_problems.append(
                 TrajectoryProblem(
