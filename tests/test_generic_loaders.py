@@ -406,7 +406,11 @@ def test_csv_numbers_are_read_exactly(tmp_path, bad_cell):
     values = rng.normal(size=(400, 3)) * 10.0 ** rng.integers(-8, 8, size=(400, 1))
     ids = np.repeat(["a", "b", "c", "d"], 100)
     frame = pd.DataFrame(
-        {"trajectory_id": ids, "t": np.tile(np.arange(100) * 0.01, 4), "label": np.repeat([0, 1, 0, 1], 100)}
+        {
+            "trajectory_id": ids,
+            "t": np.tile(np.arange(100) * 0.01, 4),
+            "label": np.repeat([0, 1, 0, 1], 100),
+        }
     )
     for k, name in enumerate("xyz"):
         frame[name] = [repr(float(v)) for v in values[:, k]]
