@@ -29,6 +29,7 @@ Usage::
     python scripts/bench_features.py                  # B = 100000, K = 200, d = 3, N = 20
     python scripts/bench_features.py --batch 20000 --repeat 3 --device cuda
     python scripts/bench_features.py --million
+    python scripts/bench_features.py --batch 20000 --cpu-time   # steadier on a busy machine
 """
 
 from __future__ import annotations
@@ -80,14 +81,14 @@ def warmups(x, n: int) -> dict:
     }
 
 
-def timed(fn, repeat: int, sync) -> float:
+def timed(fn, repeat: int, sync, clock=time.perf_counter) -> float:
     best = float("inf")
     for _ in range(repeat):
         sync()
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
         sync()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return best
 
 
@@ -102,6 +103,12 @@ def main(argv=None) -> None:
     ap.add_argument("--dtype", default="float32", choices=["float32", "float64"])
     ap.add_argument("--threads", type=int, default=None, help="torch.set_num_threads")
     ap.add_argument("--no-scaling", action="store_true", help="skip the 1-thread measurements")
+    ap.add_argument(
+        "--cpu-time",
+        action="store_true",
+        help="one thread, timed by the process's CPU time instead of the wall clock (steadier on "
+        "a shared machine, where other processes take the cores; the targets are wall time)",
+    )
     ap.add_argument("--skip-adaptive", action="store_true", help="skip the slow eq. (20) method")
     ap.add_argument("--million", action="store_true", help="also stream 10^6 trajectories")
     ap.add_argument("--stream-only", action="store_true", help=argparse.SUPPRESS)
@@ -111,6 +118,9 @@ def main(argv=None) -> None:
         return
     if args.threads:
         torch.set_num_threads(args.threads)
+    if args.cpu_time:
+        torch.set_num_threads(1)
+    clock = time.process_time if args.cpu_time else time.perf_counter
     dtype = getattr(torch, args.dtype)
     device = torch.device(args.device)
     sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
@@ -119,6 +129,7 @@ def main(argv=None) -> None:
     print(
         f"B={b} trajectories x K={args.samples} samples x d={args.dims}, N={n}, {args.dtype}, "
         f"{device}, torch {torch.__version__}, {torch.get_num_threads()} threads"
+        + (", timed by CPU time" if args.cpu_time else "")
     )
     buffer = torch.empty_like(x)
     limits = [
@@ -195,7 +206,7 @@ def main(argv=None) -> None:
             for th in settings:  # back to back, so that both settings see the same load
                 torch.set_num_threads(th)
                 scale = b / max(1, b // 10) if "B/10" in name else 1.0  # per B trajectories
-                t = timed(fn, 1, sync) * scale
+                t = timed(fn, 1, sync, clock) * scale
                 best[(name, th)] = min(best.get((name, th), float("inf")), t)
     torch.set_num_threads(threads)
     bandwidth, floor = (best[(name, threads)] for name, _ in limits)
@@ -213,10 +224,11 @@ def main(argv=None) -> None:
             t1 = best[(name, 1)]
             line += f" {t1:8.3f} {t1 / t:7.2f}"
         print(line)
-    print(
-        f"(x floor: time / fresh copy of the input; target: issue 13, as x floor; x bw: time / "
-        f"copy into a preallocated buffer; scaling: 1-thread time / {threads}-thread time)"
-    )
+    legend = "x floor: time / fresh copy of the input; target: issue 13, as x floor; x bw: "
+    legend += "time / copy into a preallocated buffer"
+    if len(settings) > 1:
+        legend += f"; scaling: 1-thread time / {threads}-thread time"
+    print(f"({legend})")
 
     if args.million:
         # In a fresh process, so that its peak memory is its own and not the batches' above.
