@@ -267,41 +267,61 @@ _LN2_HI = 6.93147180369123816490e-01  # ln 2 in two parts (Cody and Waite): n ln
 _LN2_LO = 1.90821492927058770002e-10
 
 
+@kernel_jit(fastmath={"contract"}, inline="always")
+def _exp_parts(x):
+    """``exp(x) = p * 2^n`` for ``-700 < x <= 0``: ``n = round(x / ln 2)`` and the Taylor
+    polynomial of degree 13 of ``exp(r)``, ``|r| <= ln(2) / 2`` (truncation below 1e-17
+    relative). Inlined into its callers, whose loops LLVM then vectorises."""
+    ni = -np.int64(0.5 - x * _LOG2E)  # round half up (x <= 0): truncation of a positive
+    nf = float(ni)
+    r = (x - nf * _LN2_HI) - nf * _LN2_LO
+    p = 1.0 / 6227020800.0
+    p = p * r + 1.0 / 479001600.0
+    p = p * r + 1.0 / 39916800.0
+    p = p * r + 1.0 / 3628800.0
+    p = p * r + 1.0 / 362880.0
+    p = p * r + 1.0 / 40320.0
+    p = p * r + 1.0 / 5040.0
+    p = p * r + 1.0 / 720.0
+    p = p * r + 1.0 / 120.0
+    p = p * r + 1.0 / 24.0
+    p = p * r + 1.0 / 6.0
+    p = p * r + 0.5
+    p = p * r + 1.0
+    p = p * r + 1.0
+    return p, (ni + 1023) << 52
+
+
 @kernel_jit(fastmath={"contract"})
 def exp_into(a, out, row, bits, lo, hi):
     """``out[row, k] = exp(a[k])`` for ``lo <= k < hi``, ``-700 < a[k] <= 0``; ``out`` is 2-D
     and is not ``a``.
 
     Written so that LLVM vectorises it (``math.exp`` is a scalar library call, about 4x slower
-    per value here): ``exp(a) = 2^n exp(r)`` with ``n = round(a / ln 2)``, ``|r| <= ln(2) / 2``,
-    ``exp(r)`` by its Taylor polynomial of degree 13 (truncation below 1e-17 relative) and
-    ``2^n`` built in the exponent bits of a float64 (``bits``, int64 scratch of length >= hi).
-    Within 1 ulp of ``math.exp`` on that range (tests/test_uniform_kernel.py).
+    per value here): the polynomial of :func:`_exp_parts`, and ``2^n`` built in the exponent
+    bits of a float64 (``bits``, int64 scratch of length >= hi). Within 1 ulp of ``math.exp``
+    on that range (tests/test_uniform_kernel.py).
     """
     for k in range(lo, hi):
-        x = a[k]
-        ni = -np.int64(0.5 - x * _LOG2E)  # round half up (x <= 0): truncation of a positive
-        nf = float(ni)
-        r = (x - nf * _LN2_HI) - nf * _LN2_LO
-        p = 1.0 / 6227020800.0
-        p = p * r + 1.0 / 479001600.0
-        p = p * r + 1.0 / 39916800.0
-        p = p * r + 1.0 / 3628800.0
-        p = p * r + 1.0 / 362880.0
-        p = p * r + 1.0 / 40320.0
-        p = p * r + 1.0 / 5040.0
-        p = p * r + 1.0 / 720.0
-        p = p * r + 1.0 / 120.0
-        p = p * r + 1.0 / 24.0
-        p = p * r + 1.0 / 6.0
-        p = p * r + 0.5
-        p = p * r + 1.0
-        p = p * r + 1.0
-        out[row, k] = p
-        bits[k] = (ni + 1023) << 52
+        out[row, k], bits[k] = _exp_parts(a[k])
     scale = bits.view(np.float64)
     for k in range(lo, hi):
         out[row, k] *= scale[k]
+
+
+@kernel_jit(fastmath={"contract"})
+def gaussian_into(x, c, h, out, row, bits, total, lo, hi):
+    """``out[row, k] = exp(-h (x[k] - c)^2)`` as :func:`exp_into` (the logit must be above
+    -700), added to ``total[k]``, for ``lo <= k < hi``: one basis function of eqs. (25)-(26)
+    over a run of samples."""
+    for k in range(lo, hi):
+        e = x[k] - c
+        out[row, k], bits[k] = _exp_parts(-h * (e * e))
+    scale = bits.view(np.float64)
+    for k in range(lo, hi):
+        value = out[row, k] * scale[k]
+        out[row, k] = value
+        total[k] += value
 
 
 @kernel_jit
@@ -337,10 +357,11 @@ def speed_weights(
     the samples, so the samples inside form one run ``span[:, i]``, found by two pointers.
     The largest logit of a sample is at least -2: with ``h_i = 2 / (c_i - c_{i+1})^2`` (eq. 26)
     a phase ``x = c_i - u (c_i - c_{i+1})``, ``u`` in [0, 1], between two centres has logit
-    ``-2 u^2`` for ``c_i``; with M = 1 the logit is ``-(1 - x)^2 > -1``. So the terms left out weigh below 1e-16 of a sum above
-    exp(-2), the softmax needs no shift by its maximum, and a sum below 0.13 (which the basis
-    cannot give) is deferred. The exponentials run vectorised (:func:`exp_into`) over each run;
-    the normal matrix is banded, its entries dot products over overlapping runs.
+    ``-2 u^2`` for ``c_i``; with M = 1 the logit is ``-(1 - x)^2 > -1``. So the terms left
+    out weigh below 1e-16 of a sum above exp(-2), the softmax needs no shift by its maximum,
+    and a sum below 0.13 (which the basis cannot give) is deferred. The exponentials run
+    vectorised (:func:`gaussian_into`) over each run; the normal matrix is banded, its entries
+    dot products over overlapping runs.
 
     ``gram`` (M, M), ``rhs`` (M,), ``basis`` (M, K), ``work`` (4, K), ``bits`` (K,) int64 and
     ``span`` (2, M) int64 are scratch. Returns False (and writes nothing) when a sum of basis
@@ -377,12 +398,7 @@ def speed_weights(
             hi += 1
         hi = max(hi, lo)
         span[0, i], span[1, i] = lo, hi
-        for k in range(lo, hi):
-            e = xk[k] - ci
-            arg[k] = -wi * (e * e)
-        exp_into(arg, basis, i, bits, lo, hi)
-        for k in range(lo, hi):
-            inv_total[k] += basis[i, k]
+        gaussian_into(xk, ci, wi, basis, i, bits, inv_total, lo, hi)
     for k in range(n):
         if not inv_total[k] > 0.13:  # above exp(-2) (NaN lands here too)
             return False
