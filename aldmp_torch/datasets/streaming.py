@@ -49,8 +49,12 @@ trajectories go through the per-trajectory functions that word their problems.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
+import queue
+import sys
+import threading
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -316,6 +320,86 @@ def _scatter(column: Any, out: np.ndarray, dest: np.ndarray | None) -> None:
         row += n
 
 
+def _prefetch(items: Iterator[Any], depth: int = 1) -> Iterator[Any]:
+    """The items of ``items``, produced by a background thread up to ``depth`` items ahead.
+
+    Parquet decoding releases the GIL, so the next record batch is decoded while the caller
+    builds the current one (on two cores the loader's time is then about the larger of the
+    two, not their sum). Errors of ``items`` are raised here; closing this generator stops the
+    thread (after the item it is producing) and closes ``items``.
+    """
+    channel: queue.Queue[tuple[bool, Any]] = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+
+    def put(entry: tuple[bool, Any]) -> bool:
+        while not stop.is_set():
+            try:
+                channel.put(entry, timeout=0.05)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def work() -> None:
+        try:
+            for item in items:
+                if not put((True, item)):
+                    return
+            put((False, None))
+        except BaseException as exc:  # handed to the consumer, raised there
+            put((False, exc))
+        finally:
+            close = getattr(items, "close", None)
+            if close is not None:
+                close()
+
+    thread = threading.Thread(target=work, name="aldmp-parquet-prefetch", daemon=True)
+    thread.start()
+    try:
+        while True:
+            more, item = channel.get()
+            if not more:
+                if item is not None:
+                    raise item
+                return
+            yield item
+    finally:
+        stop.set()
+        thread.join()
+
+
+class _Buffers:
+    """Float64 buffers for the padded arrays, reused once nothing refers to them any more.
+
+    Fresh memory costs a page fault per page at first write (about a third of the cost of
+    writing a batch, measured); a buffer is handed out again only when the pool holds the
+    sole reference to it, i.e. when the batch, and every view and tensor
+    (``torch.from_numpy``) made of its arrays, is gone. A consumer may therefore keep any
+    batch for as long as it likes: a kept batch's memory is never reused.
+    """
+
+    def __init__(self, slots: int = 4) -> None:
+        self._pool: list[np.ndarray] = []
+        self._slots = slots
+
+    def _free(self, i: int) -> bool:
+        # the pool's reference and getrefcount's argument only: no batch, view or tensor
+        return sys.getrefcount(self._pool[i]) <= 2
+
+    def take(self, shape: tuple[int, ...]) -> np.ndarray:
+        size = int(np.prod(shape))
+        for i in range(len(self._pool)):
+            if self._pool[i].size >= size and self._free(i):
+                return self._pool[i][:size].reshape(shape)
+        fresh = np.empty(size, dtype=np.float64)
+        if len(self._pool) >= self._slots:
+            # drop a free one (too small), else one a consumer keeps (it owns that one now)
+            free = [i for i in range(len(self._pool)) if self._free(i)]
+            del self._pool[free[0] if free else 0]
+        self._pool.append(fresh)
+        return fresh.reshape(shape)
+
+
 # ------------------------------------------------------------------------------ planning
 
 
@@ -560,6 +644,7 @@ class ParquetTrajectorySource:
         self.read_rows = int(read_rows)
         self.rows_per_unit = int(rows_per_unit)
         self.file_problems: list[TrajectoryProblem] = []
+        self._buffers = _Buffers()  # the padded arrays' memory, reused when released
         self._layouts: dict[str, _FileLayout] = {}  # the id runs of each file, from planning
         if units is None:
             planned, self.file_problems, self._layouts = _plan(
@@ -681,15 +766,17 @@ class ParquetTrajectorySource:
         first = int(np.searchsorted(bounds, lo, side="right")) - 1
         stop = int(np.searchsorted(bounds, hi, side="left"))
         row = int(bounds[first])
-        for batch in file.iter_batches(
+        batches = file.iter_batches(
             self.read_rows, row_groups=list(range(first, stop)), columns=columns
-        ):
-            a, b = max(lo - row, 0), min(hi - row, batch.num_rows)
-            if b > a:
-                yield pa.Table.from_batches([batch.slice(a, b - a)]), row + a
-            row += batch.num_rows
-            if row >= hi:
-                return
+        )
+        with contextlib.closing(_prefetch(batches)) as stream:  # the next one decodes meanwhile
+            for batch in stream:
+                a, b = max(lo - row, 0), min(hi - row, batch.num_rows)
+                if b > a:
+                    yield pa.Table.from_batches([batch.slice(a, b - a)]), row + a
+                row += batch.num_rows
+                if row >= hi:
+                    return
 
     def _iter_contiguous(self, unit: ReadUnit) -> Iterator[TrajectoryBatch]:
         import pyarrow as pa
@@ -799,7 +886,7 @@ class ParquetTrajectorySource:
         else:
             pad_i, pad_s = np.nonzero(np.arange(k)[None, :] >= lengths[:, None])
         d = len(cols["coords"])
-        padded = np.empty((b, k, d), dtype=np.float64)
+        padded = self._buffers.take((b, k, d))
         flat = padded.reshape(b * k, d)
         for j, name in enumerate(cols["coords"]):
             _scatter(table.column(name), flat[:, j], dest)
@@ -810,7 +897,7 @@ class ParquetTrajectorySource:
             flagged.update(np.unique(np.nonzero(~np.isfinite(padded))[0]).tolist())
         padded_t = None
         if cols["time"] is not None:
-            padded_t = np.empty((b, k), dtype=np.float64)
+            padded_t = self._buffers.take((b, k))
             _scatter(table.column(cols["time"]), padded_t.reshape(b * k), dest)
             if pad_i is not None:
                 padded_t[pad_i, pad_s] = padded_t[pad_i, lengths[pad_i] - 1]
