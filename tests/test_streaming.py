@@ -6,10 +6,11 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+import torch
 
 from aldmp_torch.datasets.generic import load_long
 from aldmp_torch.datasets.simulated import make_recognition_set
-from aldmp_torch.datasets.streaming import ParquetTrajectorySource, plan_units
+from aldmp_torch.datasets.streaming import ParquetTrajectorySource, _prefetch, plan_units
 from aldmp_torch.errors import ConfigError, DataError
 from aldmp_torch.problems import Problem
 from aldmp_torch.streaming import build_transformers, feature_specs, main, write_features
@@ -345,3 +346,46 @@ def test_torch_threads_are_set_for_the_run_and_restored(long_file, tmp_path):
     with pytest.raises(ConfigError, match="torch_threads must be >= 1"):
         write_features(long_file, out, progress=False, torch_threads=0)
     assert torch.get_num_threads() == before
+
+
+def _assert_batch_is(batch, tiny_set):
+    for i, tid in enumerate(batch.ids):
+        j = tiny_set.index_of(tid)
+        n = int(batch.lengths[i])
+        np.testing.assert_array_equal(batch.padded_positions[i, :n], tiny_set.positions[j])
+        np.testing.assert_array_equal(batch.padded_timestamps[i, :n], tiny_set.timestamps[j])
+
+
+def test_kept_batches_are_never_overwritten_and_released_memory_is_reused(tiny_set, long_file):
+    source = ParquetTrajectorySource(long_file, batch_trajectories=2, read_rows=50)
+    kept = list(source)  # every batch held: none may share memory with a later one
+    held = [torch.from_numpy(b.padded_positions) for b in source]  # held as tensors
+    addresses = set()
+    for batch in source:  # each batch dropped after use: its buffers are handed out again
+        _assert_batch_is(batch, tiny_set)
+        addresses.add(batch.padded_positions.__array_interface__["data"][0])
+    assert len(addresses) < len(kept)
+    for batch, positions in zip(kept, held, strict=True):
+        _assert_batch_is(batch, tiny_set)
+        np.testing.assert_array_equal(positions.numpy(), batch.padded_positions)
+
+
+def test_prefetch_raises_the_readers_error_and_stops_when_closed():
+    def failing():
+        yield 1
+        raise DataError("bad block")
+
+    with pytest.raises(DataError, match="bad block"):
+        list(_prefetch(failing()))
+    produced = []
+
+    def endless():
+        for i in range(10**9):
+            produced.append(i)
+            yield i
+
+    stream = _prefetch(endless())
+    assert next(stream) == 0
+    stream.close()  # the thread ends: nothing more is produced
+    n = len(produced)
+    assert n <= 3 and len(produced) == n
