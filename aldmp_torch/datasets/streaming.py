@@ -39,7 +39,9 @@ rows: sorted by ``(trajectory_id, t)``, or each trajectory's rows written togeth
 batch; a trajectory belongs to the row group that holds its first row, so work is split on
 row-group boundaries (several workers, ``--engine ray``, read one large file). A file whose ids
 are not contiguous, or that has rows without an id, is read whole (memory of that file) and its
-rows grouped by id: sort such data for bounded memory.
+rows grouped by id: sort such data for bounded memory. The writer's other choices
+(compression snappy/none/lz4, dictionary pages for the float columns or not) made no
+difference to the reading rate beyond this machine's noise (measured); pyarrow's defaults do.
 
 A bad trajectory is kept in its batch with ``valid=False`` and its problems, so that the caller
 decides (raise, skip, mark); :func:`apply_policy` (re-exported from the loaders) is
@@ -605,9 +607,17 @@ class ParquetTrajectorySource:
     -----
     The hot path is vectorised: the columns are decoded straight to numpy (text ids and labels
     as dictionary codes), trajectory boundaries come from comparing neighbouring codes, the
-    checks are array operations over all rows of a batch, and the padded arrays are built by
-    one gather per column. Only trajectories that fail a check go through the per-trajectory
-    functions that word their problems.
+    checks are array operations over the padded arrays, and each column is written into the
+    padded batch by one scatter straight from arrow's chunks (a batch that spans two record
+    batches is never merged first). Only trajectories that fail a check go through the
+    per-trajectory functions that word their problems. The next record batch is decoded in a
+    background thread while the current batch is built.
+
+    Memory of the batches: the padded arrays' buffers are reused, but only once nothing refers
+    to them (the batch, a view of its arrays, a tensor of ``to_padded`` or ``torch.from_numpy``
+    all keep them): a consumer may keep any batch as long as it likes and it is never
+    overwritten; a consumer that drops each batch after use gets the same memory back (no
+    page faults of fresh memory).
     """
 
     def __init__(
