@@ -23,6 +23,13 @@ latency: true
 features:
   aldmp:
     n_basis: 15
+    # chosen by subject-grouped CV on the training subjects (scripts/select_aldmp_weights.py,
+    # reports/aldmp_weights.md): the noise-averaging estimator and smoothing along arc length
+    # raise the CV accuracy on MSR all joints, the hand and LASA (default estimator: 66.5 -> 69.7,
+    # 60.2 -> 66.9, 89-93 -> 94 %)
+    interpolation: penalized
+    spline_bandwidth: 0.02
+    smoothing: 1.0
   dmp:
     n_basis: 15
   bspline:

@@ -13,7 +13,7 @@ aldmp:
   n_resample: null          # samples along s for the uniform method (null: max(100, 5N, 5M))
   interpolation: spline     # spline (C2 cubic) | hermite (C1, local) | penalized (least squares, averages noise)
   spline_intervals: null    # penalized: knot intervals over s / L (null: resample size / 2)
-  spline_bandwidth: 0.02    # penalized: smoothing bandwidth, fraction of L (penalty = bandwidth^4)
+  spline_bandwidth: 0.02    # penalized: smoothing bandwidth, fraction of L (penalty = bandwidth^4; kept by grouped CV, reports/aldmp_weights.md)
   min_step: null            # thinning step, fraction of L (null: half the resampling step; 0: off)
   regularization: 1.0e-08   # relative ridge term of the least-squares fit
   stationary_threshold: 0.03  # chords shorter than this x mean chord are stationary (skipped)
