@@ -158,6 +158,21 @@ def cv_table(feats: dict, y, groups, folds) -> dict:
     return table
 
 
+def retimed_accuracy(setting: dict, extras: bool, kind: str, C: float, F_tr, y_tr, test_set):
+    """Accuracy (%) on each re-timed copy of the test set, as ``name value, ...``."""
+    from select_recognizer import warped_sets  # same folder: the experiment's warps, one place
+
+    clf = make_classifier(kind, C=C)
+    out = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        clf.fit(F_tr, y_tr)
+        for name, ws in warped_sets(test_set).items():
+            F = columns(transformer(setting).fit_transform(ws), setting, ws.dim, extras)
+            out.append(f"{name} {100 * np.mean(clf.predict(F) == np.asarray(ws.labels)):.1f}")
+    return ", ".join(out)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", choices=["msr_all", "msr_hand", "lasa"], default="msr_all")
@@ -165,6 +180,12 @@ def main() -> None:
     ap.add_argument("--n-basis", type=int, nargs="+", default=[10, 15, 20])
     ap.add_argument("--cache", type=Path, default=Path("/tmp/aldmp_weights_cache"))
     ap.add_argument("--top", type=int, default=12)
+    ap.add_argument(
+        "--retimed",
+        action="store_true",
+        help="also score the TEST rows on the re-timed test sets of the real_recognition "
+        "experiment (configs/warp/recognition.yaml); never used for the choice",
+    )
     args = ap.parse_args()
     args.cache.mkdir(parents=True, exist_ok=True)
 
@@ -244,6 +265,11 @@ def main() -> None:
             F = columns(raw[si], s, sets[s["centre"]].dim, ex)
             acc = accuracy(kind, C, F[train], y, F[test], y_all[test])
             print(f"TEST {label}: {100 * acc:.1f} %  (CV {100 * cv_acc[key]:.1f} %; {name(key)})")
+            if args.retimed:
+                print(
+                    "     re-timed: "
+                    + retimed_accuracy(s, ex, kind, C, F[train], y, sets[s["centre"]].subset(test))
+                )
 
 
 if __name__ == "__main__":
