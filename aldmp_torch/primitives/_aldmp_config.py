@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from torch import Tensor
 
 from ..errors import ConfigError, TrajectoryProblem
-from ._params import TensorParams
+from ._params import TensorParams, resample_size
 from ._scaling import SCALINGS
 
 __all__ = ["ALDMPConfig", "ALDMPParams", "INTERPOLATIONS"]
@@ -115,7 +115,7 @@ class ALDMPConfig:
     @property
     def resample_size(self) -> int:
         """Samples along ``s / L`` of the uniform method (independent of the input length)."""
-        return self.n_resample or max(100, 5 * self.n_basis, 5 * self.n_speed_basis)
+        return resample_size(self.n_resample, self.n_basis, self.n_speed_basis)
 
     @property
     def basis(self) -> str:

@@ -9,6 +9,14 @@ from torch import Tensor
 
 from ..errors import TrajectoryProblem
 
+#: The resampled grid of a fit has at least this many points, and this many per basis function.
+MIN_RESAMPLE, RESAMPLE_PER_BASIS = 100, 5
+
+
+def resample_size(n_resample: int | None, *n_bases: int) -> int:
+    """Points of a fit's resampled grid: ``n_resample``, else ``max(100, 5 n)`` over the bases."""
+    return n_resample or max(MIN_RESAMPLE, *(RESAMPLE_PER_BASIS * n for n in n_bases))
+
 
 class TensorParams:
     """Mixin for dataclasses whose tensor fields all have the batch as first dimension."""

@@ -15,7 +15,7 @@ from torch import Tensor
 
 from ..errors import ConfigError, TrajectoryProblem
 from ._batch import _gather_last, coerce_inputs, hermite_resample, prepare_batch, raise_or_keep
-from ._params import TensorParams, nan_invalid, run_chunked, scatter_deferred
+from ._params import TensorParams, nan_invalid, resample_size, run_chunked, scatter_deferred
 from .basis import basis_projection, bspline_basis, design_matrix
 
 __all__ = [
@@ -42,7 +42,7 @@ class BSplineConfig:
     @property
     def resample_size(self) -> int:
         """Resampled points of the fit, ``n_resample or max(100, 5 n_basis)``."""
-        return self.n_resample or max(100, 5 * self.n_basis)
+        return resample_size(self.n_resample, self.n_basis)
 
     @property
     def basis(self) -> str:

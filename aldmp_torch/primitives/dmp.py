@@ -41,7 +41,7 @@ from ._batch import (
     raise_or_keep,
 )
 from ._linalg import EAGER, Solvers
-from ._params import TensorParams, nan_invalid, run_chunked
+from ._params import TensorParams, nan_invalid, resample_size, run_chunked
 from ._scaling import SCALINGS, amplitude_of, scaling_problems, warn_ill_conditioned
 from ._spline import spline_tangents
 from .basis import basis_projection
@@ -69,7 +69,7 @@ class DMPConfig:
     @property
     def resample_size(self) -> int:
         """Resampled points of the fit, ``n_resample or max(100, 5 n_basis)``."""
-        return self.n_resample or max(100, 5 * self.n_basis)
+        return resample_size(self.n_resample, self.n_basis)
 
     @property
     def basis(self) -> str:
