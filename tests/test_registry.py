@@ -3,11 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
-import socket
-import subprocess
-import sys
-import time
 import warnings
 from pathlib import Path
 
@@ -15,6 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from export_samples import long_frame, tiny_set
+from mlflow_server import running_mlflow_server
 
 from aldmp_torch.errors import ModelError
 from aldmp_torch.export import TrajectoryClassifier
@@ -209,60 +205,15 @@ def test_unknown_sources_are_model_errors(store):
         load_model("not a model")
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.mark.slow
 def test_tracking_server_alias_flow(tmp_path, test_set):
     """The same flow against a local ``mlflow server`` (HTTP store, proxied artifacts)."""
-    port = _free_port()
-    server = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "mlflow",
-            "server",
-            "--backend-store-uri",
-            f"sqlite:///{tmp_path}/server.db",
-            "--artifacts-destination",
-            str(tmp_path / "artifacts"),
-            "--host",
-            "127.0.0.1",
-            "--port",
-            str(port),
-            "--workers",
-            "1",
-        ],
-        cwd=tmp_path,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        env={**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"},
-    )
-    uri = f"http://127.0.0.1:{port}"
-    try:
-        import urllib.request
-
-        deadline = time.time() + 90
-        while True:
-            try:
-                with urllib.request.urlopen(f"{uri}/health", timeout=2) as response:
-                    if response.status == 200:
-                        break
-            except OSError:
-                if time.time() > deadline or server.poll() is not None:
-                    pytest.fail("mlflow server did not start")
-                time.sleep(0.5)
+    with running_mlflow_server(tmp_path, timeout=90) as uri:
         model = TrajectoryClassifier(BSplineFeatures(n_basis=5)).fit(tiny_set())
         info = _log(model, "server-tests", uri)
         register_model(info["run_id"], "served", alias="champion", tracking_uri=uri)
         loaded = load_registered("served", "champion", tracking_uri=uri)
         np.testing.assert_array_equal(loaded.predict(test_set), model.predict(test_set))
-    finally:
-        server.terminate()
-        server.wait(timeout=30)
 
 
 def test_register_with_an_explicit_store_other_than_the_global_one(tmp_path, monkeypatch, test_set):
