@@ -208,6 +208,7 @@ def test_a_registered_basis_reaches_every_part_of_the_fit(monkeypatch, method):
     from aldmp_torch.primitives import ALDMPConfig, fit_aldmp, rollout_aldmp
     from aldmp_torch.primitives import basis as basis_module
     from aldmp_torch.primitives.traceable import TraceableALDMP
+    from aldmp_torch.skills import reproduce_aldmp
 
     def mirrored(x, n_basis, alpha_x):
         return normalized_basis(x, n_basis, alpha_x).flip(-1)
@@ -235,4 +236,7 @@ def test_a_registered_basis_reaches_every_part_of_the_fit(monkeypatch, method):
     assert status.tolist() == [0]
     torch.testing.assert_close(graph_w, got.weights, rtol=1e-6, atol=1e-9)
     a, b = rollout_aldmp(ref, 0.01), rollout_aldmp(got, 0.01)
+    torch.testing.assert_close(b.positions, a.positions, rtol=1e-6, atol=1e-9)
+    # the skill-learning rollout (clipped speed) follows the config's basis too
+    a, b = reproduce_aldmp(ref, steps=100), reproduce_aldmp(got, steps=100)
     torch.testing.assert_close(b.positions, a.positions, rtol=1e-6, atol=1e-9)

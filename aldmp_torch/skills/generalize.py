@@ -348,12 +348,11 @@ def reproduce_aldmp(
     duration = torch.nan_to_num(params.duration, nan=1.0).clamp_min(1e-12)
     mean_speed = torch.nan_to_num(params.length / duration, nan=1.0).clamp_min(1e-300)
     lo, hi = float(min_speed) * mean_speed, float(max_speed) * mean_speed
-    alpha_x = params.config.alpha_x
+    cfg = params.config
 
     def speed(phase: Tensor) -> Tensor:
-        return torch.minimum(
-            torch.maximum(speed_profile(phase, params.speed_weights, alpha_x), lo), hi
-        )
+        v = speed_profile(phase, params.speed_weights, cfg.alpha_x, cfg.basis, cfg.basis_options)
+        return torch.minimum(torch.maximum(v, lo), hi)
 
     max_steps = int(np.ceil(1.1 * int(steps) / float(min_speed))) + 10
     return rollout_aldmp(
