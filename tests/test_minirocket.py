@@ -81,3 +81,49 @@ def test_kernels_are_checked():
         minirocket_transform(_panel(2, 3, 20, 0), kernels)
     with pytest.raises(ShapeError, match="too short|at least"):
         minirocket_transform(_panel(2, 2, 8, 0), kernels)
+
+
+def _reference_transform(x: np.ndarray, kernels: MiniRocketKernels) -> np.ndarray:
+    """The transform's definition in float32 numpy, in the order of operations it documents."""
+    x = x.astype(np.float32)
+    n, n_ch, length = x.shape
+    out = np.empty((n, kernels.n_features), dtype=np.float32)
+    feature = combination = start = 0
+    for j, d in enumerate(kernels.dilations.tolist()):
+        padded = np.pad(x, ((0, 0), (0, 0), (4 * d, 4 * d)))
+        taps = [padded[:, :, m * d : m * d + length] for m in range(9)]
+        total = np.zeros_like(x)
+        for tap in taps:
+            total = total + tap
+        base = -total
+        for k, (a, b, c) in enumerate(KERNEL_TRIPLES.tolist()):
+            used = kernels.n_channels_per_combination[combination]
+            channels = kernels.channel_indices[start : start + used]
+            conv = np.zeros((n, length), dtype=np.float32)
+            for ch in channels:
+                conv = conv + (
+                    base[:, ch]
+                    + np.float32(3.0) * (taps[a][:, ch] + taps[b][:, ch] + taps[c][:, ch])
+                )
+            pad = 4 * d
+            counted = conv if (j + k) % 2 == 0 else conv[:, pad : length - pad]
+            for f in range(kernels.n_features_per_dilation[j]):
+                bias = kernels.biases[feature + f]
+                out[:, feature + f] = (counted > bias).sum(axis=1) / counted.shape[1]
+            feature += kernels.n_features_per_dilation[j]
+            combination += 1
+            start += used
+    return out
+
+
+@pytest.mark.parametrize("channels", [1, 5])
+def test_transform_is_its_definition_to_the_bit_also_with_ties(channels):
+    # runs of exactly repeated values (as the unit tangents of straight runs of a path):
+    # convolution values tie biases, so another order of the sums changes hundreds of features
+    # (aeon's fastmath order does here)
+    rng = np.random.default_rng(3)
+    panel = np.repeat(rng.normal(size=(12, channels, 8)), 6, axis=2)
+    kernels = fit_minirocket_kernels(panel[:6], 840, 32, random_state=1)
+    np.testing.assert_array_equal(
+        minirocket_transform(panel, kernels), _reference_transform(panel, kernels)
+    )

@@ -18,8 +18,13 @@ transform against aeon's own on the same kernels.
 
 Arithmetic is float32, as in aeon. The convolution sums may round differently from aeon's
 (``fastmath``) order, which changes a feature only when a convolution value ties a bias to the
-last bit (a bias is a quantile of one training case's convolution values, so this happens on
-training cases only, and rarely).
+last bit. A bias is a quantile of one training case's convolution values, so this happens on
+training cases, and on series with exactly repeated values (constant stretches, e.g. the unit
+tangents of a path that runs straight): on the eight views of the recommended recognizer of the
+MSR Action3D test subjects, 1 to 16 of the 273 x 1,932 features of a view differ from aeon's.
+The transform computes every value with one fixed order of operations (see ``_transform_py``),
+so its features do not depend on how its loops are arranged; the last rearrangement (padded
+buffer, contiguous slices, about 2x faster) gave the same features to the bit on those views.
 """
 
 from __future__ import annotations
@@ -210,51 +215,97 @@ def _transform_py(x, n_channels_per_comb, channel_indices, dilations, n_feat, bi
     For dilation ``d`` the tap ``m`` (0..8) sees ``x[t + (m - 4) d]`` (zero outside the series).
     A kernel with +2 taps ``(a, b, c)`` gives ``-sum_m tap_m + 3 (tap_a + tap_b + tap_c)`` on each
     of its channels; the values of its channels are summed.
+
+    How it is computed (the arithmetic of every value is fixed, so that a feature never changes
+    with the loop order: float32, ``base = -(tap_0 + ... + tap_8)`` summed in tap order, then
+    ``base + 3 (tap_a + tap_b + tap_c)`` per channel, summed over the combination's channels in
+    their order):
+
+    - each series is copied once into a zero-padded buffer (``4 * max(dilations)`` zeros at both
+      ends), so that every tap is a contiguous slice and no loop tests the series' ends;
+    - ``base`` is computed once per dilation and channel and shared by the 84 kernels;
+    - each kernel's convolution is a few passes over contiguous slices (one per channel of its
+      combination), and each PPV counts over a contiguous slice: loops numba vectorises.
     """
     n, n_ch, length = x.shape
     n_kernels = triples.shape[0]
-    taps = np.zeros((9, n_ch, length), dtype=np.float32)
+    max_d = 1
+    for j in range(dilations.shape[0]):
+        max_d = max(max_d, dilations[j])
+    margin = 4 * max_d
+    xpad = np.zeros((n_ch, length + 2 * margin), dtype=np.float32)
     base = np.zeros((n_ch, length), dtype=np.float32)
     conv = np.zeros(length, dtype=np.float32)
+    three = np.float32(3.0)
     for i in range(n):
+        for c in range(n_ch):
+            dst = xpad[c, margin : margin + length]
+            src = x[i, c]
+            for t in range(length):
+                dst[t] = src[t]
         feature = 0
         combination = 0
         channel_start = 0
         for j in range(dilations.shape[0]):
             d = dilations[j]
             pad = 4 * d
-            for m in range(9):
-                shift = (m - 4) * d
-                for c in range(n_ch):
-                    for t in range(length):
-                        s = t + shift
-                        taps[m, c, t] = x[i, c, s] if 0 <= s < length else np.float32(0.0)
+            first = margin - pad  # buffer index of tap 0 at t = 0
             for c in range(n_ch):
+                row = xpad[c]
+                r0 = row[first : first + length]
+                r1 = row[first + d : first + d + length]
+                r2 = row[first + 2 * d : first + 2 * d + length]
+                r3 = row[first + 3 * d : first + 3 * d + length]
+                r4 = row[first + 4 * d : first + 4 * d + length]
+                r5 = row[first + 5 * d : first + 5 * d + length]
+                r6 = row[first + 6 * d : first + 6 * d + length]
+                r7 = row[first + 7 * d : first + 7 * d + length]
+                r8 = row[first + 8 * d : first + 8 * d + length]
+                b = base[c]
                 for t in range(length):
                     total = np.float32(0.0)
-                    for m in range(9):
-                        total += taps[m, c, t]
-                    base[c, t] = -total
+                    total += r0[t]
+                    total += r1[t]
+                    total += r2[t]
+                    total += r3[t]
+                    total += r4[t]
+                    total += r5[t]
+                    total += r6[t]
+                    total += r7[t]
+                    total += r8[t]
+                    b[t] = -total
             for k in range(n_kernels):
-                a, b, cc = triples[k, 0], triples[k, 1], triples[k, 2]
+                oa = first + triples[k, 0] * d
+                ob = first + triples[k, 1] * d
+                oc = first + triples[k, 2] * d
                 n_used = n_channels_per_comb[combination]
-                for t in range(length):
-                    conv[t] = np.float32(0.0)
                 for u in range(n_used):
                     c = channel_indices[channel_start + u]
-                    for t in range(length):
-                        conv[t] += base[c, t] + np.float32(3.0) * (
-                            taps[a, c, t] + taps[b, c, t] + taps[cc, c, t]
-                        )
+                    row = xpad[c]
+                    ra = row[oa : oa + length]
+                    rb = row[ob : ob + length]
+                    rc = row[oc : oc + length]
+                    b = base[c]
+                    if u == 0:  # 0 + v is v (a -0.0 compares as 0.0)
+                        for t in range(length):
+                            conv[t] = b[t] + three * (ra[t] + rb[t] + rc[t])
+                    else:
+                        for t in range(length):
+                            conv[t] += b[t] + three * (ra[t] + rb[t] + rc[t])
                 # every second (dilation, kernel) pair counts only the unpadded samples
-                lo, hi = (0, length) if (j + k) % 2 == 0 else (pad, length - pad)
+                if (j + k) % 2 == 0:
+                    lo, hi = 0, length
+                else:
+                    lo, hi = pad, length - pad
+                counted = conv[lo:hi]
+                m = hi - lo
                 for f in range(n_feat[j]):
                     bias = biases[feature + f]
                     count = 0
-                    for t in range(lo, hi):
-                        if conv[t] > bias:
+                    for t in range(m):
+                        if counted[t] > bias:
                             count += 1
-                    out[i, feature + f] = np.float32(count / (hi - lo))
+                    out[i, feature + f] = np.float32(count / m)
                 feature += n_feat[j]
                 combination += 1
                 channel_start += n_used
