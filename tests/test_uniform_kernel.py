@@ -25,7 +25,7 @@ from aldmp_torch.errors import ConfigError, InvalidTrajectoryError
 from aldmp_torch.primitives import ALDMPConfig, ALDMPParams, fit_aldmp
 from aldmp_torch.primitives._params import default_chunk_size
 from aldmp_torch.primitives._uniform_kernel import HAVE_NUMBA
-from aldmp_torch.primitives.aldmp import KERNEL_CHUNK_SIZE, aldmp_chunk_size
+from aldmp_torch.primitives.aldmp import UNIFORM_KERNEL_CHUNK_SIZE, aldmp_chunk_size
 
 pytestmark = [
     pytest.mark.skipif(not HAVE_NUMBA, reason="numba is not installed"),
@@ -144,19 +144,23 @@ def test_float32_kernel_is_within_the_float32_bound_of_the_float64_reference(kit
         assert kit.rel_change(getattr(k32, name), getattr(ref, name)) < 1e-5, name
 
 
-def test_thread_count_does_not_change_the_results():
+def test_thread_count_and_chunks_do_not_change_the_results():
     pos, t, lengths = _random_batch(np.random.default_rng(3), 600, 50, 3, spoil=True)
     one = fit_aldmp(pos, t, lengths, backend="numba", on_error="skip")
     torch.set_num_threads(2)  # the single_thread fixture restores the setting afterwards
     two = fit_aldmp(pos, t, lengths, backend="numba", on_error="skip")
-    for name in FIELDS:
-        assert torch.equal(getattr(one, name).nan_to_num(7.0), getattr(two, name).nan_to_num(7.0))
-    assert one.problems == two.problems
+    assert torch.get_num_threads() == 2  # the fit's torch code ran on one thread, restored
+    chunked = fit_aldmp(pos, t, lengths, backend="numba", on_error="skip", chunk_size=37)
+    for other in (two, chunked):
+        for name in FIELDS:
+            a, b = getattr(one, name).nan_to_num(7.0), getattr(other, name).nan_to_num(7.0)
+            assert torch.equal(a, b), name
+        assert one.problems == other.problems
 
 
 def test_auto_backend_and_its_limits(demo_2d):
     pos, t = demo_2d.batch()
-    assert aldmp_chunk_size(pos) == KERNEL_CHUNK_SIZE
+    assert aldmp_chunk_size(pos) == UNIFORM_KERNEL_CHUNK_SIZE
     assert aldmp_chunk_size(pos, backend="torch") == default_chunk_size(pos.device)
     assert aldmp_chunk_size(pos, ALDMPConfig(method="adaptive")) == default_chunk_size(pos.device)
     # Gradients need the torch code: "auto" takes it, "numba" says why it cannot run.

@@ -1,5 +1,5 @@
 """The fused CPU kernel of the uniform AL-DMP fit (``_uniform_kernel.py``), on the torch side:
-when it runs (:func:`use_uniform_kernel`) and how its targets become :class:`ALDMPParams`
+when it runs (:func:`use_uniform_kernel`) and how its results become :class:`ALDMPParams`
 (:func:`fit_chunk_kernel`, every trajectory it defers fitted by the torch reference)."""
 
 from __future__ import annotations
@@ -11,9 +11,10 @@ from torch import Tensor
 
 from ..errors import ConfigError, TrajectoryProblem
 from ._aldmp_config import ALDMPConfig, ALDMPParams
-from ._aldmp_core import project_uniform_targets
-from ._batch import _gather_last, raise_or_keep
-from ._scaling import amplitude_of
+from ._aldmp_core import uniform_projection
+from ._batch import raise_or_keep
+from ._params import default_chunk_size, run_chunked
+from ._threads import intra_op_threads
 from .basis import basis_centers, basis_widths
 
 __all__ = ["use_uniform_kernel", "fit_chunk_kernel"]
@@ -59,10 +60,11 @@ def fit_chunk_kernel(
     ``raw_t`` are those given, for the deferred trajectories' problem reports.
     ``reference(positions, timestamps, lengths, cfg, **options)`` is the torch chunk fit
     (``aldmp._fit_chunk``).
-    """
-    from ._threads import run_in_threads
-    from ._uniform_kernel import STATUS_OK, uniform_targets
 
+    The kernel writes every result (the weights already projected onto the basis), so the torch
+    side only allocates: it runs on one intra-op thread, because a woken torch thread pool keeps
+    spinning on a core for milliseconds after each operation, beside the kernel's own threads.
+    """
     raise_or_keep([], on_error)  # validates on_error before any work
     b, k, d = positions.shape
     if b == 0 or k < cfg.min_samples:  # nothing the kernel could fit
@@ -76,15 +78,66 @@ def fit_chunk_kernel(
             fit_speed=fit_speed,
             data_dtype=data_dtype,
         )
-    dtype = positions.dtype
     pos = positions.detach().contiguous()
     t = None if timestamps is None else timestamps.detach().contiguous()
     lens = lengths.contiguous()
-    f = torch.empty(b, d, cfg.resample_size, dtype=dtype)
-    f64 = torch.float64
-    L, dur, pause = (torch.empty(b, dtype=f64) for _ in range(3))
-    z0 = torch.empty(b, d, dtype=f64)
-    v = torch.full((b, cfg.n_speed_basis) if fit_speed else (1, 1), float("nan"), dtype=f64)
+    threads = torch.get_num_threads()
+    with intra_op_threads(1):
+        results, ok = _run_kernel(pos, t, lens, cfg, dt, fit_speed, data_dtype, threads)
+        deferred = None if bool(ok.all()) else torch.nonzero(~ok).flatten()
+    problems: list[TrajectoryProblem] = []
+    if deferred is not None:
+        idx = deferred
+        if t is not None and raw_t is not None:
+            t_sub = torch.as_tensor(raw_t)[idx.to(torch.as_tensor(raw_t).device)]
+        else:
+            t_sub = None if t is None else t[idx]
+        sub = run_chunked(  # in the torch code's chunks: its temporaries are large
+            reference,
+            pos[idx],
+            t_sub,
+            lens[idx],
+            default_chunk_size(pos.device),
+            config=cfg,
+            dt=dt,
+            on_error="skip",
+            fit_speed=fit_speed,
+            backend="torch",
+            data_dtype=data_dtype,
+        )
+        for name, out in results.items():
+            out[idx] = getattr(sub, name)
+        problems = [replace(p, index=int(idx[p.index])) for p in sub.problems]
+    raise_or_keep(problems, on_error)
+    return ALDMPParams(**results, problems=problems, config=cfg)
+
+
+def _run_kernel(pos, t, lens, cfg: ALDMPConfig, dt, fit_speed, data_dtype, threads):
+    """The kernel over a chunk on ``threads`` threads: the results of :class:`ALDMPParams` by
+    name (rows the kernel defers unset) and which rows it fitted."""
+    from ._threads import run_in_threads
+    from ._uniform_kernel import SCALING_CODES, STATUS_OK, uniform_targets
+
+    b, _, d = pos.shape
+    dtype = pos.dtype
+    proj = uniform_projection(cfg, torch.float64)[2]  # (J, N): the grid's P / x, eqs. (21)-(24)
+    results = {
+        "weights": torch.empty(b, d, proj.shape[1], dtype=dtype),
+        "speed_weights": torch.empty(b, cfg.n_speed_basis, dtype=dtype),
+        "length": torch.empty(b, dtype=dtype),
+        "goal": torch.empty(b, d, dtype=dtype),
+        "start": torch.empty(b, d, dtype=dtype),
+        "z0": torch.empty(b, d, dtype=dtype),
+        "amplitude": torch.empty(b, d, dtype=dtype),
+        "duration": torch.empty(b, dtype=dtype),
+        "pause_duration": torch.empty(b, dtype=dtype),
+        "valid": torch.ones(b, dtype=torch.bool),
+    }
+    if fit_speed:
+        v = torch.empty(b, cfg.n_speed_basis, dtype=torch.float64)
+    else:
+        v = torch.empty(1, 1, dtype=torch.float64)
+        results["speed_weights"].fill_(float("nan"))
     centers = basis_centers(cfg.n_speed_basis, cfg.alpha_x)
     status = torch.empty(b, dtype=torch.int8)
     args = (
@@ -99,58 +152,20 @@ def fit_chunk_kernel(
         float(cfg.thinning_step),
         int(cfg.min_samples),
         float(torch.finfo(data_dtype or dtype).eps),
-        cfg.scaling == "goal",
+        SCALING_CODES[cfg.scaling],
         cfg.interpolation == "spline",
         float(cfg.alpha_z),
         float(cfg.beta),
+        proj.T.contiguous().numpy(),
+        proj.sum(0).numpy(),
     )
-    outputs = (f.numpy(), L.numpy(), z0.numpy(), dur.numpy(), pause.numpy())
+    names = ("weights", "start", "goal", "amplitude", "length", "z0", "duration", "pause_duration")
+    outputs = tuple(results[name].numpy() for name in names)
     speed = (centers.numpy(), basis_widths(centers).numpy(), float(cfg.alpha_x))
     speed = speed + (float(cfg.regularization), v.numpy(), fit_speed, status.numpy())
-    run_in_threads(lambda lo, hi: uniform_targets(*args, lo, hi, *options, *outputs, *speed), b)
-
-    ok = status == STATUS_OK
-    start = pos[:, 0].clone()
-    goal = _gather_last(pos, lens)
-    L, dur, pause, z0 = (x.to(dtype) for x in (L, dur, pause, z0))
-    amp = amplitude_of(cfg.scaling, start, goal, L)
-    w = project_uniform_targets(f, goal, amp, cfg)
+    run_in_threads(
+        lambda lo, hi: uniform_targets(*args, lo, hi, *options, *outputs, *speed), b, threads
+    )
     if fit_speed:
-        v = v.to(dtype)
-    else:
-        v = torch.full((b, cfg.n_speed_basis), float("nan"), dtype=dtype)
-    results = {
-        "weights": w,
-        "speed_weights": v,
-        "length": L,
-        "goal": goal,
-        "start": start,
-        "z0": z0,
-        "amplitude": amp,
-        "duration": dur,
-        "pause_duration": pause,
-        "valid": torch.ones(b, dtype=torch.bool),
-    }
-    problems: list[TrajectoryProblem] = []
-    if not bool(ok.all()):
-        idx = torch.nonzero(~ok).flatten()
-        if t is not None and raw_t is not None:
-            t_sub = torch.as_tensor(raw_t)[idx.to(torch.as_tensor(raw_t).device)]
-        else:
-            t_sub = None if t is None else t[idx]
-        sub = reference(
-            pos[idx],
-            t_sub,
-            lens[idx],
-            cfg,
-            dt=dt,
-            on_error="skip",
-            fit_speed=fit_speed,
-            backend="torch",
-            data_dtype=data_dtype,
-        )
-        for name, out in results.items():
-            out[idx] = getattr(sub, name)
-        problems = [replace(p, index=int(idx[p.index])) for p in sub.problems]
-    raise_or_keep(problems, on_error)
-    return ALDMPParams(**results, problems=problems, config=cfg)
+        results["speed_weights"].copy_(v)
+    return results, status == STATUS_OK

@@ -260,3 +260,15 @@ def hermite_eval(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, out, b
         c_m1 = w0 * h11 * hs + scale * (w1 * dh11 + w2 * r * d2h11)
         for j in range(d):
             out[b, j, q] = w0 * y[i, j] + c_d * dif[i, j] + c_m0 * m[i, j] + c_m1 * m[i + 1, j]
+
+
+@kernel_jit(fastmath={"contract", "reassoc"})
+def project_rows(vals, proj_t, acc):
+    """``acc[j, n] = sum_q vals[j, q] proj_t[n, q]``: targets (d, J) onto a basis projection
+    (its transpose ``proj_t``, (N, J), C-contiguous), summed in any order (vectorised)."""
+    for j in range(vals.shape[0]):
+        for n in range(proj_t.shape[0]):
+            s = 0.0
+            for q in range(vals.shape[1]):
+                s += vals[j, q] * proj_t[n, q]
+            acc[j, n] = s

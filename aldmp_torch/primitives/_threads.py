@@ -21,6 +21,16 @@ import torch
 #: 40,000-80,000 page faults per 131,072 trajectories).
 KERNEL_CHUNK_SIZE = 8192
 
+#: Trajectories per chunk on the uniform AL-DMP kernel, which writes only the fit's results
+#: (about 0.3 KiB a trajectory in float32, the weights already projected): a batch up to this
+#: size is one parallel region, with no serial torch code between chunks and no concatenation
+#: (which would copy every result into a fresh allocation once more).
+UNIFORM_KERNEL_CHUNK_SIZE = 65536
+
+#: The most trajectories in one block of :func:`run_in_threads` (a few ms of kernel work), so
+#: that the threads finish a large chunk together.
+MAX_BLOCK = 1024
+
 #: Elements per operation below which one thread is used (torch's own grain size is 32768).
 SMALL_OP_ELEMENTS = 65536
 
@@ -49,23 +59,34 @@ def threads_for(elements: int, device: torch.device | str = "cpu") -> int | None
     return 1
 
 
-def run_in_threads(work, n: int, min_per_thread: int = 256, blocks_per_thread: int = 8) -> None:
-    """Call ``work(lo, hi)`` on contiguous ranges covering ``range(n)``, on the intra-op threads.
+def run_in_threads(
+    work,
+    n: int,
+    threads: int | None = None,
+    *,
+    min_per_thread: int = 256,
+    blocks_per_thread: int = 8,
+) -> None:
+    """Call ``work(lo, hi)`` on contiguous ranges covering ``range(n)``, on ``threads`` threads.
 
     The numba kernels release the GIL, so plain threads run them in parallel; the thread count
-    follows ``torch.get_num_threads()`` so that one setting governs every backend. The range is
+    (default ``torch.get_num_threads()``) follows torch's so that one setting governs every
+    backend (a caller that runs its torch code on one thread beside the kernel passes the
+    setting it found). The range is
     cut into about ``blocks_per_thread`` blocks per thread that the threads take in turn: when
     another process holds a core, the other threads take over its share instead of waiting for
     it (the results do not depend on the split: every trajectory is fitted on its own).
     """
-    threads = max(1, min(torch.get_num_threads(), n // min_per_thread))
+    threads = torch.get_num_threads() if threads is None else int(threads)
+    threads = max(1, min(threads, n // min_per_thread))
     if threads == 1:
         work(0, n)
         return
     work(0, 0)  # compiles (or loads from the cache) once, before the threads share it
     from concurrent.futures import ThreadPoolExecutor
 
-    n_blocks = min(threads * blocks_per_thread, max(threads, n // min_per_thread))
+    n_blocks = max(threads * blocks_per_thread, -(-n // MAX_BLOCK))
+    n_blocks = min(n_blocks, max(threads, n // min_per_thread))
     bounds = [n * i // n_blocks for i in range(n_blocks + 1)]
     with ThreadPoolExecutor(threads) as pool:
         futures = [

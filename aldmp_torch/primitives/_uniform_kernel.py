@@ -6,8 +6,8 @@ streams the whole chunk through memory. This module does the same per-trajectory
 pause detection, thinning, compaction, the C2 spline or Bessel tangents over chord length, the
 resampling uniform in ``s / L``, the forcing targets of eq. (23) and, when asked for, the
 least-squares fit of the speed profile, eq. 28) in one pass over each trajectory, with scalar
-float64 arithmetic in cache-resident buffers. What is shared by the batch (the projection onto
-the basis, eqs. 21-22) stays a matrix product in torch.
+float64 arithmetic in cache-resident buffers, down to the projection of the targets onto the
+basis (eqs. 21-22, the batch's shared matrix), so that it writes only the fit's results.
 
 The kernel is an accelerator, not a second definition: the torch code is the reference, used on
 GPUs, for autograd and whenever numba is absent, and the tests compare the two. Every trajectory
@@ -17,7 +17,7 @@ a margin around each threshold) gets a non-zero status and is fitted by the torc
 words the problem report; so both backends reject exactly the same trajectories.
 
 Shapes follow the package contract: ``pos (B, K, d)``, ``t (B, K)``, ``lengths (B,)``; the
-targets are written time last, ``f (B, d, n_out)``, ready for the projection.
+weights are written ``(B, d, N)``.
 """
 
 from __future__ import annotations
@@ -37,16 +37,28 @@ from ._spline_kernel import (
     hermite_eval,
     kernel_jit,
     near_degenerate,
+    project_rows,
     steps_and_chords,
 )
 
-__all__ = ["HAVE_NUMBA", "STATUS_DEFER", "STATUS_OK", "speed_weights", "uniform_targets"]
+__all__ = [
+    "HAVE_NUMBA",
+    "SCALING_CODES",
+    "STATUS_DEFER",
+    "STATUS_OK",
+    "speed_weights",
+    "uniform_targets",
+]
 
 
 #: Status codes, from the one problem table: fitted here, or "let the torch code decide" (the
 #: torch reference then words the problem, if there is one).
 STATUS_OK = int(Problem.OK)
 STATUS_DEFER = int(Problem.DEFERRED)
+
+#: ``scaling`` of the config as the kernel's integer code (eq. 4: the diagonal of the scaling is
+#: 1, L or ``g - y0``).
+SCALING_CODES = {"none": 0, "length": 1, "goal": 2}
 
 _TINY = 1e-300
 
@@ -64,11 +76,16 @@ def uniform_targets(
     min_step,
     min_samples,
     eps,
-    goal_scaling,
+    scaling,
     use_spline,
     alpha_z,
     beta,
-    f_out,
+    proj_t,
+    proj_sum,
+    w_out,
+    start_out,
+    goal_out,
+    amp_out,
     length_out,
     z0_out,
     duration_out,
@@ -83,9 +100,11 @@ def uniform_targets(
 ):
     """Per-trajectory part of the uniform fit for trajectories ``lo .. hi - 1``.
 
-    Writes the forcing targets of eq. (23) at ``n_out`` points uniform in ``s / L``, L, z0, the
-    duration, the pause time and (``want_speed``) the speed weights of eq. (28), and a status:
-    ``STATUS_OK``, or ``STATUS_DEFER`` for a trajectory left to the torch code (outputs unset).
+    Writes the weights of eqs. (21)-(23) (the forcing targets at ``n_out`` points uniform in
+    ``s / L``, projected onto the basis in float64), the start, goal and scaling of eq. (4), L,
+    z0, the duration, the pause time and (``want_speed``) the speed weights of eq. (28), each in
+    the dtype of its output array, and a status: ``STATUS_OK``, or ``STATUS_DEFER`` for a
+    trajectory left to the torch code (outputs unset).
 
     Parameters
     ----------
@@ -99,13 +118,17 @@ def uniform_targets(
         ``ALDMPConfig.stationary_threshold``, ``thinning_step`` and ``min_samples``.
     eps : float
         Machine epsilon of the input dtype (for the zero-length test of the torch code).
-    goal_scaling : bool
-        ``scaling == "goal"`` (then start == goal in a dimension defers to torch).
+    scaling : int
+        ``SCALING_CODES[config.scaling]`` (with ``"goal"``, start == goal in a dimension defers to
+        torch).
     use_spline : bool
         C2 spline tangents (``interpolation="spline"``), else Bessel tangents.
-    f_out : ndarray, shape (B, d, n_out)
-        Receives ``L^2 y'' + a_z L y' + a_z b_z y`` (eq. 23 before ``- a_z b_z g`` and the
-        division by ``amp x``, which the caller folds into the projection).
+    proj_t, proj_sum : ndarray, shapes (N, n_out), (N,), float64
+        The transpose of ``uniform_projection``'s ``P / x`` and its sums over the grid: the
+        weights are ``(f P - a_z b_z g sum(P)) / amp`` with ``f = L^2 y'' + a_z L y' + a_z b_z y``
+        at the grid points (eq. 23).
+    w_out : ndarray, shape (B, d, N)
+    start_out, goal_out, amp_out : ndarray, shape (B, d)
     length_out, z0_out, duration_out, pause_out : ndarray, shapes (B,), (B, d), (B,), (B,)
     centers, widths : ndarray, shape (M,)
         Speed basis (eqs. 25-26), float64.
@@ -116,8 +139,12 @@ def uniform_targets(
     """
     k_pad = pos.shape[1]
     d = pos.shape[2]
-    n_out = f_out.shape[2]
+    n_out = proj_t.shape[1]
+    n_basis = proj_t.shape[0]
+    goal_scaling = scaling == 2
     ab = alpha_z * beta
+    f_loc = np.empty((1, d, n_out))
+    acc = np.empty((d, n_basis))
     chords = np.empty(k_pad)
     input_max = np.finfo(pos.dtype).max  # squares beyond it: the torch code decides
     smov = np.empty(k_pad)
@@ -231,8 +258,16 @@ def uniform_targets(
             c2_tangents(h, dif, c, first, last, m, cp)
         else:
             bessel_tangents(h, dif, c, first, last, m)
-        hermite_eval(y, dif, h, s, m, c, grid, 0.0, length, ab, alpha_z, 1.0, f_out, b)
+        hermite_eval(y, dif, h, s, m, c, grid, 0.0, length, ab, alpha_z, 1.0, f_loc, 0)
+        project_rows(f_loc[0], proj_t, acc)
         for j in range(d):
+            y0, g = y_all[0, j], y_all[n - 1, j]
+            amp = (g - y0) if scaling == 2 else (length if scaling == 1 else 1.0)
+            for i in range(n_basis):
+                w_out[b, j, i] = (acc[j, i] - ab * g * proj_sum[i]) / amp
+            start_out[b, j] = y0
+            goal_out[b, j] = g
+            amp_out[b, j] = amp
             z0_out[b, j] = length * first[j]
         length_out[b] = length
         duration_out[b] = (t[b, n - 1] - t[b, 0]) if has_t else (n - 1) * dt

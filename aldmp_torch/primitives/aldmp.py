@@ -89,7 +89,7 @@ from ._scaling import (
     scaling_reports,
     warn_ill_conditioned,
 )
-from ._threads import KERNEL_CHUNK_SIZE
+from ._threads import KERNEL_CHUNK_SIZE, UNIFORM_KERNEL_CHUNK_SIZE
 
 __all__ = [
     "ALDMPConfig",
@@ -102,6 +102,7 @@ __all__ = [
     "INTERPOLATIONS",
     "GOAL_CONDITIONING_LIMIT",
     "KERNEL_CHUNK_SIZE",
+    "UNIFORM_KERNEL_CHUNK_SIZE",
     "scaling_problems",
     "warn_ill_conditioned",
 ]
@@ -141,8 +142,8 @@ def fit_aldmp(
         trajectory, the costliest part of the fit). When False, ``speed_weights`` is NaN.
     chunk_size : int, optional
         Trajectories processed at once (default 8192 on CPU, where large temporaries are slow
-        to allocate, also on the fused kernels, and 131072 on GPUs); results do not
-        depend on it.
+        to allocate, 65536 on the fused kernel of the uniform method, which has none, and
+        131072 on GPUs); results do not depend on it.
     backend : {"auto", "torch", "numba"}
         How the uniform method runs. ``"torch"``: batched tensor operations (any device,
         differentiable). ``"numba"``: a fused CPU kernel that does the per-trajectory part of the
@@ -183,7 +184,7 @@ def aldmp_chunk_size(positions, config: ALDMPConfig | None = None, backend: str 
     if positions.dim() == 3 and use_uniform_kernel(
         backend, positions, (config or ALDMPConfig()).check()
     ):
-        return KERNEL_CHUNK_SIZE
+        return UNIFORM_KERNEL_CHUNK_SIZE
     return default_chunk_size(positions.device)
 
 
