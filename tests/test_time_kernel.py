@@ -12,6 +12,7 @@ float32 the kernel works in float64 inside and is compared with the float64 refe
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import numpy as np
 import pytest
@@ -26,6 +27,7 @@ from aldmp_torch.primitives import (
     BSplineParams,
     DMPConfig,
     DMPParams,
+    IllConditionedWarning,
     fit_bspline,
     fit_dmp,
 )
@@ -246,3 +248,179 @@ def test_importing_the_primitives_loads_no_kernel_and_nothing_heavy():
     )
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "", proc.stdout
+
+
+def _uniform_batch(rng: np.random.Generator, lengths, d: int, dtype, spoil: bool):
+    """Smooth random curves of the given lengths, padded with garbage; some spoilt."""
+    k = int(max(lengths))
+    pos = np.full((len(lengths), k, d), np.nan)
+    for i, n in enumerate(lengths):
+        u = np.linspace(0.0, 1.0, n)[:, None]
+        freq, phase = rng.uniform(0.2, 2.0, (1, d)), rng.uniform(0, 2 * np.pi, (1, d))
+        pos[i, :n] = rng.normal(size=(1, d)) * u + 0.3 * np.sin(np.pi * freq * u + phase)
+        pos[i, :n] += rng.normal(scale=3.0, size=(1, d))  # an offset: the fit subtracts g
+        if spoil and rng.integers(0, 4) == 0:
+            kind, j = rng.integers(0, 4), int(rng.integers(0, n))
+            if kind == 0:
+                pos[i, j, 0] = np.nan
+            elif kind == 1:
+                pos[i, :n] = pos[i, 0]  # never moves
+            elif kind == 2:
+                pos[i, n - 1] = pos[i, 0]  # start == goal
+            else:
+                pos[i, j, -1] = np.inf
+    return torch.tensor(pos, dtype=dtype)
+
+
+def _no_fast_path(monkeypatch):
+    from aldmp_torch.primitives import dmp
+
+    monkeypatch.setattr(dmp, "UNIFORM_MIN_ROWS_PER_SAMPLE", float("inf"))
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    sizes=st.lists(st.integers(4, 40), min_size=1, max_size=3),
+    d=st.integers(1, 4),
+    spoil=st.booleans(),
+    clock=st.sampled_from(["dt", "linspace", "arange"]),
+    scaling=st.sampled_from(["length", "goal", "none"]),
+    dtype=st.sampled_from([torch.float64, torch.float32]),
+)
+def test_dmp_fast_path_of_uniform_samples_equals_the_torch_reference(
+    seed, sizes, d, spoil, clock, scaling, dtype
+):
+    """Trajectories sampled uniformly in time (``dt``, or equally spaced float64 timestamps),
+    ragged, enough of each length for the linear fast path (``dmp.uniform_operator``), some
+    spoilt: the reference's values to rounding, validity and problem reports; the fast path is
+    taken for every valid row."""
+    from aldmp_torch.primitives._time_kernel import STATUS_UNIFORM
+    from aldmp_torch.primitives.dmp import _dmp_kernel_targets, _fast_lengths
+
+    rng = np.random.default_rng(seed)
+    lengths = np.concatenate([np.full(n + int(rng.integers(0, 5)), n) for n in sizes])
+    rng.shuffle(lengths)
+    pos = _uniform_batch(rng, lengths, d, dtype, spoil)
+    n_t = torch.tensor(lengths)
+    k = pos.shape[1]
+    t = None
+    if clock == "linspace":  # garbage padding
+        t = torch.full((len(lengths), k), -7.0, dtype=torch.float64)
+        for i, n in enumerate(lengths):
+            t[i, :n] = torch.linspace(0.0, 1.5, int(n), dtype=torch.float64)
+    elif clock == "arange":
+        t = (0.01 * torch.arange(k, dtype=torch.float64)).expand(len(lengths), k)
+    cfg = DMPConfig(scaling=scaling, n_basis=7)
+    with warnings.catch_warnings():  # scaling="goal" of random curves (its own test below)
+        warnings.simplefilter("ignore", IllConditionedWarning)
+        kernel = fit_dmp(pos, t, n_t, cfg, dt=0.01, on_error="skip", backend="numba")
+        ref = fit_dmp(pos, t, n_t, cfg, dt=0.01, on_error="skip", backend="torch")
+    v = ref.valid
+    scale = cfg.alpha_z * cfg.beta * ref.goal[v].abs().amax(-1) / ref.amplitude[v].abs().amin(-1)
+    scales = {"weights": float(scale.max())} if bool(v.any()) else {}
+    rtol = 1e-9 if dtype == torch.float64 else 1e-6
+    _assert_same(kernel, ref, _fields(DMPParams), rtol=rtol, scales=scales)
+    fast = _fast_lengths(pos, n_t, cfg)
+    status = _dmp_kernel_targets(pos, t, n_t, cfg, 0.01, fast)[4]
+    assert ((status == STATUS_UNIFORM) | ~v).all()
+
+
+@pytest.mark.parametrize("clock", ["offset", "jitter", "float32"])
+def test_dmp_nearly_uniform_timestamps_take_the_spline_path(clock, monkeypatch):
+    """Timestamps equally spaced only to more than float64 rounding of ``u`` (an offset of 100 s,
+    a jitter of 1e-12, float32 steps of 0.01 s) are fitted as the spline path fits them, bit
+    for bit; the same samples given by ``dt`` take the fast path, within rounding."""
+    from aldmp_torch.primitives import dmp
+    from aldmp_torch.primitives._time_kernel import STATUS_OK, STATUS_UNIFORM
+
+    rng = np.random.default_rng(5)
+    n, b = 30, 40
+    pos = _uniform_batch(rng, [n] * b, 3, torch.float64, False)
+    steps = torch.arange(n, dtype=torch.float64)
+    t = {
+        "offset": 100.0 + 0.01 * steps,
+        "jitter": 0.01 * steps + 1e-12 * torch.tensor(rng.normal(size=n)),
+        "float32": 0.01 * steps.float(),
+    }[clock].expand(b, n)
+    lengths = torch.full((b,), n)
+    fast = dmp._fast_lengths(pos, lengths, DMPConfig())
+    assert bool(fast[n])
+    status = dmp._dmp_kernel_targets(pos, t.contiguous(), lengths, DMPConfig(), 1.0, fast)[4]
+    assert bool((status == STATUS_OK).all())
+    status = dmp._dmp_kernel_targets(pos, None, lengths, DMPConfig(), 0.01, fast)[4]
+    assert bool((status == STATUS_UNIFORM).all())
+    with_fast = fit_dmp(pos, t, backend="numba")
+    with_dt = fit_dmp(pos, dt=0.01, backend="numba")
+    _no_fast_path(monkeypatch)
+    spline = fit_dmp(pos, t, backend="numba")
+    for name in _fields(DMPParams):
+        assert torch.equal(getattr(with_fast, name), getattr(spline, name)), name
+    spline_dt = fit_dmp(pos, dt=0.01, backend="numba")
+    assert not torch.equal(with_dt.weights, spline_dt.weights)  # another path: rounding apart
+    _assert_same(with_dt, spline_dt, _fields(DMPParams), rtol=1e-9)
+
+
+def test_dmp_uniform_operator_is_the_torch_reference_on_unit_impulses():
+    """The fast path's matrix (built from the kernel's spline path) against the torch core
+    (``dmp_core``) evaluated on the n unit impulses, float64, for several lengths and configs."""
+    from aldmp_torch.primitives.dmp import dmp_core, dmp_path, dmp_projection, uniform_operator
+
+    for n, cfg in [(4, DMPConfig()), (17, DMPConfig(n_basis=5, alpha_z=25.0)), (200, DMPConfig())]:
+        base = dataclasses.replace(cfg, scaling="none")
+        u, x, proj = dmp_projection(base)
+        pos = torch.eye(n, dtype=torch.float64).unsqueeze(-1)
+        t = torch.arange(n, dtype=torch.float64).expand(n, n)
+        lengths = torch.full((n,), n)
+        L, start, goal = dmp_path(pos, lengths)
+        w, z0, _, _ = dmp_core(pos, t, lengths, L, start, goal, base, u, x, proj)
+        ref = torch.cat([w[:, 0], z0], 1)
+        op = uniform_operator(n, cfg)
+        assert op.shape == (n, cfg.n_basis + 1) and op.dtype == torch.float64
+        torch.testing.assert_close(op, ref, rtol=1e-10, atol=1e-10 * float(ref.abs().max()))
+        assert uniform_operator(n, dataclasses.replace(cfg, scaling="goal")) is op  # cached
+
+
+def test_dmp_fast_path_chunks_threads_and_cache_do_not_change_the_results():
+    """The lengths of the fast path are chosen once per call (from how many trajectories share
+    each length), so chunking, threads and a cold or warm operator cache give the same bits;
+    a length with fewer trajectories than samples takes the spline path."""
+    from aldmp_torch.primitives import dmp
+
+    rng = np.random.default_rng(6)
+    lengths = np.array([12] * 300 + [20] * 40 + [50] * 10)
+    rng.shuffle(lengths)
+    pos = _uniform_batch(rng, lengths, 3, torch.float32, True)
+    n_t = torch.tensor(lengths)
+    fast = dmp._fast_lengths(pos, n_t, DMPConfig())
+    assert torch.nonzero(fast).flatten().tolist() == [12, 20]
+    dmp._uniform_operator.cache_clear()
+    one = fit_dmp(pos, None, n_t, backend="numba", on_error="skip")
+    chunked = fit_dmp(pos, None, n_t, backend="numba", on_error="skip", chunk_size=64)
+    torch.set_num_threads(2)  # the single_thread fixture restores the setting afterwards
+    two = fit_dmp(pos, None, n_t, backend="numba", on_error="skip")
+    for other in (chunked, two):
+        for name in _fields(DMPParams):
+            a, b = getattr(one, name).nan_to_num(7.0), getattr(other, name).nan_to_num(7.0)
+            assert torch.equal(a, b), name
+        assert one.problems == other.problems
+
+
+def test_dmp_fast_path_warns_and_raises_as_the_torch_reference():
+    """scaling="goal": the same ill-conditioning warning; a bad row: the same error."""
+    rng = np.random.default_rng(7)
+    pos = _uniform_batch(rng, [10] * 30, 2, torch.float64, False)
+    pos[3, 9, 1] = pos[3, 0, 1] + 1e-5 * float((pos[3, :, 1] - pos[3, 0, 1]).abs().max())
+    cfg = DMPConfig(scaling="goal")
+    with pytest.warns(IllConditionedWarning) as by_kernel:
+        fit_dmp(pos, config=cfg, backend="numba")
+    with pytest.warns(IllConditionedWarning) as by_torch:
+        fit_dmp(pos, config=cfg, backend="torch")
+    assert [str(w.message) for w in by_kernel] == [str(w.message) for w in by_torch]
+    pos[5, 4, 0] = float("nan")
+    pos[8, 9] = pos[8, 0]
+    with pytest.raises(InvalidTrajectoryError) as by_kernel:
+        fit_dmp(pos, config=cfg, backend="numba")
+    with pytest.raises(InvalidTrajectoryError) as by_torch:
+        fit_dmp(pos, config=cfg, backend="torch")
+    assert str(by_kernel.value) == str(by_torch.value)

@@ -36,7 +36,18 @@ from ._spline_kernel import (
 from ._threads import KERNEL_CHUNK_SIZE
 from ._uniform_kernel import STATUS_DEFER, STATUS_OK
 
-__all__ = ["HAVE_NUMBA", "KERNEL_CHUNK_SIZE", "STATUS_OK", "dmp_targets", "time_targets"]
+__all__ = [
+    "HAVE_NUMBA",
+    "KERNEL_CHUNK_SIZE",
+    "STATUS_OK",
+    "STATUS_UNIFORM",
+    "dmp_targets",
+    "time_targets",
+]
+
+#: ``dmp_targets``: fitted, on the linear fast path of samples uniform in time (internal; no
+#: problem code of :class:`~aldmp_torch.problems.Problem` has a negative value).
+STATUS_UNIFORM = -1
 
 #: What the kernel writes per resampled point.
 VALUES = 0  # y (B-spline)
@@ -245,6 +256,10 @@ def dmp_targets(
     check_length,
     check_goal,
     eps,
+    uniform_lengths,
+    uniform_tol,
+    x_out,
+    x_lo,
     f_out,
     length_out,
     tau_out,
@@ -266,6 +281,17 @@ def dmp_targets(
     t : ndarray, shape (B, K), float32 or float64
         Raw timestamps when ``has_t``.
     grid : ndarray of float64, shape (J,)
+    uniform_lengths : ndarray of bool, shape (K + 1,)
+        Lengths ``n`` whose trajectories take the linear fast path when their samples are
+        uniform in time (``dmp.uniform_operator``): normalised times within ``uniform_tol`` of
+        ``k / (n - 1)``. Such a trajectory gets ``STATUS_UNIFORM``, its L and tau, and
+        ``x_out[b - x_lo] = (y - g)^T`` (d, K) in float64 (the first n columns) instead of
+        forcing targets; its z0 comes from the operator too.
+    uniform_tol : float
+    x_out : ndarray of float64, shape (B', d, K)
+        Rows ``lo - x_lo .. hi - 1 - x_lo`` (B' >= hi - x_lo); a (1, 1, 1) dummy when no length
+        takes the fast path.
+    x_lo : int
     f_out : ndarray of float64, shape (B, d, J)
     length_out, tau_out : ndarray of float64, shape (B,)
     z0_out : ndarray of float64, shape (B, d)
@@ -309,6 +335,26 @@ def dmp_targets(
         if near_degenerate(pos, b, n, total, eps, check_length, check_goal, 2.0):
             continue
         tau = tt[n - 1] - tt[0]
+        if uniform_lengths[n]:
+            # Samples dt apart are uniform (u = k dt / ((n - 1) dt) rounds to within 1.5 ulp of
+            # k / (n - 1)); timestamps are checked. Products by the reciprocals instead of the
+            # divisions of the fit add at most an ulp each; the test runs without an early exit
+            # so that it vectorises.
+            dev = 0.0
+            if has_t:
+                inv_tau, inv_n = 1.0 / tau, 1.0 / (n - 1)
+                for k in range(1, n - 1):
+                    dev = max(dev, abs(tt[k] * inv_tau - k * inv_n))
+            if dev <= uniform_tol:
+                r = b - x_lo
+                for j in range(d):
+                    g = y[n - 1, j]
+                    for k in range(n):
+                        x_out[r, j, k] = y[k, j] - g
+                length_out[b] = total
+                tau_out[b] = tau
+                status[b] = STATUS_UNIFORM
+                continue
         positive = True
         for k in range(n):
             tt[k] = (tt[k] - tt[0]) / tau if k > 0 else 0.0

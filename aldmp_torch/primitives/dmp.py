@@ -24,6 +24,8 @@ is reported, never returned as valid.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 from dataclasses import dataclass, field
 
 import torch
@@ -163,8 +165,11 @@ def fit_dmp(
         fused CPU kernel of ``_time_kernel.py`` (validation, the spline over normalised time and
         the forcing targets in one pass per trajectory, float64 as here; the projection stays in
         torch; same results to rounding, trajectories it cannot fit with certainty are left to
-        the torch code). ``"auto"``: the kernel for CPU tensors that need no gradient when numba
-        is installed.
+        the torch code). On the kernel, trajectories sampled uniformly in time (``dt``, or
+        timestamps equally spaced to float64 rounding) of a length that at least as many
+        trajectories of the batch share take a linear fast path: the same fit as one matrix
+        product per length (:func:`uniform_operator`). ``"auto"``: the kernel for CPU tensors
+        that need no gradient when numba is installed.
 
     Returns
     -------
@@ -174,8 +179,10 @@ def fit_dmp(
 
     if not torch.is_tensor(positions):
         positions = torch.as_tensor(positions)
-    if chunk_size is None and positions.dim() == 3 and use_time_kernel(backend, positions):
-        chunk_size = KERNEL_CHUNK_SIZE
+    fast_lengths = None
+    if positions.dim() == 3 and use_time_kernel(backend, positions):
+        chunk_size = KERNEL_CHUNK_SIZE if chunk_size is None else chunk_size
+        fast_lengths = _fast_lengths(positions, lengths, (config or DMPConfig()).check())
     params = run_chunked(
         _fit_dmp_chunk,
         positions,
@@ -186,6 +193,7 @@ def fit_dmp(
         dt=dt,
         config=config,
         backend=backend,
+        fast_lengths=fast_lengths,
     )
     warn_ill_conditioned(
         params.config.scaling, params.valid, params.start, params.goal, params.length
@@ -202,6 +210,7 @@ def _fit_dmp_chunk(
     dt: float = 1.0,
     on_error: str = "raise",
     backend: str = "torch",
+    fast_lengths: Tensor | None = None,
 ) -> DMPParams:
     """One chunk of :func:`fit_dmp` (computed in float64, returned in the input dtype)."""
     cfg = (config or DMPConfig()).check()
@@ -214,7 +223,7 @@ def _fit_dmp_chunk(
         if timestamps is not None and not torch.is_tensor(timestamps):
             timestamps = torch.as_tensor(timestamps)
         if use_time_kernel(backend, positions):
-            return _fit_dmp_kernel(positions, timestamps, lengths, cfg, dt, on_error)
+            return _fit_dmp_kernel(positions, timestamps, lengths, cfg, dt, on_error, fast_lengths)
     positions = coerce_inputs(positions, None, lengths, dt=dt)[0]  # dtype and shape checks
     out_dtype = positions.dtype
     f64 = torch.float64
@@ -328,18 +337,21 @@ def dmp_core(
     return w, yu[:, 0], tau, amp
 
 
-def _fit_dmp_kernel(positions, timestamps, lengths, cfg: DMPConfig, dt: float, on_error: str):
+def _fit_dmp_kernel(
+    positions, timestamps, lengths, cfg: DMPConfig, dt: float, on_error: str, fast_lengths=None
+):
     """One chunk by the fused CPU kernel (``_time_kernel.dmp_targets``); the trajectories it
     defers are fitted by the torch code of :func:`_fit_dmp_chunk`.
 
     ``positions``, ``timestamps``, ``lengths`` come from ``coerce_inputs`` (timestamps in their
     own precision). Rows whose results the output dtype cannot represent are deferred as well,
-    so that the torch code words their problem.
+    so that the torch code words their problem. ``fast_lengths`` (bool, (K + 1,)), from
+    :func:`_fast_lengths`: the lengths whose trajectories take the linear fast path
+    (:func:`uniform_operator`) when their samples are uniform in time.
     """
     from ._aldmp_core import project_uniform_targets
     from ._params import scatter_deferred
-    from ._threads import run_in_threads
-    from ._time_kernel import STATUS_OK, _input_arrays, dmp_targets
+    from ._time_kernel import STATUS_OK, STATUS_UNIFORM
 
     def reference(pos, t, n, on_error):
         return _fit_dmp_chunk(pos, t, n, cfg, dt=dt, on_error=on_error)
@@ -354,6 +366,101 @@ def _fit_dmp_kernel(positions, timestamps, lengths, cfg: DMPConfig, dt: float, o
     if timestamps is not None:
         t = timestamps.detach()
         t = (t if t.dtype in (torch.float32, torch.float64) else t.to(f64)).contiguous()
+    f, L, tau, z0, status, raw = _dmp_kernel_targets(pos, t, lengths, cfg, dt, fast_lengths)
+    spline, uniform = status == STATUS_OK, status == STATUS_UNIFORM
+    ok = spline | uniform
+    start = pos[:, 0].to(f64, copy=True)  # a view of the input otherwise: rows are scattered in
+    goal = _gather_last(pos, lengths).to(f64)
+    amp = amplitude_of(cfg.scaling, start, goal, L)
+    if raw is None or not bool(uniform.any()):
+        w = project_uniform_targets(f, goal, amp, cfg)
+    elif bool(uniform.all()):
+        w = raw[..., :-1] / amp.unsqueeze(-1)
+        z0 = raw[..., -1].contiguous()
+    else:  # rows of neither kind are deferred: the reference overwrites them
+        w = torch.empty(b, d, cfg.n_basis, dtype=f64)
+        if bool(spline.any()):
+            idx = torch.nonzero(spline).flatten()
+            w[idx] = project_uniform_targets(f[idx], goal[idx], amp[idx], cfg)
+        idx = torch.nonzero(uniform).flatten()
+        w[idx] = raw[idx, :, :-1] / amp[idx].unsqueeze(-1)
+        z0[idx] = raw[idx, :, -1]
+    results = {
+        "weights": w,
+        "goal": goal,
+        "start": start,
+        "z0": z0,
+        "tau": tau,
+        "amplitude": amp,
+        "length": L,
+    }
+    results = {name: v.to(out_dtype) for name, v in results.items()}
+    for v in results.values():  # not representable in the output dtype: the reference says so
+        ok &= torch.isfinite(v.reshape(b, -1).sum(1))  # an overflowing sum only defers a row
+    results["valid"] = torch.ones(b, dtype=torch.bool)
+    problems = scatter_deferred(
+        results,
+        ok,
+        lambda idx: reference(
+            positions[idx],
+            None if timestamps is None else timestamps[idx],
+            lengths[idx],
+            on_error="skip",
+        ),
+    )
+    raise_or_keep(problems, on_error)
+    return DMPParams(**results, problems=problems, config=cfg)
+
+
+#: Longest trajectory of the linear fast path (its operator is built from n impulse responses).
+UNIFORM_MAX_SAMPLES = 2048
+#: Trajectories of one length, per sample, a batch needs for the fast path to take that length:
+#: building the operator costs about the fit of n trajectories (once; it is cached).
+UNIFORM_MIN_ROWS_PER_SAMPLE = 1.0
+#: Normalised times ``u_k = (t_k - t_0) / tau`` count as uniform within this of ``k / (n - 1)``:
+#: a few units of float64 rounding of ``u``, the reference's own rounding of it (samples ``dt``
+#: apart give at most about 1.5 units). Timestamps further from uniform, float32 clocks of a
+#: non-integer step included, take the spline path, so that nothing nearly uniform is fitted as
+#: if it were uniform. A change of u by 1e-15 moves the weights by about 2e-11 of
+#: ``a_z b_z |g| / amp`` at n = 200 (measured against the reference).
+UNIFORM_TOL = 8 * 2.0**-52
+#: Bytes of the fast path's float64 copy of the positions, (block, d, K): the kernel runs block
+#: by block, so that the copy stays under glibc's mmap threshold and is reused.
+UNIFORM_BLOCK_BYTES = 24 << 20
+
+
+def _fast_lengths(positions: Tensor, lengths, cfg: DMPConfig) -> Tensor | None:
+    """The lengths (bool, (K + 1,)) of the linear fast path for this batch, or None.
+
+    Decided once for the whole call, from the number of trajectories of each length, so that
+    the results do not depend on ``chunk_size``, the threads or the operator cache.
+    """
+    b, k = positions.shape[0], positions.shape[1]
+    if b == 0 or k < 4:
+        return None
+    try:
+        n = torch.full((b,), k) if lengths is None else torch.as_tensor(lengths).reshape(-1)
+        counts = torch.bincount(n.to(torch.long).clamp(0, k), minlength=k + 1)
+    except (TypeError, ValueError, RuntimeError):
+        return None  # coerce_inputs words it
+    sizes = torch.arange(k + 1)
+    fast = (counts >= UNIFORM_MIN_ROWS_PER_SAMPLE * sizes) & (counts > 0)
+    fast &= (sizes >= max(4, cfg.min_samples)) & (sizes <= UNIFORM_MAX_SAMPLES)
+    return fast if bool(fast.any()) else None
+
+
+def _dmp_kernel_targets(pos, t, lengths, cfg: DMPConfig, dt: float, fast_lengths=None):
+    """Run ``dmp_targets`` over a chunk (contiguous ``pos``, ``t``), on the intra-op threads.
+
+    Returns ``f`` (B, d, J), ``L``, ``tau`` (B,), ``z0`` (B, d), ``status`` (B,) and, where
+    ``fast_lengths`` lets any, ``raw`` (B, d, N + 1), float64: for the trajectories of status
+    ``STATUS_UNIFORM`` ``raw[..., :N] = w * amp`` and ``raw[..., N] = z0`` (else None).
+    """
+    from ._threads import run_in_threads
+    from ._time_kernel import STATUS_UNIFORM, _input_arrays, dmp_targets
+
+    f64 = torch.float64
+    b, k, d = pos.shape
     n_out = cfg.resample_size
     grid = torch.linspace(0.0, 1.0, n_out, dtype=f64)
     f = torch.empty(b, d, n_out, dtype=f64)
@@ -368,37 +475,69 @@ def _fit_dmp_kernel(positions, timestamps, lengths, cfg: DMPConfig, dt: float, o
         float(cfg.beta),
         cfg.scaling == "length",
         cfg.scaling == "goal",
-        float(torch.finfo(out_dtype).eps),
+        float(torch.finfo(pos.dtype).eps),
     )
     outputs = (f.numpy(), L.numpy(), tau.numpy(), z0.numpy(), status.numpy())
-    run_in_threads(lambda lo, hi: dmp_targets(*args, lo, hi, *options, *outputs), b)
-    ok = status == STATUS_OK
-    start = pos[:, 0].to(f64, copy=True)  # a view of the input otherwise: rows are scattered in
-    goal = _gather_last(pos, lengths).to(f64)
-    amp = amplitude_of(cfg.scaling, start, goal, L)
-    w = project_uniform_targets(f, goal, amp, cfg)
-    results = {
-        "weights": w,
-        "goal": goal,
-        "start": start,
-        "z0": z0,
-        "tau": tau,
-        "amplitude": amp,
-        "length": L,
-    }
-    results = {name: v.to(out_dtype) for name, v in results.items()}
-    for v in results.values():  # not representable in the output dtype: the reference says so
-        ok = ok & torch.isfinite(v.reshape(b, -1)).all(1)
-    results["valid"] = torch.ones(b, dtype=torch.bool)
-    problems = scatter_deferred(
-        results,
-        ok,
-        lambda idx: reference(
-            positions[idx],
-            None if timestamps is None else timestamps[idx],
-            lengths[idx],
-            on_error="skip",
-        ),
-    )
-    raise_or_keep(problems, on_error)
-    return DMPParams(**results, problems=problems, config=cfg)
+    if fast_lengths is None:
+        table, block = torch.zeros(k + 1, dtype=torch.bool), b
+        x = torch.empty(1, 1, 1, dtype=f64)
+        raw = None
+    else:
+        table, block = fast_lengths, max(256, UNIFORM_BLOCK_BYTES // (8 * d * k))
+        x = torch.empty(min(b, block), d, k, dtype=f64)
+        raw = torch.empty(b, d, cfg.n_basis + 1, dtype=f64)
+    fast = (table.numpy(), UNIFORM_TOL, x.numpy())
+    n_all = lengths.to(torch.long)
+    for lo in range(0, b, block):
+        hi = min(b, lo + block)
+        run_in_threads(
+            lambda i, j, lo=lo: dmp_targets(*args, lo + i, lo + j, *options, *fast, lo, *outputs),
+            hi - lo,
+        )
+        if raw is None:
+            continue
+        uniform = status[lo:hi] == STATUS_UNIFORM
+        if not bool(uniform.any()):
+            continue
+        n_block = n_all[lo:hi]
+        if bool(uniform.all()) and bool((n_block == k).all()):
+            raw[lo:hi] = (x[: hi - lo].view(-1, k) @ uniform_operator(k, cfg)).view(hi - lo, d, -1)
+            continue
+        for n in torch.unique(n_block[uniform]).tolist():
+            rows = torch.nonzero(uniform & (n_block == n)).flatten()
+            xs = x[rows, :, :n].reshape(-1, n)
+            raw[lo + rows] = (xs @ uniform_operator(n, cfg)).view(rows.numel(), d, -1)
+    return f, L, tau, z0, status, raw
+
+
+def uniform_operator(n: int, cfg: DMPConfig) -> Tensor:
+    """The DMP fit of a trajectory of ``n`` samples uniform in time, as a matrix, float64 (CPU).
+
+    With equally spaced samples every step of the fit before the division by the amplitude of
+    eq. (4) is linear in the positions with a matrix that depends only on ``n`` and the config:
+    the C2 spline over ``u = k / (n - 1)``, its value and derivatives on the grid, the targets
+    ``F = y_uu - alpha_z (beta_z (g - y) - y_u)`` and the projection onto the basis. So, per
+    dimension, with ``A = uniform_operator(n, cfg)`` (n, N + 1),
+    ``(y - g)^T A = [w * amp, z0]``. ``A`` is assembled from the fit itself, as its responses
+    to the n unit impulses (the kernel's spline path, which tests check against the torch
+    reference), and cached per ``(n, config)``.
+    """
+    key = dataclasses.replace(cfg, scaling="none", min_samples=3)
+    return _uniform_operator(int(n), key)
+
+
+@functools.lru_cache(maxsize=64)
+def _uniform_operator(n: int, cfg: DMPConfig) -> Tensor:
+    from ._aldmp_core import project_uniform_targets
+
+    f64 = torch.float64
+    rows = []
+    for lo in range(0, n, 256):
+        m = min(n, lo + 256) - lo
+        pos = torch.zeros(m, n, 1, dtype=f64)
+        pos[torch.arange(m), torch.arange(lo, lo + m), 0] = 1.0
+        lengths = torch.full((m,), n, dtype=torch.long)
+        f, _, _, z0, _, _ = _dmp_kernel_targets(pos, None, lengths, cfg, 1.0)
+        w = project_uniform_targets(f, pos[:, -1], torch.ones(m, 1, dtype=f64), cfg)
+        rows.append(torch.cat([w[:, 0], z0], 1))
+    return torch.cat(rows).contiguous()
