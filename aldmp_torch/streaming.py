@@ -13,7 +13,14 @@ goes through the feature transformers of ``configs/features/<name>.yaml`` and it
 appended to ``OUT``: ``trajectory_id``, ``label`` and ``subject`` (when the input has them),
 ``n_samples``, ``valid`` (False: a problem in the data or a fit that failed; its features are NaN),
 ``problem`` (what went wrong, "" when valid), then ``<feature>.<column>`` for every feature
-column (:meth:`get_feature_names_out`). Memory is bounded by the batch, not the data set.
+column (:meth:`get_feature_names_out`), in the fit's dtype (the transformer's ``dtype``, float32
+by default: the fits compute float32 numbers, written exactly). Memory is bounded by a few
+batches, not the data set. The batches' dtype follows the data (float32 columns give float32
+batches, as ``load_long`` gives float32 arrays); a float32 batch is fitted as the in-memory
+path fits a float32 TrajectorySet, so the features are the same numbers.
+
+The local engine is a pipeline of three threads (reading, fits, writing; see
+:func:`_local_tables`).
 
 ``--engine ray`` maps the same per-unit computation (:func:`unit_features`) over the row-group
 units of :func:`~aldmp_torch.datasets.streaming.plan_units` with Ray Data (the ``ray`` extra),
@@ -32,6 +39,7 @@ import argparse
 import sys
 import time
 from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -89,14 +97,22 @@ def build_transformers(specs: Mapping[str, Mapping[str, Any]], n_dims: int) -> d
     return out
 
 
-def batch_features(batch: Any, transformers: Mapping[str, Any]) -> Any:
-    """One output table (pyarrow) for a :class:`~aldmp_torch.datasets.streaming.TrajectoryBatch`.
+@dataclass
+class _Fitted:
+    """What the output table of one batch needs once its fits are done (no padded arrays, so
+    that the batch's buffers are free for the reader again while the table is written)."""
 
-    Invalid trajectories (data problems) are not fitted; their features are NaN. A fit that
-    fails also gives ``valid=False`` with the fit's problem.
-    """
-    import pyarrow as pa
+    ids: np.ndarray
+    labels: np.ndarray | None
+    groups: np.ndarray | None
+    lengths: np.ndarray
+    valid: np.ndarray
+    reasons: dict[int, list[str]]
+    features: dict[str, tuple[np.ndarray, np.ndarray]]  # name -> (column names, (n_f, B) values)
 
+
+def _fit(batch: Any, transformers: Mapping[str, Any]) -> _Fitted:
+    """The fits of one batch (the numba kernels: the costly part)."""
     b = len(batch)
     valid = batch.valid.copy()
     reasons: dict[int, list[str]] = {}
@@ -104,31 +120,56 @@ def batch_features(batch: Any, transformers: Mapping[str, Any]) -> Any:
         reasons.setdefault(p.index, []).append(p.reason)
     index = np.flatnonzero(batch.valid)
     good = batch if index.size == b else batch.select(batch.valid)
-    columns: dict[str, Any] = {"trajectory_id": pa.array(batch.ids.tolist(), type=pa.string())}
-    if batch.labels is not None:
-        columns["label"] = pa.array(batch.labels)
-    if batch.groups is not None:
-        columns["subject"] = pa.array(batch.groups)
-    feature_columns: dict[str, np.ndarray] = {}
+    features = {}
     for name, transformer in transformers.items():
         names = transformer.get_feature_names_out()
-        full = np.full((b, len(names)), np.nan)
+        # the fit's dtype ("float32" by default): the features of a float32 fit are float32
+        # numbers (extract returns them as float64), so they are written exactly in it
+        full = np.full((len(names), b), np.nan, dtype=np.dtype(transformer.dtype))
         if index.size:
             feats, ok, problems = transformer.extract(good)
-            full[index] = feats
+            full[:, index] = feats.T
+            if full.dtype != feats.dtype and not np.array_equal(
+                full[:, index], feats.T, equal_nan=True
+            ):  # a guard: never round a feature silently
+                raise RuntimeError(f"{name}: features not exact in the fit's dtype {full.dtype}")
             valid[index[~ok]] = False
             for p in problems:
                 reasons.setdefault(int(index[p.index]), []).append(f"{name}: {p.reason}")
-        for j, column in enumerate(names):
-            feature_columns[f"{name}.{column}"] = full[:, j]
-    problem = np.full(b, "", dtype=object)
-    for i, texts in reasons.items():
+        features[name] = (names, full)
+    return _Fitted(batch.ids, batch.labels, batch.groups, batch.lengths, valid, reasons, features)
+
+
+def _table(fitted: _Fitted) -> Any:
+    """The output table (pyarrow) of one fitted batch."""
+    import pyarrow as pa
+
+    columns: dict[str, Any] = {"trajectory_id": pa.array(fitted.ids.tolist(), type=pa.string())}
+    if fitted.labels is not None:
+        columns["label"] = pa.array(fitted.labels)
+    if fitted.groups is not None:
+        columns["subject"] = pa.array(fitted.groups)
+    problem = [""] * len(fitted.lengths)
+    for i, texts in fitted.reasons.items():
         problem[i] = "; ".join(texts)
-    columns["n_samples"] = pa.array(batch.lengths)
-    columns["valid"] = pa.array(valid)
-    columns["problem"] = pa.array(problem.tolist(), type=pa.string())
-    columns.update({k: pa.array(v) for k, v in feature_columns.items()})
+    columns["n_samples"] = pa.array(fitted.lengths)
+    columns["valid"] = pa.array(fitted.valid)
+    columns["problem"] = pa.array(problem, type=pa.string())
+    for name, (names, values) in fitted.features.items():
+        for j, column in enumerate(names):
+            columns[f"{name}.{column}"] = pa.array(values[j])  # a contiguous row: no copy
     return pa.table(columns)
+
+
+def batch_features(batch: Any, transformers: Mapping[str, Any]) -> Any:
+    """One output table (pyarrow) for a :class:`~aldmp_torch.datasets.streaming.TrajectoryBatch`.
+
+    Invalid trajectories (data problems) are not fitted; their features are NaN. A fit that
+    fails also gives ``valid=False`` with the fit's problem. The feature columns have the dtype
+    of the fit (the transformer's ``dtype``: float32 by default), which holds their values
+    exactly.
+    """
+    return _table(_fit(batch, transformers))
 
 
 def unit_features(
@@ -143,50 +184,38 @@ def unit_features(
         yield batch_features(batch, transformers)
 
 
-def _prefetched(items: Iterator[Any], depth: int = 2) -> Iterator[Any]:
-    """``items`` produced by a background thread, at most ``depth`` ahead (bounded memory):
-    reading and decoding the next batch overlaps the fits of the current one."""
-    import queue
-    import threading
-
-    done = object()
-    box: queue.Queue = queue.Queue(maxsize=depth)
-    stop = threading.Event()
-
-    def produce() -> None:
-        try:
-            for item in items:
-                if stop.is_set():
-                    return
-                box.put(item)
-        except BaseException as exc:  # handed to the consumer, raised there
-            box.put(exc)
-            return
-        box.put(done)
-
-    thread = threading.Thread(target=produce, daemon=True, name="aldmp-reader")
-    thread.start()
+def _fits(batches: Iterator[Any], transformers: Mapping[str, Any]) -> Iterator[_Fitted]:
     try:
-        while True:
-            item = box.get()
-            if item is done:
-                return
-            if isinstance(item, BaseException):
-                raise item
-            yield item
+        for batch in batches:
+            yield _fit(batch, transformers)
+            del batch  # its buffers go back to the reader before the next one is awaited
     finally:
-        stop.set()
-        while thread.is_alive():  # unblock a producer waiting on a full queue
-            try:
-                box.get_nowait()
-            except queue.Empty:
-                thread.join(0.05)
+        close = getattr(batches, "close", None)
+        if close is not None:
+            close()
 
 
 def _local_tables(source: Any, source_args: Mapping[str, Any], specs: Any) -> Iterator[Any]:
+    """The output tables, by a pipeline of three threads with bounded queues between them:
+
+    - a reader thread builds the batches (pyarrow decodes in its own threads, GIL released);
+    - a fit thread runs the transformers on each batch (the numba kernels release the GIL);
+    - the caller's thread makes each output table and writes it (pyarrow: GIL released).
+
+    At most two batches wait for the fits and two fitted batches for the writer, so memory
+    stays bounded by a few batches. On two cores the time is then about the larger of the
+    fits' and the reading's, instead of the fits plus the writing.
+    """
+    from aldmp_torch.datasets.streaming import prefetch
+
     transformers = build_transformers(specs, len(source.coord_names))
-    for batch in _prefetched(iter(source)):
-        yield batch_features(batch, transformers)
+    batches = prefetch(iter(source), depth=2, name="aldmp-reader")
+    fitted = prefetch(_fits(batches, transformers), depth=2, name="aldmp-fit")
+    try:
+        for item in fitted:
+            yield _table(item)
+    finally:
+        fitted.close()
 
 
 def _ray_tables(

@@ -10,7 +10,7 @@ import torch
 
 from aldmp_torch.datasets.generic import load_long
 from aldmp_torch.datasets.simulated import make_recognition_set
-from aldmp_torch.datasets.streaming import ParquetTrajectorySource, _prefetch, plan_units
+from aldmp_torch.datasets.streaming import ParquetTrajectorySource, plan_units, prefetch
 from aldmp_torch.errors import ConfigError, DataError
 from aldmp_torch.problems import Problem
 from aldmp_torch.streaming import build_transformers, feature_specs, main, write_features
@@ -376,7 +376,7 @@ def test_prefetch_raises_the_readers_error_and_stops_when_closed():
         raise DataError("bad block")
 
     with pytest.raises(DataError, match="bad block"):
-        list(_prefetch(failing()))
+        list(prefetch(failing()))
     produced = []
 
     def endless():
@@ -384,8 +384,50 @@ def test_prefetch_raises_the_readers_error_and_stops_when_closed():
             produced.append(i)
             yield i
 
-    stream = _prefetch(endless())
+    stream = prefetch(endless())
     assert next(stream) == 0
     stream.close()  # the thread ends: nothing more is produced
     n = len(produced)
     assert n <= 3 and len(produced) == n
+
+
+@pytest.mark.parametrize("x_dtype,t_dtype", [("float32", "float32"), ("float32", "float64")])
+def test_float32_data_gives_float32_batches_and_the_in_memory_features(
+    tiny_set, tmp_path, x_dtype, t_dtype
+):
+    """The batches' dtype follows the data as load_long's does (float32 stays float32, for
+    positions and timestamps each); the features equal the in-memory path's on the same file
+    and are written in the fit's dtype (float32), which holds them exactly."""
+    cols = tiny_set.to_long_columns()
+    table = pa.table(
+        {
+            k: pa.array(np.asarray(v, dtype=t_dtype if k == "t" else x_dtype))
+            if k == "t" or k in tiny_set.coord_names
+            else pa.array(v.tolist())
+            for k, v in cols.items()
+        }
+    )
+    path = tmp_path / "f32.parquet"
+    pq.write_table(table, path, row_group_size=100)
+    ts = load_long(path)
+    batches = list(ParquetTrajectorySource(path, batch_trajectories=5, read_rows=64))
+    for b in batches:
+        assert b.padded_positions.dtype == ts.positions[0].dtype == np.dtype(x_dtype)
+        assert b.padded_timestamps.dtype == ts.timestamps[0].dtype == np.dtype(t_dtype)
+        for i, tid in enumerate(b.ids):
+            j, n = ts.index_of(tid), int(b.lengths[i])
+            np.testing.assert_array_equal(b.padded_positions[i, :n], ts.positions[j])
+            np.testing.assert_array_equal(b.padded_timestamps[i, :n], ts.timestamps[j])
+    out = tmp_path / "features.parquet"
+    write_features(path, out, features=["aldmp", "dmp"], progress=False, batch_trajectories=4)
+    written = pq.read_table(out)
+    for name, transformer in build_transformers(feature_specs(["aldmp", "dmp"]), ts.dim).items():
+        columns = [f"{name}.{c}" for c in transformer.get_feature_names_out()]
+        assert {written.schema.field(c).type for c in columns} == {pa.float32()}
+        got = np.stack([written.column(c).to_numpy() for c in columns], axis=1)
+        np.testing.assert_array_equal(got, transformer.transform(ts))
+
+
+def test_float64_data_gives_float64_batches(long_file):
+    batch = next(iter(ParquetTrajectorySource(long_file)))
+    assert batch.padded_positions.dtype == batch.padded_timestamps.dtype == np.float64

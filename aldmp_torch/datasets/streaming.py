@@ -82,6 +82,7 @@ __all__ = [
     "ReadUnit",
     "ParquetTrajectorySource",
     "plan_units",
+    "prefetch",
     "apply_policy",
 ]
 
@@ -100,10 +101,12 @@ class TrajectoryBatch:
     Attributes
     ----------
     padded_positions : ndarray, shape (B, K, d)
-        Padding repeats the last sample.
+        Padding repeats the last sample. The dtype follows the data, as ``load_long``'s:
+        float32 when every coordinate column of the batch's file is float32, else float64.
     padded_timestamps : ndarray, shape (B, K), or None
         None for data without a time column and without ``dt`` (the consumer's step applies);
-        ``k * dt`` for data without a time column and a ``dt``.
+        ``k * dt`` (float64) for data without a time column and a ``dt``. float32 for a float32
+        time column, else float64.
     lengths : ndarray of int64, shape (B,)
     ids : ndarray of object (str), shape (B,)
     labels, groups : ndarray, shape (B,), or None
@@ -292,6 +295,15 @@ def _id_text(codes: np.ndarray, values: Any) -> np.ndarray:
     return np.asarray(taken.to_numpy(zero_copy_only=False), dtype=object)
 
 
+def _float_dtype(table: Any, names: Sequence[str]) -> np.dtype:
+    """The dtype of the padded array of columns ``names``, as ``load_long`` gives it: float32
+    when every column is float32 (float32 stays float32), else float64 (float64, integers)."""
+    import pyarrow as pa
+
+    single = all(pa.types.is_float32(table.schema.field(name).type) for name in names)
+    return np.dtype(np.float32 if single else np.float64)
+
+
 def _all_finite(values: np.ndarray) -> bool:
     """Whether every value is finite: a finite sum proves it (one pass, no temporary array);
     a sum that overflows is checked value by value."""
@@ -322,13 +334,17 @@ def _scatter(column: Any, out: np.ndarray, dest: np.ndarray | None) -> None:
         row += n
 
 
-def _prefetch(items: Iterator[Any], depth: int = 1) -> Iterator[Any]:
+def prefetch(
+    items: Iterator[Any], depth: int = 1, name: str = "aldmp-parquet-prefetch"
+) -> Iterator[Any]:
     """The items of ``items``, produced by a background thread up to ``depth`` items ahead.
 
     Parquet decoding releases the GIL, so the next record batch is decoded while the caller
     builds the current one (on two cores the loader's time is then about the larger of the
-    two, not their sum). Errors of ``items`` are raised here; closing this generator stops the
-    thread (after the item it is producing) and closes ``items``.
+    two, not their sum); ``aldmp-features`` chains two of them (batches, fits). At most
+    ``depth`` items wait in the queue (bounded memory). Errors of ``items`` are raised here;
+    closing this generator stops the thread (after the item it is producing) and closes
+    ``items``.
     """
     channel: queue.Queue[tuple[bool, Any]] = queue.Queue(maxsize=depth)
     stop = threading.Event()
@@ -355,7 +371,7 @@ def _prefetch(items: Iterator[Any], depth: int = 1) -> Iterator[Any]:
             if close is not None:
                 close()
 
-    thread = threading.Thread(target=work, name="aldmp-parquet-prefetch", daemon=True)
+    thread = threading.Thread(target=work, name=name, daemon=True)
     thread.start()
     try:
         while True:
@@ -371,16 +387,20 @@ def _prefetch(items: Iterator[Any], depth: int = 1) -> Iterator[Any]:
 
 
 class _Buffers:
-    """Float64 buffers for the padded arrays, reused once nothing refers to them any more.
+    """Buffers for the padded arrays, reused once nothing refers to them any more.
 
     Fresh memory costs a page fault per page at first write (about a third of the cost of
     writing a batch, measured); a buffer is handed out again only when the pool holds the
     sole reference to it, i.e. when the batch, and every view and tensor
     (``torch.from_numpy``) made of its arrays, is gone. A consumer may therefore keep any
     batch for as long as it likes: a kept batch's memory is never reused.
+
+    ``slots``: buffers kept. A pipeline holds a few batches at once (the one being built, those
+    queued for the fits, the one being fitted), each with a positions and a timestamps buffer:
+    with fewer slots than that, every batch would get fresh memory.
     """
 
-    def __init__(self, slots: int = 4) -> None:
+    def __init__(self, slots: int = 10) -> None:
         self._pool: list[np.ndarray] = []
         self._slots = slots
 
@@ -388,12 +408,14 @@ class _Buffers:
         # the pool's reference and getrefcount's argument only: no batch, view or tensor
         return sys.getrefcount(self._pool[i]) <= 2
 
-    def take(self, shape: tuple[int, ...]) -> np.ndarray:
+    def take(self, shape: tuple[int, ...], dtype: np.dtype | type = np.float64) -> np.ndarray:
         size = int(np.prod(shape))
+        dtype = np.dtype(dtype)
         for i in range(len(self._pool)):
-            if self._pool[i].size >= size and self._free(i):
-                return self._pool[i][:size].reshape(shape)
-        fresh = np.empty(size, dtype=np.float64)
+            buf = self._pool[i]
+            if buf.dtype == dtype and buf.size >= size and self._free(i):
+                return buf[:size].reshape(shape)
+        fresh = np.empty(size, dtype=dtype)
         if len(self._pool) >= self._slots:
             # drop a free one (too small), else one a consumer keeps (it owns that one now)
             free = [i for i in range(len(self._pool)) if self._free(i)]
@@ -779,7 +801,7 @@ class ParquetTrajectorySource:
         batches = file.iter_batches(
             self.read_rows, row_groups=list(range(first, stop)), columns=columns
         )
-        with contextlib.closing(_prefetch(batches)) as stream:  # the next one decodes meanwhile
+        with contextlib.closing(prefetch(batches)) as stream:  # the next one decodes meanwhile
             for batch in stream:
                 a, b = max(lo - row, 0), min(hi - row, batch.num_rows)
                 if b > a:
@@ -896,7 +918,7 @@ class ParquetTrajectorySource:
         else:
             pad_i, pad_s = np.nonzero(np.arange(k)[None, :] >= lengths[:, None])
         d = len(cols["coords"])
-        padded = self._buffers.take((b, k, d))
+        padded = self._buffers.take((b, k, d), _float_dtype(table, cols["coords"]))
         flat = padded.reshape(b * k, d)
         for j, name in enumerate(cols["coords"]):
             _scatter(table.column(name), flat[:, j], dest)
@@ -907,7 +929,7 @@ class ParquetTrajectorySource:
             flagged.update(np.unique(np.nonzero(~np.isfinite(padded))[0]).tolist())
         padded_t = None
         if cols["time"] is not None:
-            padded_t = self._buffers.take((b, k))
+            padded_t = self._buffers.take((b, k), _float_dtype(table, [cols["time"]]))
             _scatter(table.column(cols["time"]), padded_t.reshape(b * k), dest)
             if pad_i is not None:
                 padded_t[pad_i, pad_s] = padded_t[pad_i, lengths[pad_i] - 1]
