@@ -431,3 +431,45 @@ def test_float32_data_gives_float32_batches_and_the_in_memory_features(
 def test_float64_data_gives_float64_batches(long_file):
     batch = next(iter(ParquetTrajectorySource(long_file)))
     assert batch.padded_positions.dtype == batch.padded_timestamps.dtype == np.float64
+
+
+def _kernel_cases(tmp_path):
+    """Files for the one-pass kernel: the rules files (NaN, time going back, ragged, short,
+    grouped and contiguous), and 4 coordinates of mixed dtypes with nulls, cut in small row
+    groups (chunk borders inside trajectories)."""
+    yield _rules_file(tmp_path, contiguous=False)
+    (tmp_path / "c").mkdir()
+    yield _rules_file(tmp_path / "c", contiguous=True)
+    rng = np.random.default_rng(5)
+    n = [7, 1, 12, 9, 30, 4]
+    ids = np.repeat([f"r{i}" for i in range(len(n))], n)
+    rows = sum(n)
+    t = np.concatenate([np.arange(m) * 0.1 for m in n])
+    t[22] = t[21]  # a step of r3 that does not rise
+    cols = {
+        "trajectory_id": pa.array(ids),
+        "t": pa.array(t.astype(np.float32)),
+        "a": pa.array(rng.normal(size=rows).astype(np.float32)),
+        "b": pa.array(rng.normal(size=rows)),
+        "c": pa.array(rng.integers(0, 9, rows)),
+        "e": pa.array([None if r == 40 else float(r) for r in range(rows)], type=pa.float32()),
+    }
+    path = tmp_path / "mixed.parquet"
+    pq.write_table(pa.table(cols), path, row_group_size=11)
+    yield path
+
+
+def test_the_one_pass_kernel_fills_batches_as_the_numpy_reference(tmp_path):
+    for path in _kernel_cases(tmp_path):
+        for batch_size in (2, 4096):
+            fast = ParquetTrajectorySource(path, batch_trajectories=batch_size, read_rows=13)
+            slow = ParquetTrajectorySource(path, batch_trajectories=batch_size, read_rows=13)
+            slow._reference = True
+            for f, s in zip(fast, slow, strict=True):
+                assert f.padded_positions.dtype == s.padded_positions.dtype
+                np.testing.assert_array_equal(f.padded_positions, s.padded_positions)
+                np.testing.assert_array_equal(f.padded_timestamps, s.padded_timestamps)
+                np.testing.assert_array_equal(f.valid, s.valid)
+                assert _problem_keys(f.problems) == _problem_keys(s.problems)
+    bad = [p for b in ParquetTrajectorySource(path) for p in b.problems]
+    assert {p.trajectory_id for p in bad} == {"r1", "r3", "r4"}  # short, time, null

@@ -65,6 +65,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from aldmp_torch.datasets._gather import put_rows
 from aldmp_torch.datasets._report import apply_policy
 from aldmp_torch.datasets._samples import find_sample_problems
 from aldmp_torch.datasets.long_format import (
@@ -304,12 +305,6 @@ def _float_dtype(table: Any, names: Sequence[str]) -> np.dtype:
     return np.dtype(np.float32 if single else np.float64)
 
 
-def _all_finite(values: np.ndarray) -> bool:
-    """Whether every value is finite: a finite sum proves it (one pass, no temporary array);
-    a sum that overflows is checked value by value."""
-    return bool(np.isfinite(values.sum())) or bool(np.isfinite(values).all())
-
-
 def _scatter(column: Any, out: np.ndarray, dest: np.ndarray | None) -> None:
     """Write a numeric column into ``out`` (nulls NaN), chunk by chunk, without merging chunks.
 
@@ -332,6 +327,116 @@ def _scatter(column: Any, out: np.ndarray, dest: np.ndarray | None) -> None:
         else:
             out[dest[row : row + n]] = values
         row += n
+
+
+def _flag_bad(padded: np.ndarray, padded_t: np.ndarray | None, lengths: np.ndarray) -> set[int]:
+    """Trajectories (batch positions) with a non-finite value, or times that do not rise."""
+    flagged: set[int] = set()
+    bad = ~np.isfinite(padded)
+    if bad.any():
+        flagged.update(np.unique(np.nonzero(bad)[0]).tolist())
+    if padded_t is not None:
+        bad = ~np.isfinite(padded_t)
+        if bad.any():
+            flagged.update(np.unique(np.nonzero(bad)[0]).tolist())
+        rising = padded_t[:, 1:] > padded_t[:, :-1]  # False for NaN too
+        pad_i, pad_s = np.nonzero(np.arange(padded_t.shape[1])[None, :] >= lengths[:, None])
+        rising[pad_i, pad_s - 1] = True  # steps into the padding (not checked)
+        if not rising.all():
+            flagged.update(np.unique(np.nonzero(~rising)[0]).tolist())
+    return flagged
+
+
+def _fill_reference(
+    table: Any,
+    cols: dict[str, Any],
+    padded: np.ndarray,
+    padded_t: np.ndarray | None,
+    starts: np.ndarray,
+    lengths: np.ndarray,
+) -> set[int]:
+    """Write the batch's rows into the padded arrays with numpy, one scatter per column, pad
+    by repeating each trajectory's last sample, and return the trajectories that fail the
+    value checks (:func:`_flag_bad`). The reference of :func:`_fill`."""
+    b, k, d = padded.shape
+    n_rows = int(lengths.sum())
+    equal = bool((lengths == k).all())
+    dest = None if equal else np.arange(n_rows) + np.repeat(np.arange(b) * k - starts, lengths)
+    pad_i, pad_s = np.nonzero(np.arange(k)[None, :] >= lengths[:, None])
+    flat = padded.reshape(b * k, d)
+    for j, name in enumerate(cols["coords"]):
+        _scatter(table.column(name), flat[:, j], dest)
+    padded[pad_i, pad_s] = padded[pad_i, lengths[pad_i] - 1]
+    if padded_t is not None:
+        _scatter(table.column(cols["time"]), padded_t.reshape(b * k), dest)
+        padded_t[pad_i, pad_s] = padded_t[pad_i, lengths[pad_i] - 1]
+    return _flag_bad(padded, padded_t, lengths)
+
+
+def _numbers(chunk: Any) -> np.ndarray:
+    """One chunk of a numeric column as a float32/float64 numpy array (nulls NaN), a view of
+    arrow's buffer where arrow allows it."""
+    import pyarrow as pa
+
+    if chunk.null_count:
+        chunk = chunk.cast(pa.float64()).fill_null(np.nan)
+    values = chunk.to_numpy(zero_copy_only=False)
+    if values.dtype not in (np.float32, np.float64):
+        values = values.astype(np.float64)
+    return values
+
+
+def _put_columns(
+    table: Any,
+    names: Sequence[str],
+    out: np.ndarray,
+    j: int,
+    starts: np.ndarray,
+    lengths: np.ndarray,
+    rising: bool = False,
+) -> tuple[float, bool]:
+    """Columns ``names`` (up to 3) into ``out[:, :, j:]``, chunk by chunk, one pass each."""
+    chunked = [table.column(name).chunks for name in names]
+    sizes = [[len(c) for c in chunks] for chunks in chunked]
+    if any(s != sizes[0] for s in sizes[1:]):  # chunked differently: one column at a time
+        parts = [_put_columns(table, [n], out, j + i, starts, lengths) for i, n in enumerate(names)]
+        return sum(t for t, _ in parts), True
+    total, increasing, row = 0.0, True, 0
+    for chunks in zip(*chunked, strict=True):
+        n = len(chunks[0])
+        if n == 0:
+            continue
+        t, up = put_rows([_numbers(c) for c in chunks], j, out, starts, lengths, row, rising)
+        total, increasing, row = total + t, increasing and up, row + n
+    return total, increasing
+
+
+def _fill(
+    table: Any,
+    cols: dict[str, Any],
+    padded: np.ndarray,
+    padded_t: np.ndarray | None,
+    starts: np.ndarray,
+    lengths: np.ndarray,
+) -> set[int]:
+    """:func:`_fill_reference` by the one-pass kernel (:func:`~._gather.put_rows`): three
+    columns a pass, padded on the way; its sums and rising flag prove good data good, and
+    only a batch that fails them goes through :func:`_flag_bad` to find the trajectories."""
+    starts = np.ascontiguousarray(starts, dtype=np.int64)
+    lengths = np.ascontiguousarray(lengths, dtype=np.int64)
+    coords = list(cols["coords"])
+    total = 0.0
+    for j in range(0, len(coords), 3):
+        total += _put_columns(table, coords[j : j + 3], padded, j, starts, lengths)[0]
+    increasing = True
+    if padded_t is not None:
+        t_total, increasing = _put_columns(
+            table, [cols["time"]], padded_t[:, :, None], 0, starts, lengths, rising=True
+        )
+        total += t_total
+    if np.isfinite(total) and increasing:  # a finite sum: every value is finite
+        return set()
+    return _flag_bad(padded, padded_t, lengths)
 
 
 def prefetch(
@@ -677,6 +782,7 @@ class ParquetTrajectorySource:
         self.rows_per_unit = int(rows_per_unit)
         self.file_problems: list[TrajectoryProblem] = []
         self._buffers = _Buffers()  # the padded arrays' memory, reused when released
+        self._reference = False  # True: the numpy reference fills the batches (tests)
         self._layouts: dict[str, _FileLayout] = {}  # the id runs of each file, from planning
         if units is None:
             planned, self.file_problems, self._layouts = _plan(
@@ -908,39 +1014,15 @@ class ParquetTrajectorySource:
         lengths = np.diff(np.append(starts, n_rows)).astype(np.int64)
         k = int(lengths.max())
         inner = starts[1:] - 1  # steps between two trajectories (label/subject codes)
-        # The padded batch is written first, chunk by chunk of each column, with one scatter
-        # (no merged columns, no per-column float64 copy); the checks then run on it (padding
-        # repeats the last sample, so it adds nothing to a finiteness check).
-        equal = bool((lengths == k).all())
-        dest = None if equal else np.arange(n_rows) + np.repeat(np.arange(b) * k - starts, lengths)
-        if equal:
-            pad_i = pad_s = None
-        else:
-            pad_i, pad_s = np.nonzero(np.arange(k)[None, :] >= lengths[:, None])
         d = len(cols["coords"])
         padded = self._buffers.take((b, k, d), _float_dtype(table, cols["coords"]))
-        flat = padded.reshape(b * k, d)
-        for j, name in enumerate(cols["coords"]):
-            _scatter(table.column(name), flat[:, j], dest)
-        if pad_i is not None:
-            padded[pad_i, pad_s] = padded[pad_i, lengths[pad_i] - 1]
-        flagged: set[int] = set(known)
-        if not _all_finite(padded):
-            flagged.update(np.unique(np.nonzero(~np.isfinite(padded))[0]).tolist())
         padded_t = None
         if cols["time"] is not None:
             padded_t = self._buffers.take((b, k), _float_dtype(table, [cols["time"]]))
-            _scatter(table.column(cols["time"]), padded_t.reshape(b * k), dest)
-            if pad_i is not None:
-                padded_t[pad_i, pad_s] = padded_t[pad_i, lengths[pad_i] - 1]
-            if not _all_finite(padded_t):
-                flagged.update(np.unique(np.nonzero(~np.isfinite(padded_t))[0]).tolist())
-            rising = padded_t[:, 1:] > padded_t[:, :-1]  # False for NaN too
-            if pad_i is not None:
-                rising[pad_i, pad_s - 1] = True  # steps into the padding (not checked)
-            if not rising.all():
-                flagged.update(np.unique(np.nonzero(~rising)[0]).tolist())
-        elif self.dt is not None:
+        fill = _fill_reference if self._reference else _fill
+        flagged: set[int] = set(known)
+        flagged.update(fill(table, cols, padded, padded_t, starts, lengths))
+        if padded_t is None and self.dt is not None:
             padded_t = np.minimum(np.arange(k)[None, :], lengths[:, None] - 1) * self.dt
 
         flag_rows: list[np.ndarray] = []

@@ -1,0 +1,102 @@
+"""Rows of a long-format column chunk into a padded batch, in one pass (numba kernel).
+
+The streaming reader (:mod:`~aldmp_torch.datasets.streaming`) writes every coordinate column
+into the padded ``(B, K, d)`` batch. Done column by column with numpy, every column is a strided
+pass over the whole batch (each pass reads and writes every cache line of it); this kernel writes
+up to three columns in one pass, pads each trajectory by repeating its last sample, and returns
+what the checks need (the sum of the values written: finite exactly when every value is; for a
+time column, whether it rises within every trajectory), so that the checks need no further
+pass when the data are good. The numpy code in ``streaming.py`` stays the reference and finds
+the trajectories to report when a check fails.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["put_rows"]
+
+
+def _put_rows_py(a, b, c, m, j, out, starts, lengths, row0, rising):  # pragma: no cover - jitted
+    """Write rows ``row0 .. row0 + len(a)`` of the batch's table into ``out``.
+
+    Parameters
+    ----------
+    a, b, c : 1-D arrays, one chunk of ``m`` (1-3) columns (the unused ones repeat ``a``)
+        Row ``q`` of a chunk is table row ``row0 + q``; trajectory ``i`` is rows
+        ``starts[i] .. starts[i] + lengths[i]`` of the table (rows grouped by trajectory).
+    m, j : int
+        The chunk's columns go to ``out[:, :, j .. j + m]``.
+    out : (B, K, d) array
+        A trajectory's samples past ``lengths[i]`` repeat its last sample (written once its
+        last row is).
+    starts, lengths : int64 arrays, shape (B,)
+    row0 : int
+    rising : bool
+        Also check that column ``a`` rises within each trajectory (time columns). The
+        comparison with the previous sample reads ``out``, so a trajectory cut by a chunk
+        border is checked across it (chunks are written in order).
+
+    Returns
+    -------
+    total : float
+        Sum of the values written (NaN or Inf when any of them is not finite).
+    increasing : bool
+        ``rising``: every step of column ``a`` within a trajectory increases (False for NaN).
+    """
+    n = a.shape[0]
+    k_max = out.shape[1]
+    total = 0.0
+    increasing = True
+    end = row0 + n
+    i = np.searchsorted(starts, row0, side="right") - 1
+    r = row0
+    while r < end and i < starts.shape[0]:
+        s = starts[i]
+        length = lengths[i]
+        k0 = r - s
+        k1 = min(length, end - s)
+        for k in range(k0, k1):
+            q = s + k - row0
+            x = a[q]
+            out[i, k, j] = x
+            total += x
+            if m > 1:
+                y = b[q]
+                out[i, k, j + 1] = y
+                total += y
+            if m > 2:
+                z = c[q]
+                out[i, k, j + 2] = z
+                total += z
+            if rising and k > 0 and not out[i, k, j] > out[i, k - 1, j]:
+                increasing = False
+        if k1 == length:  # the trajectory is complete: pad it
+            for k in range(length, k_max):
+                for t in range(m):
+                    out[i, k, j + t] = out[i, length - 1, j + t]
+        r = s + k1
+        i += 1
+    return total, increasing
+
+
+_kernel = None
+
+
+def put_rows(columns, j, out, starts, lengths, row0, rising=False):
+    """:func:`_put_rows_py` for 1-3 numpy columns (one chunk each); the kernel compiles (or
+    loads from numba's cache) on first use."""
+    global _kernel
+    if _kernel is None:
+        import numba
+
+        try:
+            _kernel = numba.njit(nogil=True, cache=True)(_put_rows_py)
+        except RuntimeError:  # pragma: no cover - no writable cache location
+            _kernel = numba.njit(nogil=True)(_put_rows_py)
+    m = len(columns)
+    a = columns[0]
+    b = columns[1] if m > 1 else a
+    c = columns[2] if m > 2 else a
+    total, increasing = _kernel(a, b, c, m, j, out, starts, lengths, row0, rising)
+    return float(total), bool(increasing)
