@@ -221,3 +221,20 @@ def test_trajectories_of_the_target_length_are_taken_as_they_are():
         out = to_fixed_length(X, 64, mode)
         np.testing.assert_array_equal(out, np.stack(X))
         np.testing.assert_array_equal(out, interpolated)
+
+
+@pytest.mark.parametrize("normalize", ["none", "start"])
+def test_minirocket_on_a_fixed_length_array_scores_as_on_the_list(shapes, normalize):
+    # an (n, length_, d) array (arc-length views) takes the vectorised path: the same scores to
+    # the bit as the general path of the same trajectories as a list, and bad rows still named
+    (X, y), (Xt, _) = shapes
+    model = MiniRocketClassifier(n_kernels=840, length=32, normalize=normalize, random_state=0).fit(
+        X, y
+    )
+    panel = to_fixed_length(as_trajectory_list(Xt), 32).astype(np.float32)
+    np.testing.assert_array_equal(
+        model.decision_function(panel), model.decision_function(list(panel))
+    )
+    panel[2, 4, 1] = np.inf
+    with pytest.raises(InvalidTrajectoryError, match="index 2"):
+        model.decision_function(panel)

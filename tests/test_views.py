@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from aldmp_torch.errors import ConfigError, ShapeError
+from aldmp_torch.errors import ConfigError, InvalidTrajectoryError, ShapeError
 from aldmp_torch.features.views import (
     ArcLengthResampler,
     arc_length_resample,
@@ -153,8 +153,11 @@ def test_tangent_view_is_invariant_to_translation_and_scale_and_per_joint_unit()
     st.sampled_from(["joint", "per_joint"]),
     st.sampled_from(["position", "tangent"]),
     st.booleans(),
+    st.sampled_from([None, "centroid", 1]),
 )
-def test_batched_transform_equals_the_one_trajectory_reference(seed, arc_length, output, scale):
+def test_batched_transform_equals_the_one_trajectory_reference(
+    seed, arc_length, output, scale, centre
+):
     # ragged lengths (padding inside a batch), pauses (repeated samples), a still trajectory
     rng = np.random.default_rng(seed)
     xs = []
@@ -167,9 +170,9 @@ def test_batched_transform_equals_the_one_trajectory_reference(seed, arc_length,
     view = ArcLengthResampler(
         12,
         joints=2,
-        centre="centroid",
-        scale=scale,
-        keep_root=True,
+        centre=centre,
+        scale=scale and centre is not None,
+        keep_root=centre is not None,
         arc_length=arc_length,
         output=output,
     ).fit(xs)
@@ -191,3 +194,13 @@ def test_transform_of_ragged_trajectories_keeps_their_order_and_body_sizes():
         path = arc_length_resample(view.view(x), 10)
         np.testing.assert_allclose(row, path - path[:1], atol=1e-12)
         np.testing.assert_allclose(row, view.transform([x])[0], atol=1e-12)
+
+
+def test_transform_names_every_bad_trajectory():
+    xs = [_skeleton(n_frames=n, seed=n) for n in (12, 9, 15)]
+    view = ArcLengthResampler(8, centre="centroid", keep_root=True).fit(xs)
+    bad = [xs[0], xs[1].copy(), xs[2][:0]]
+    bad[1][3, 4] = np.nan
+    with pytest.raises(InvalidTrajectoryError) as info:
+        view.transform(bad)
+    assert [p.index for p in info.value.problems] == [1, 2]

@@ -45,6 +45,7 @@ from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils.validation import check_is_fitted
 
 from ..errors import ConfigError, InvalidTrajectoryError, ShapeError, TrajectoryProblem
+from ..primitives import kernel_jit
 from ._convert import to_padded_batch
 from .registry import register_feature
 
@@ -252,54 +253,54 @@ def unit_tangents(path: np.ndarray, block: int | None = None) -> np.ndarray:
     return steps / np.where(norm > 0, norm, 1.0)
 
 
+def _resample_into_py(values, lo, count, n_samples, dst) -> None:
+    """``dst`` (n_samples, d) = :func:`arc_length_resample` of ``values[lo : lo + count]``.
+
+    The chord arc length, the last sample at or before every target (samples that do not move
+    add nothing), linear interpolation; a path that never moves is its first sample repeated.
+    """
+    d = values.shape[1]
+    s = np.zeros(max(count, 1))
+    for t in range(1, count):
+        acc = 0.0
+        for k in range(d):
+            step = values[lo + t, k] - values[lo + t - 1, k]
+            acc += step * step
+        s[t] = s[t - 1] + np.sqrt(acc)
+    total = s[count - 1] if count > 0 else 0.0
+    if count < 2 or total <= 0.0:
+        for j in range(n_samples):
+            for k in range(d):
+                dst[j, k] = values[lo, k]
+        return
+    i = 0
+    for j in range(n_samples):
+        target = total if j == n_samples - 1 else total * (j / (n_samples - 1))
+        while i < count - 2 and s[i + 1] <= target:
+            i += 1
+        span = s[i + 1] - s[i]
+        w = (target - s[i]) / span if span > 0.0 else 0.0
+        for k in range(d):
+            dst[j, k] = values[lo + i, k] * (1.0 - w) + values[lo + i + 1, k] * w
+
+
+_resample_into = kernel_jit(_resample_into_py)
+
+
 def _resample_rows_py(
     values: np.ndarray, offsets: np.ndarray, n_samples: int, out: np.ndarray
 ) -> None:
     """:func:`arc_length_resample` of trajectories stored one after another (numba kernel).
 
     ``values`` (N, d): the rows of every trajectory, trajectory ``b`` in rows
-    ``offsets[b]:offsets[b + 1]``; ``out`` (B, n_samples, d) receives the paths. The same rule
-    as the reference: the chord arc length, the last sample at or before every target (samples
-    that do not move add nothing), linear interpolation; a path that never moves is its first
-    sample repeated. ``tests/test_views.py`` checks it against :func:`arc_length_resample`.
+    ``offsets[b]:offsets[b + 1]``; ``out`` (B, n_samples, d) receives the paths.
+    ``tests/test_views.py`` checks it against :func:`arc_length_resample`.
     """
-    d = values.shape[1]
     for b in range(offsets.shape[0] - 1):
-        lo = offsets[b]
-        count = offsets[b + 1] - lo
-        s = np.zeros(max(count, 1))
-        for t in range(1, count):
-            acc = 0.0
-            for k in range(d):
-                step = values[lo + t, k] - values[lo + t - 1, k]
-                acc += step * step
-            s[t] = s[t - 1] + np.sqrt(acc)
-        total = s[count - 1] if count > 0 else 0.0
-        if count < 2 or total <= 0.0:
-            for j in range(n_samples):
-                for k in range(d):
-                    out[b, j, k] = values[lo, k]
-            continue
-        i = 0
-        for j in range(n_samples):
-            target = total if j == n_samples - 1 else total * (j / (n_samples - 1))
-            while i < count - 2 and s[i + 1] <= target:
-                i += 1
-            span = s[i + 1] - s[i]
-            w = (target - s[i]) / span if span > 0.0 else 0.0
-            for k in range(d):
-                out[b, j, k] = values[lo + i, k] * (1.0 - w) + values[lo + i + 1, k] * w
+        _resample_into(values, offsets[b], offsets[b + 1] - offsets[b], n_samples, out[b])
 
 
-try:  # numba is a dependency; without it the same code runs as (slow) Python
-    import numba
-
-    try:
-        _resample_rows_kernel = numba.njit(nogil=True, cache=True)(_resample_rows_py)
-    except RuntimeError:  # pragma: no cover - no writable cache location
-        _resample_rows_kernel = numba.njit(nogil=True)(_resample_rows_py)
-except ImportError:  # pragma: no cover
-    _resample_rows_kernel = _resample_rows_py
+_resample_rows_kernel = kernel_jit(_resample_rows_py)
 
 
 def _resample_rows(values: np.ndarray, offsets: np.ndarray, n_samples: int) -> np.ndarray:
@@ -308,6 +309,71 @@ def _resample_rows(values: np.ndarray, offsets: np.ndarray, n_samples: int) -> n
         np.ascontiguousarray(values, dtype=np.float64), offsets, int(n_samples), out
     )
     return out
+
+
+def _view_paths_py(values, offsets, cols, centre, n_joints, jd, keep_root, tangent, start, out):
+    """The whole transform of :class:`ArcLengthResampler` in one pass (joint arc length, no
+    body-size scale): the view of each trajectory, resampled, as positions or unit tangents.
+
+    ``values`` (N, J * jd): every trajectory's rows, trajectory ``b`` in rows
+    ``offsets[b]:offsets[b + 1]``; ``cols``: the input columns of the view's joints;
+    ``centre``: -2 none, -1 the centroid of the ``n_joints`` joints, else the reference joint;
+    ``keep_root``: append the reference; ``out`` (B, n_out, d_view): ``n_out`` positions
+    (minus the first one when ``start``) or ``n_out`` unit tangents of ``n_out + 1`` resampled
+    points (``tangent``). The same arithmetic as :func:`body_centred` (the centroid is the sum
+    of the joints in order divided by their number, as numpy's mean), :func:`select_joints`,
+    :func:`arc_length_resample` and :func:`unit_tangents` (whose norm numpy may sum in another
+    order: within an ulp); ``tests/test_views.py`` checks it against them.
+    """
+    n_out, dv = out.shape[1], out.shape[2]
+    m = n_out + 1 if tangent else n_out
+    n_cols = cols.shape[0]
+    longest = 1
+    for b in range(offsets.shape[0] - 1):
+        longest = max(longest, offsets[b + 1] - offsets[b])
+    view = np.empty((longest, dv))
+    path = np.empty((m, dv))
+    root = np.zeros(jd)
+    for b in range(offsets.shape[0] - 1):
+        lo = offsets[b]
+        count = offsets[b + 1] - lo
+        for t in range(count):
+            row = lo + t
+            if centre == -1:
+                for k in range(jd):
+                    acc = 0.0
+                    for q in range(n_joints):
+                        acc += values[row, q * jd + k]
+                    root[k] = acc / n_joints
+            elif centre >= 0:
+                for k in range(jd):
+                    root[k] = values[row, centre * jd + k]
+            for q in range(n_cols):
+                col = cols[q]
+                value = values[row, col]
+                view[t, q] = value - root[col % jd] if centre != -2 else value
+            if keep_root:
+                for k in range(jd):
+                    view[t, n_cols + k] = root[k]
+        _resample_into(view, 0, count, m, path)
+        if tangent:
+            for j in range(n_out):
+                acc = 0.0
+                for k in range(dv):
+                    step = path[j + 1, k] - path[j, k]
+                    acc += step * step
+                norm = np.sqrt(acc)
+                if not norm > 0.0:
+                    norm = 1.0
+                for k in range(dv):
+                    out[b, j, k] = (path[j + 1, k] - path[j, k]) / norm
+        else:
+            for j in range(n_out):
+                for k in range(dv):
+                    out[b, j, k] = path[j, k] - path[0, k] if start else path[j, k]
+
+
+_view_paths = kernel_jit(_view_paths_py)
 
 
 @register_feature
@@ -440,31 +506,57 @@ class ArcLengthResampler(TransformerMixin, BaseEstimator):
     def transform(self, X) -> np.ndarray:
         """Arc-length-resampled views, shape (n, n_samples, d_view) (or flattened).
 
-        All trajectories at once: their views row by row, then one compiled pass
-        (``_resample_rows``) that equals :func:`arc_length_resample` of every view.
+        All trajectories at once: one compiled pass (``_view_paths``) computes the view of every
+        trajectory, resamples it and takes its tangents; with ``scale=True`` or
+        ``arc_length="per_joint"`` the views are computed row by row (:meth:`view`) and
+        resampled in one compiled pass (``_resample_rows``). Both equal
+        :func:`arc_length_resample` of every view (tests/test_views.py).
         """
         check_is_fitted(self, "joints_")
         self._check()
         trajectories = trajectory_list(X)
-        problems = []
         for i, x in enumerate(trajectories):
             if x.ndim != 2 or x.shape[1] != self.n_dims_:
                 raise ShapeError(
                     f"ArcLengthResampler was fitted on {self.n_dims_}-dimensional trajectories, "
                     f"trajectory {i} has shape {x.shape}"
                 )
-            if x.shape[0] < 1 or not np.isfinite(x).all():
-                problems.append(TrajectoryProblem(i, "empty, or NaN or Inf in positions"))
-        if problems:
+        lengths = np.asarray([x.shape[0] for x in trajectories], dtype=np.int64)
+        rows = np.concatenate(trajectories, axis=0) if trajectories else np.empty((0, 0))
+        if not (lengths.all() and np.isfinite(rows).all()):
+            problems = [
+                TrajectoryProblem(i, "empty, or NaN or Inf in positions")
+                for i, x in enumerate(trajectories)
+                if x.shape[0] < 1 or not np.isfinite(x).all()
+            ]
             raise InvalidTrajectoryError(problems)
         jd = self._joint_dim(self.n_dims_)
         n = int(self.n_samples)
         tangent = self.output == "tangent"
         m = n + 1 if tangent else n
         block = jd if self.arc_length == "per_joint" else None
-        lengths = np.asarray([x.shape[0] for x in trajectories], dtype=np.int64)
         offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
-        views = self.view(np.concatenate(trajectories, axis=0), lengths)
+        if block is None and not self.scale:
+            out = np.empty((lengths.shape[0], n, self.n_dims_out_))
+            if isinstance(self.centre, str):
+                centre = -1
+            else:
+                centre = -2 if self.centre is None else int(self.centre)
+            cols = np.asarray([j * jd + k for j in self.joints_ for k in range(jd)], dtype=np.int64)
+            _view_paths(
+                np.ascontiguousarray(rows, dtype=np.float64),
+                offsets,
+                cols,
+                centre,
+                self.n_dims_ // jd,
+                jd,
+                bool(self.keep_root),
+                tangent,
+                self.normalize == "start",
+                out,
+            )
+            return out.reshape(out.shape[0], -1) if self.flatten else out
+        views = self.view(rows, lengths)
         if block is None:
             paths = _resample_rows(views, offsets, m)
         else:

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from aldmp_torch.errors import ConfigError, ShapeError
+from aldmp_torch.primitives import kernel_jit
 
 __all__ = [
     "KERNEL_TRIPLES",
@@ -311,12 +312,4 @@ def _transform_py(x, n_channels_per_comb, channel_indices, dilations, n_feat, bi
                 channel_start += n_used
 
 
-try:  # numba is a dependency; without it the same code runs as (slow) Python
-    import numba
-
-    try:
-        _transform = numba.njit(nogil=True, cache=True)(_transform_py)
-    except RuntimeError:  # pragma: no cover - no writable cache location
-        _transform = numba.njit(nogil=True)(_transform_py)
-except ImportError:  # pragma: no cover
-    _transform = _transform_py
+_transform = kernel_jit(_transform_py)

@@ -562,17 +562,41 @@ class MiniRocketClassifier(_TrajectoryClassifier):
         self.fit_time_ = time.perf_counter() - start
         return self
 
-    def _scores(self, trajectories: list[np.ndarray]) -> np.ndarray:
+    def _scores(self, panel: np.ndarray) -> np.ndarray:
         from aldmp_torch.recognition.minirocket import minirocket_transform
 
-        features = minirocket_transform(self._panel(trajectories), self.kernels_)
+        features = minirocket_transform(panel, self.kernels_)
         return (features / self.scale_) @ self.coef_.T + self.intercept_
+
+    def _fixed_length_panel(self, X) -> np.ndarray | None:
+        """The panel of an ``(n, length_, d)`` array of finite values in one vectorised step
+        (what arc-length views give), else None (the general path, which also names any bad
+        trajectory). The same float32 values as ``_panel(_prepare_predict(X))``."""
+        if not (
+            isinstance(X, np.ndarray)
+            and X.ndim == 3
+            and X.shape[0] > 0
+            and X.shape[1] == self.length_
+            and X.shape[2] == self.n_dims_
+            and self.normalize in ("none", "start")
+            and np.issubdtype(X.dtype, np.floating)
+        ):
+            return None
+        x = np.asarray(X, dtype=np.float64)
+        if not np.isfinite(x).all():
+            return None
+        if self.normalize == "start":
+            x = x - x[:, :1]
+        return np.ascontiguousarray(x.transpose(0, 2, 1), dtype=np.float32)
 
     def decision_function(self, X) -> np.ndarray:
         """Ridge scores of every class, shape (n, n_classes) (columns follow ``classes_``)."""
-        trajectories = self._prepare_predict(X)
+        check_is_fitted(self, "classes_")
+        panel = self._fixed_length_panel(X)
+        if panel is None:
+            panel = self._panel(self._prepare_predict(X))
         start = time.perf_counter()
-        scores = np.asarray(self._scores(trajectories), dtype=np.float64)
+        scores = np.asarray(self._scores(panel), dtype=np.float64)
         self.predict_time_ = time.perf_counter() - start
         if scores.shape[1] == 1:  # two classes: one score for the second
             scores = np.concatenate([-scores, scores], axis=1)
