@@ -97,12 +97,18 @@ def _random_batch(rng: np.random.Generator, b: int, k_max: int, d: int, spoil: b
     scaling=st.sampled_from(["length", "goal", "none"]),
     interpolation=st.sampled_from(["spline", "hermite"]),
     timed=st.booleans(),
+    n_speed=st.sampled_from([1, 5, 8, 12, 20]),
 )
-def test_kernel_equals_the_torch_reference(seed, b, k_max, d, spoil, scaling, interpolation, timed):
+def test_kernel_equals_the_torch_reference(
+    seed, b, k_max, d, spoil, scaling, interpolation, timed, n_speed
+):
     """Random ragged batches (garbage padding, non-uniform times, some spoilt trajectories):
-    same values to rounding, same validity, same problem reports."""
+    same values to rounding, same validity, same problem reports. ``n_speed`` = 8 takes the
+    speed fit's windowed path in float64, the others its per-basis-function path."""
     pos, t, lengths = _random_batch(np.random.default_rng(seed), b, k_max, d, spoil)
-    cfg = ALDMPConfig(scaling=scaling, interpolation=interpolation, n_basis=7, n_speed_basis=5)
+    cfg = ALDMPConfig(
+        scaling=scaling, interpolation=interpolation, n_basis=7, n_speed_basis=n_speed
+    )
     kernel, ref = _both(pos, t if timed else None, lengths, cfg, dt=0.01)
     _assert_same(kernel, ref)
 
@@ -175,43 +181,33 @@ def test_auto_backend_and_its_limits(demo_2d):
         fit_aldmp(pos.detach(), t, backend="cuda")
 
 
-def _speed_scratch(m: int, k: int) -> tuple:
-    """The scratch arrays of ``speed_weights`` for M basis functions and K samples."""
-    return (
-        np.empty((m, m)),
-        np.empty(m),
-        np.empty((m, k)),
-        np.empty((4, k)),
-        np.empty(k, dtype=np.int64),
-        np.empty((2, m), dtype=np.int64),
-    )
-
-
 def test_speed_solve_reports_a_matrix_it_cannot_factor():
     """The solve of eq. (28) returns False (the trajectory goes to torch) instead of writing
     weights that are not finite, here because of a NaN arc length."""
-    from aldmp_torch.primitives._uniform_kernel import speed_weights
+    from aldmp_torch.primitives._uniform_kernel import speed_scratch, speed_weights
     from aldmp_torch.primitives.basis import basis_centers, basis_widths
 
     c = basis_centers(5, 2.0)
     smov = np.array([0.0, 0.5, np.nan, 1.0])
     out = np.full((1, 5), 7.0)
     args = (np.zeros((1, 1)), 0, False, 0.1, 4, 1.0, c.numpy(), basis_widths(c).numpy(), 2.0, 1e-8)
-    assert not speed_weights(smov, *args, *_speed_scratch(5, 4), out)
+    assert not speed_weights(smov, *args, speed_scratch(5, 4), out)
     assert (out == 7.0).all()
     smov[2] = 0.75
-    assert speed_weights(smov, *args, *_speed_scratch(5, 4), out)
+    assert speed_weights(smov, *args, speed_scratch(5, 4), out)
     assert np.isfinite(out).all()
 
 
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
 @pytest.mark.parametrize("alpha_x", [0.5, 2.0, 8.0, 40.0])
-@pytest.mark.parametrize("m", [1, 2, 5, 20, 60])
-def test_speed_basis_sums_match_the_softmax(m, alpha_x):
-    """The speed fit's basis (runs of samples a basis function matters on, no shift by the
-    largest logit, the vectorised exponential) against ``normalized_basis`` of the torch code,
-    on phases that fall along the samples, with pauses (repeated arc lengths)."""
+@pytest.mark.parametrize("m", [1, 2, 5, 8, 20, 60])
+def test_speed_basis_sums_match_the_softmax(m, alpha_x, dtype):
+    """The speed fit's basis (windows or runs of samples a basis function matters on, no shift
+    by the largest logit, the vectorised exponential; float32's cut and exponentials for float32
+    data) against ``normalized_basis`` of the torch code in float64, on phases that fall along
+    the samples, with pauses (repeated arc lengths)."""
     from aldmp_torch.primitives._aldmp_core import speed_weights as _fit_speed
-    from aldmp_torch.primitives._uniform_kernel import speed_weights
+    from aldmp_torch.primitives._uniform_kernel import speed_scratch, speed_weights
     from aldmp_torch.primitives.aldmp import ALDMPConfig
     from aldmp_torch.primitives.basis import basis_centers, basis_widths
 
@@ -220,17 +216,105 @@ def test_speed_basis_sums_match_the_softmax(m, alpha_x):
     smov = np.sort(rng.uniform(0, 2.5, k))
     smov[0] = 0.0
     smov[40:55] = smov[40]  # a pause
-    t = np.cumsum(rng.uniform(0.01, 0.05, k))[None]
+    t = np.cumsum(rng.uniform(0.01, 0.05, k))[None].astype(dtype)
     c = basis_centers(m, alpha_x)
     out = np.empty((1, m))
     args = (t, 0, True, 0.0, k, smov[-1], c.numpy(), basis_widths(c).numpy(), alpha_x, 1e-8)
-    assert speed_weights(smov, *args, *_speed_scratch(m, k), out)
+    assert speed_weights(smov, *args, speed_scratch(m, k), out)
     cfg = ALDMPConfig(n_speed_basis=m, alpha_x=alpha_x)
-    s, ct = torch.tensor(smov)[None], torch.tensor(t)
+    s, ct = torch.tensor(smov)[None], torch.tensor(t).double()
     ref = _fit_speed(s, ct, torch.tensor([k]), s[:, -1], cfg)
-    torch.testing.assert_close(
-        torch.tensor(out), ref, rtol=1e-6, atol=1e-6 * float(ref.abs().max())
-    )
+    tol = 1e-6 if dtype == np.float64 else 1e-5
+    torch.testing.assert_close(torch.tensor(out), ref, rtol=tol, atol=tol * float(ref.abs().max()))
+
+
+@pytest.mark.parametrize("eps", [float(np.finfo(np.float64).eps), float(np.finfo(np.float32).eps)])
+@pytest.mark.parametrize("alpha_x", [0.5, 2.0, 8.0, 40.0])
+@pytest.mark.parametrize("m", [1, 2, 5, 8, 9, 20, 60])
+def test_speed_basis_cut_leaves_out_less_than_the_unit_roundoff(m, alpha_x, eps):
+    """The bound behind the speed fit's banded basis, on a dense grid of phases of the whole
+    range [exp(-alpha_x), 1] (eqs. 24-26), in float64: the largest logit of a phase is at least
+    -2; the terms below the cut of ``negligible_logit`` weigh below eps / 2 of the sum; and
+    where the windowed path runs (its test on ``lim`` passes), every term outside the window of
+    a phase is below the cut."""
+    from aldmp_torch.primitives._uniform_kernel import _BAND, negligible_logit
+    from aldmp_torch.primitives.basis import basis_centers, basis_widths
+
+    c = basis_centers(m, alpha_x).numpy()
+    h = basis_widths(basis_centers(m, alpha_x)).numpy()
+    x = np.concatenate([np.geomspace(np.exp(-alpha_x), 1.0, 20_001), c])
+    logits = -h * (x[:, None] - c) ** 2  # (phases, m)
+    assert logits.max(axis=1).min() >= -2.0 - 1e-12
+    cut = negligible_logit(eps, m)
+    terms = np.exp(logits)
+    left_out = np.where(logits < cut, terms, 0.0).sum(axis=1) / terms.sum(axis=1)
+    assert left_out.max() <= eps / 2
+    reach = np.sqrt(-cut / h)
+    down, up = c - reach, c + reach
+    if m < _BAND or any(down[i] < up[i + _BAND] for i in range(m - _BAND)):
+        return  # the per-basis-function path
+    first = np.minimum((x[:, None] <= down).sum(axis=1), m - 1)  # first i with x > down[i]
+    w = np.minimum(first, m - _BAND)
+    i = np.arange(m)
+    outside = (i < w[:, None]) | (i >= w[:, None] + _BAND)
+    assert (logits[outside] <= cut + 1e-9).all()
+
+
+def test_windowed_speed_path_runs_for_the_default_float32_fit():
+    """The windowed path (one pass over the samples) covers the default float32 fit (M = 20,
+    alpha_x = 2); float64 needs a wider window there and takes the per-basis-function path."""
+    from aldmp_torch.primitives._uniform_kernel import _BAND, negligible_logit
+    from aldmp_torch.primitives.basis import basis_centers, basis_widths
+
+    cfg = ALDMPConfig()
+    c = basis_centers(cfg.n_speed_basis, cfg.alpha_x).numpy()
+    h = basis_widths(basis_centers(cfg.n_speed_basis, cfg.alpha_x)).numpy()
+    for eps, windowed in ((np.finfo(np.float32).eps, True), (np.finfo(np.float64).eps, False)):
+        reach = np.sqrt(-negligible_logit(float(eps), c.shape[0]) / h)
+        fits = all(c[i] - reach[i] >= c[i + _BAND] + reach[i + _BAND] for i in range(20 - _BAND))
+        assert fits == windowed
+
+
+def test_float32_speed_fit_matches_the_float64_fit_of_the_same_data(kit):
+    """float32 data: the speed fit's float32 basis (float32 cut and exponentials) against the
+    torch reference in float64 on the same (float32) numbers, on the test demonstrations and
+    a batch of minimum-jerk movements: within 1e-5 relative (the float32 bound of the speed
+    weights in tests/test_aldmp.py), with float32 outputs."""
+    demos = [
+        kit.make_demo(p, tm) for p in ("curved_2d", "sharp_2d", "helix_3d") for tm in kit.TIMINGS
+    ]
+    pos, t, lengths = kit.pad_batch(demos)
+    pos32, t32 = pos.float(), t.float()
+    k32 = fit_aldmp(pos32, t32, lengths, backend="numba")
+    ref = fit_aldmp(pos32.double(), t32.double(), lengths, backend="torch")
+    assert k32.speed_weights.dtype == torch.float32
+    assert kit.rel_change(k32.speed_weights, ref.speed_weights) < 1e-5
+    rng = np.random.default_rng(5)
+    u = torch.linspace(0, 1, 200, dtype=torch.float64)
+    p = (10 * u**3 - 15 * u**4 + 6 * u**5).view(1, -1, 1)
+    goal = torch.tensor(rng.normal(size=(64, 1, 3)))
+    wiggle = torch.tensor(rng.uniform(0.2, 1.2, (64, 1, 3)))
+    x32 = (goal * p + wiggle * torch.sin(torch.pi * 2.0 * p)).float()
+    k32 = fit_aldmp(x32, backend="numba")
+    ref = fit_aldmp(x32.double(), backend="torch")
+    err = (k32.speed_weights.double() - ref.speed_weights).norm(dim=1)
+    assert float((err / ref.speed_weights.norm(dim=1)).max()) < 1e-5
+
+
+def test_vectorised_float32_exponential_is_within_two_ulp():
+    from aldmp_torch.primitives._uniform_kernel import exp_flat
+
+    a = -np.concatenate([np.linspace(0, 87, 100_001), np.geomspace(1e-30, 1.0, 1001)])
+    a32 = a.astype(np.float32).astype(np.float64)
+    out = a.copy()
+    exp_flat(out, np.empty(a.shape[0], dtype=np.int64), a.shape[0], True)
+    exact = np.exp(a32)
+    assert (out.astype(np.float32) == out).all()  # float32 values
+    ulp = np.spacing(exact.astype(np.float32)).astype(np.float64)
+    assert (np.abs(out - exact) <= 2 * ulp).all()
+    out = a.copy()
+    exp_flat(out, np.empty(a.shape[0], dtype=np.int64), a.shape[0], False)
+    np.testing.assert_allclose(out, np.exp(a), rtol=2.3e-16, atol=0)
 
 
 def test_vectorised_exponential_is_within_one_ulp():

@@ -164,12 +164,7 @@ def uniform_targets(
     grid = np.empty(n_out)
     for q in range(n_out):
         grid[q] = q / (n_out - 1)
-    gram = np.empty((n_speed, n_speed))
-    rhs_v = np.empty(n_speed)
-    basis = np.empty((n_speed if want_speed else 0, k_pad))
-    work = np.empty((4, k_pad))
-    bits = np.empty(k_pad, dtype=np.int64)
-    span = np.empty((2, n_speed), dtype=np.int64)
+    speed_buf = speed_scratch(n_speed, k_pad if want_speed else 0)
     for b in range(lo, hi):
         n = lengths[b]
         status[b] = STATUS_DEFER
@@ -284,22 +279,26 @@ def uniform_targets(
             widths,
             alpha_x,
             regularization,
-            gram,
-            rhs_v,
-            basis,
-            work,
-            bits,
-            span,
+            speed_buf,
             v_out,
         ):
             continue  # no finite solution of eq. (28) here: torch decides
         status[b] = STATUS_OK
 
 
-_NEGLIGIBLE_LOGIT = -40.0  # exp(-40) = 4e-18: below float64 resolution next to the largest term
 _LOG2E = 1.4426950408889634
 _LN2_HI = 6.93147180369123816490e-01  # ln 2 in two parts (Cody and Waite): n ln 2 is exact
 _LN2_LO = 1.90821492927058770002e-10
+# The same in float32: ln 2 = 0.693359375 (9 bits: n ln2_hi is exact for |n| < 2^15) + ln2_lo.
+_LOG2E_F32 = np.float32(_LOG2E)
+_LN2_HI_F32 = np.float32(0.693359375)
+_LN2_LO_F32 = np.float32(-2.12194440054690583e-04)
+_HALF_F32 = np.float32(0.5)
+_T0, _T1, _T2, _T3, _T4, _T5, _T6, _T7 = (np.float32(1.0 / math.factorial(q)) for q in range(8))
+_BIAS_F32 = np.int32(127)
+_SHIFT_F32 = np.int32(23)
+#: Width of the window of basis functions the banded speed fit evaluates at each sample.
+_BAND = 8
 
 
 @kernel_jit(fastmath={"contract"}, inline="always")
@@ -327,6 +326,24 @@ def _exp_parts(x):
     return p, (ni + 1023) << 52
 
 
+@kernel_jit(fastmath={"contract"}, inline="always")
+def _exp_parts_f32(x):
+    """:func:`_exp_parts` in float32 arithmetic for a float32 ``-87 < x <= 0``, with the Taylor
+    polynomial of degree 7 (truncation below 6e-9 relative, a tenth of float32's unit
+    roundoff); ``2^n`` as the bits of a float32."""
+    ni = -np.int32(_HALF_F32 - x * _LOG2E_F32)
+    nf = np.float32(ni)
+    r = (x - nf * _LN2_HI_F32) - nf * _LN2_LO_F32
+    p = _T7 * r + _T6
+    p = p * r + _T5
+    p = p * r + _T4
+    p = p * r + _T3
+    p = p * r + _T2
+    p = p * r + _T1
+    p = p * r + _T0
+    return p, (ni + _BIAS_F32) << _SHIFT_F32
+
+
 @kernel_jit(fastmath={"contract"})
 def exp_into(a, out, row, bits, lo, hi):
     """``out[row, k] = exp(a[k])`` for ``lo <= k < hi``, ``-700 < a[k] <= 0``; ``out`` is 2-D
@@ -345,18 +362,84 @@ def exp_into(a, out, row, bits, lo, hi):
 
 
 @kernel_jit(fastmath={"contract"})
-def gaussian_into(x, c, h, out, row, bits, total, lo, hi):
-    """``out[row, k] = exp(-h (x[k] - c)^2)`` as :func:`exp_into` (the logit must be above
-    -700), added to ``total[k]``, for ``lo <= k < hi``: one basis function of eqs. (25)-(26)
-    over a run of samples."""
-    for k in range(lo, hi):
-        e = x[k] - c
-        out[row, k], bits[k] = _exp_parts(-h * (e * e))
-    scale = bits.view(np.float64)
-    for k in range(lo, hi):
-        value = out[row, k] * scale[k]
-        out[row, k] = value
-        total[k] += value
+def exp_flat(a, bits, n, single):
+    """``a[k] = exp(a[k])`` in place for ``k < n``, ``-700 < a[k] <= 0`` (as :func:`exp_into`);
+    with ``single``, ``exp(float32(a[k]))`` in float32 arithmetic (:func:`_exp_parts_f32`,
+    ``-87 < a[k]``), within 2 ulp of float32 of its exact value (tests/test_uniform_kernel.py).
+    ``bits``: int64 scratch of length >= n."""
+    if single:
+        bits32 = bits.view(np.int32)
+        for k in range(n):
+            p, bits32[k] = _exp_parts_f32(np.float32(a[k]))
+            a[k] = p
+        scale32 = bits32.view(np.float32)
+        for k in range(n):
+            a[k] *= scale32[k]
+    else:
+        for k in range(n):
+            a[k], bits[k] = _exp_parts(a[k])
+        scale = bits.view(np.float64)
+        for k in range(n):
+            a[k] *= scale[k]
+
+
+@kernel_jit(fastmath={"contract"})
+def gaussian_into(x, c, h, out, row, bits, total, lo, hi, single):
+    """``out[row, k] = exp(-h (x[k] - c)^2)`` as :func:`exp_flat` (the logit must be above
+    -700, or -87 with ``single``), added to ``total[k]``, for ``lo <= k < hi``: one basis
+    function of eqs. (25)-(26) over a run of samples."""
+    if single:
+        bits32 = bits.view(np.int32)
+        for k in range(lo, hi):
+            e = x[k] - c
+            p, bits32[k] = _exp_parts_f32(np.float32(-h * (e * e)))
+            out[row, k] = p
+        scale32 = bits32.view(np.float32)
+        for k in range(lo, hi):
+            value = out[row, k] * scale32[k]
+            out[row, k] = value
+            total[k] += value
+    else:
+        for k in range(lo, hi):
+            e = x[k] - c
+            out[row, k], bits[k] = _exp_parts(-h * (e * e))
+        scale = bits.view(np.float64)
+        for k in range(lo, hi):
+            value = out[row, k] * scale[k]
+            out[row, k] = value
+            total[k] += value
+
+
+@kernel_jit(inline="always")
+def negligible_logit(eps, m):
+    """The logit below which a term of the speed basis is left out, for data of machine epsilon
+    ``eps`` and ``m`` basis functions: ``-(2 + log(m - 1) + log(2 / eps))``.
+
+    The largest term of a sample is at least ``exp(-2)`` (see :func:`speed_weights`) and at
+    most ``m - 1`` terms are left out, each below ``exp(-2) eps / (2 (m - 1))``: what is left
+    out weighs below ``eps / 2`` (the unit roundoff of the data's dtype) of the sum, so the
+    normalised basis is the full softmax of eqs. (22), (27) to within its own rounding
+    (tests/test_uniform_kernel.py checks the bound). m = 20: -41.7 in float64, -21.5 in float32.
+    """
+    return -(2.0 + math.log(max(m - 1, 1)) + math.log(2.0 / eps))
+
+
+@kernel_jit
+def speed_scratch(m, k):
+    """The scratch arrays of :func:`speed_weights` for ``m`` basis functions and ``k`` samples,
+    one tuple (allocate once, reuse for every trajectory)."""
+    w = max(m, _BAND)
+    return (
+        np.empty((w, m + _BAND)),  # band: the normal matrix, then its Cholesky factor
+        np.empty(m + _BAND),  # rhs: right-hand side, then the solution
+        np.empty((m, k)),  # basis: per basis function (runs)
+        np.empty(_BAND * k),  # vals: per sample (windows)
+        np.empty((4, k)),  # work: logits, phases, targets, sums
+        np.empty(_BAND * k, dtype=np.int64),  # bits: exponent bits of the exponentials
+        np.empty((2, m), dtype=np.int64),  # span: the runs
+        np.empty(k, dtype=np.int64),  # start: the windows
+        np.empty((2, m)),  # lim: where each basis function matters
+    )
 
 
 @kernel_jit
@@ -372,12 +455,7 @@ def speed_weights(
     widths,
     alpha_x,
     regularization,
-    gram,
-    rhs,
-    basis,
-    work,
-    bits,
-    span,
+    scratch,
     v_out,
 ):
     """Ridge least squares of eq. (28) for trajectory ``b``, written to ``v_out[b]``.
@@ -387,26 +465,39 @@ def speed_weights(
     repeats the last segment), the target ``(s_dot - 1) / x`` and the normalised basis; the ridge
     term is ``regularization`` times the mean diagonal of the normal matrix (at least 1e-12).
 
-    Work is done a basis function at a time over the samples where it matters. A logit
-    ``-h_i (x - c_i)^2`` is below -40 outside ``c_i -+ sqrt(40 / h_i)``; the phase falls along
-    the samples, so the samples inside form one run ``span[:, i]``, found by two pointers.
-    The largest logit of a sample is at least -2: with ``h_i = 2 / (c_i - c_{i+1})^2`` (eq. 26)
-    a phase ``x = c_i - u (c_i - c_{i+1})``, ``u`` in [0, 1], between two centres has logit
-    ``-2 u^2`` for ``c_i``; with M = 1 the logit is ``-(1 - x)^2 > -1``. So the terms left
-    out weigh below 1e-16 of a sum above exp(-2), the softmax needs no shift by its maximum,
-    and a sum below 0.13 (which the basis cannot give) is deferred. The exponentials run
-    vectorised (:func:`gaussian_into`) over each run; the normal matrix is banded, its entries
-    dot products over overlapping runs.
+    The basis is banded in the phase. A logit ``-h_i (x - c_i)^2`` is below the cut of
+    :func:`negligible_logit` outside ``c_i -+ sqrt(cut / h_i)`` (``lim``), and what is left out
+    weighs below the unit roundoff of the data's dtype. The largest logit of a sample is at least
+    -2: with ``h_i = 2 / (c_i - c_{i+1})^2`` (eq. 26) a phase ``x = c_i - u (c_i - c_{i+1})``,
+    ``u`` in [0, 1], between two centres has logit ``-2 u^2`` for ``c_i``; with M = 1 the logit
+    is ``-(1 - x)^2 > -1``. So the softmax needs no shift by its maximum, and a sum below 0.13
+    (which the basis cannot give) is deferred. Two basis functions meet only where both matter,
+    so the normal matrix is banded; it is factored (Cholesky) and solved in its band.
 
-    ``gram`` (M, M), ``rhs`` (M,), ``basis`` (M, K), ``work`` (4, K), ``bits`` (K,) int64 and
-    ``span`` (2, M) int64 are scratch. Returns False (and writes nothing) when a sum of basis
-    terms is below 0.13, the Cholesky factorisation meets a non-positive pivot or the solution is
-    not finite; the inputs are checked beforehand, so none of these should happen.
+    Where the basis functions that matter at any phase fit in a window of ``_BAND`` (float32
+    data and M = 20, alpha_x = 2: at most 7), each sample gets the window that starts at its
+    first one (:func:`_band_normal_equations`, one pass over the samples). Otherwise the work
+    is done a basis function at a time over its run of samples (:func:`_run_normal_equations`).
+
+    Precision: float64 throughout for float64 data (``t.dtype``). For float32 data the cut is
+    float32's and the exponentials are evaluated in float32 (within 2 ulp of float32, on logits
+    computed in float64): the torch reference computes this design matrix in float32 too (the
+    softmax in the data's dtype), so the basis is the same to float32 rounding; the sums, the
+    normal matrix, the factorisation and the solves stay float64.
+
+    ``scratch`` is :func:`speed_scratch` ``(M, K)``. Returns False (and writes nothing) when a
+    sum of basis terms is below 0.13, the Cholesky factorisation meets a non-positive pivot or
+    the solution is not finite; the inputs are checked beforehand, so none of these should
+    happen.
     """
+    band, rhs, basis, vals, work, bits, span, start, lim = scratch
     m = centers.shape[0]
     if not alpha_x <= 700.0:  # the phase would underflow (exp_into's range): torch decides
         return False
-    arg, xk, target, inv_total = work[0], work[1], work[2], work[3]
+    eps = np.finfo(t.dtype).eps
+    single = eps > 1e-10  # float32 data
+    cut = -negligible_logit(eps, m)
+    arg, xk, target = work[0], work[1], work[2]
     for k in range(n):
         arg[k] = -alpha_x * smov[k] / length
     exp_into(arg, work, 1, bits, 0, n)  # the phase, eq. (24), in xk
@@ -415,13 +506,224 @@ def speed_weights(
         dt_k = (t[b, seg + 1] - t[b, seg]) if has_t else dt
         dt_k = dt_k if dt_k > 1e-300 else 1e-300
         target[k] = ((smov[seg + 1] - smov[seg]) / dt_k - 1.0) / xk[k]
-        inv_total[k] = 0.0
+    for i in range(m):
+        reach = math.sqrt(cut / widths[i])
+        lim[0, i], lim[1, i] = centers[i] - reach, centers[i] + reach
+    q = -1
+    if m >= _BAND:
+        q = _band_normal_equations(
+            xk, target, n, centers, widths, single, lim, vals, bits, start, band, rhs
+        )
+    if q == -1:  # the window is too narrow for this basis (or M < _BAND)
+        q = _run_normal_equations(
+            xk, work, n, centers, widths, single, lim, basis, bits, span, work[3], band, rhs
+        )
+    if q < 0 or not _band_solve(band, rhs, m, q, regularization):
+        return False
+    for i in range(m):
+        v_out[b, i] = rhs[i]
+    return True
+
+
+@kernel_jit(fastmath={"contract"})
+def _band_normal_equations(
+    xk, target, n, centers, widths, single, lim, vals, bits, start, band, rhs
+):
+    """Normal equations of eq. (28), one window of ``_BAND`` basis functions per sample.
+
+    Sample ``k`` gets the window that starts at the first basis function that matters there
+    (``start[k]``, at most ``M - _BAND``; the phase falls along the samples, so the start is
+    found by one pointer). All ``_BAND`` logits of the window are computed, then exponentiated
+    in one vectorised pass (:func:`exp_flat`); the sums of products of a window are kept in
+    registers while consecutive samples share it (``g<a><b>``: entry ``(start + a, start + b)``)
+    and added to the band (``band[b - a, start + a]``) when the window moves.
+
+    Returns the half bandwidth ``_BAND - 1``; -1 (nothing written) where a basis function past
+    the window can matter (``lim``); -2 where a sum of basis terms is below 0.13.
+    """
+    m = centers.shape[0]
+    floor = -87.0 if single else -700.0  # exp_flat's range; such terms weigh nothing
+    for i in range(m - _BAND):
+        # Phases just above lim[0, i] have their first basis function at i (lim[0] falls):
+        # the basis functions past the window must not matter there.
+        if lim[0, i] < lim[1, i + _BAND]:
+            return -1
+    first = 0
+    for k in range(n):
+        x = xk[k]
+        while first < m - 1 and not x > lim[0, first]:
+            first += 1
+        w = min(first, m - _BAND)
+        start[k] = w
+        q = k * _BAND
+        for a in range(_BAND):
+            e = x - centers[w + a]
+            vals[q + a] = max(-widths[w + a] * (e * e), floor)
+    exp_flat(vals, bits, n * _BAND, single)
+    for o in range(_BAND):
+        for i in range(m):
+            band[o, i] = 0.0
+    for i in range(m):
+        rhs[i] = 0.0
+    g00 = g11 = g22 = g33 = g44 = g55 = g66 = g77 = 0.0
+    g01 = g12 = g23 = g34 = g45 = g56 = g67 = 0.0
+    g02 = g13 = g24 = g35 = g46 = g57 = 0.0
+    g03 = g14 = g25 = g36 = g47 = 0.0
+    g04 = g15 = g26 = g37 = 0.0
+    g05 = g16 = g27 = 0.0
+    g06 = g17 = 0.0
+    g07 = 0.0
+    r0 = r1 = r2 = r3 = r4 = r5 = r6 = r7 = 0.0
+    cur = start[0]
+    for k in range(n + 1):
+        w = start[k] if k < n else -1
+        if w != cur:  # a new window: its sums go into the band
+            band[0, cur + 0] += g00
+            band[0, cur + 1] += g11
+            band[0, cur + 2] += g22
+            band[0, cur + 3] += g33
+            band[0, cur + 4] += g44
+            band[0, cur + 5] += g55
+            band[0, cur + 6] += g66
+            band[0, cur + 7] += g77
+            band[1, cur + 0] += g01
+            band[1, cur + 1] += g12
+            band[1, cur + 2] += g23
+            band[1, cur + 3] += g34
+            band[1, cur + 4] += g45
+            band[1, cur + 5] += g56
+            band[1, cur + 6] += g67
+            band[2, cur + 0] += g02
+            band[2, cur + 1] += g13
+            band[2, cur + 2] += g24
+            band[2, cur + 3] += g35
+            band[2, cur + 4] += g46
+            band[2, cur + 5] += g57
+            band[3, cur + 0] += g03
+            band[3, cur + 1] += g14
+            band[3, cur + 2] += g25
+            band[3, cur + 3] += g36
+            band[3, cur + 4] += g47
+            band[4, cur + 0] += g04
+            band[4, cur + 1] += g15
+            band[4, cur + 2] += g26
+            band[4, cur + 3] += g37
+            band[5, cur + 0] += g05
+            band[5, cur + 1] += g16
+            band[5, cur + 2] += g27
+            band[6, cur + 0] += g06
+            band[6, cur + 1] += g17
+            band[7, cur + 0] += g07
+            rhs[cur + 0] += r0
+            rhs[cur + 1] += r1
+            rhs[cur + 2] += r2
+            rhs[cur + 3] += r3
+            rhs[cur + 4] += r4
+            rhs[cur + 5] += r5
+            rhs[cur + 6] += r6
+            rhs[cur + 7] += r7
+            g00 = g11 = g22 = g33 = g44 = g55 = g66 = g77 = 0.0
+            g01 = g12 = g23 = g34 = g45 = g56 = g67 = 0.0
+            g02 = g13 = g24 = g35 = g46 = g57 = 0.0
+            g03 = g14 = g25 = g36 = g47 = 0.0
+            g04 = g15 = g26 = g37 = 0.0
+            g05 = g16 = g27 = 0.0
+            g06 = g17 = 0.0
+            g07 = 0.0
+            r0 = r1 = r2 = r3 = r4 = r5 = r6 = r7 = 0.0
+            cur = w
+        if k == n:
+            break
+        q = k * _BAND
+        v0 = vals[q + 0]
+        v1 = vals[q + 1]
+        v2 = vals[q + 2]
+        v3 = vals[q + 3]
+        v4 = vals[q + 4]
+        v5 = vals[q + 5]
+        v6 = vals[q + 6]
+        v7 = vals[q + 7]
+        total = v0 + v1 + v2 + v3 + v4 + v5 + v6 + v7
+        if not total > 0.13:  # above exp(-2) (NaN lands here too)
+            return -2
+        inv = 1.0 / total
+        v0 *= inv
+        v1 *= inv
+        v2 *= inv
+        v3 *= inv
+        v4 *= inv
+        v5 *= inv
+        v6 *= inv
+        v7 *= inv
+        tk = target[k]
+        r0 += v0 * tk
+        r1 += v1 * tk
+        r2 += v2 * tk
+        r3 += v3 * tk
+        r4 += v4 * tk
+        r5 += v5 * tk
+        r6 += v6 * tk
+        r7 += v7 * tk
+        g00 += v0 * v0
+        g11 += v1 * v1
+        g22 += v2 * v2
+        g33 += v3 * v3
+        g44 += v4 * v4
+        g55 += v5 * v5
+        g66 += v6 * v6
+        g77 += v7 * v7
+        g01 += v0 * v1
+        g12 += v1 * v2
+        g23 += v2 * v3
+        g34 += v3 * v4
+        g45 += v4 * v5
+        g56 += v5 * v6
+        g67 += v6 * v7
+        g02 += v0 * v2
+        g13 += v1 * v3
+        g24 += v2 * v4
+        g35 += v3 * v5
+        g46 += v4 * v6
+        g57 += v5 * v7
+        g03 += v0 * v3
+        g14 += v1 * v4
+        g25 += v2 * v5
+        g36 += v3 * v6
+        g47 += v4 * v7
+        g04 += v0 * v4
+        g15 += v1 * v5
+        g26 += v2 * v6
+        g37 += v3 * v7
+        g05 += v0 * v5
+        g16 += v1 * v6
+        g27 += v2 * v7
+        g06 += v0 * v6
+        g17 += v1 * v7
+        g07 += v0 * v7
+    return _BAND - 1
+
+
+@kernel_jit(fastmath={"contract"})
+def _run_normal_equations(
+    xk, work, n, centers, widths, single, lim, basis, bits, span, total, band, rhs
+):
+    """Normal equations of eq. (28), a basis function at a time over its run of samples.
+
+    The samples where basis function ``i`` matters (``lim``) form one run ``span[:, i]``,
+    found by two pointers (the phase falls along the samples); its terms are computed in one
+    vectorised pass (:func:`gaussian_into`) into ``basis[i]`` and summed into ``total``; the
+    normal matrix's entries are dot products over the overlaps of two runs.
+
+    Returns the half bandwidth (the farthest pair of overlapping runs), or -2 where a sum of
+    basis terms is below 0.13.
+    """
+    m = centers.shape[0]
+    for k in range(n):
+        total[k] = 0.0
     lo, hi = 0, 0
     prev_up, prev_down = math.inf, math.inf
     for i in range(m):
-        ci, wi = centers[i], widths[i]
-        reach = math.sqrt(-_NEGLIGIBLE_LOGIT / wi)
-        up, down = ci + reach, ci - reach
+        down, up = lim[0, i], lim[1, i]
         if up > prev_up:  # the runs move forward with falling centres; else search afresh
             lo = 0
         if down > prev_down:
@@ -433,50 +735,66 @@ def speed_weights(
             hi += 1
         hi = max(hi, lo)
         span[0, i], span[1, i] = lo, hi
-        gaussian_into(xk, ci, wi, basis, i, bits, inv_total, lo, hi)
+        gaussian_into(xk, centers[i], widths[i], basis, i, bits, total, lo, hi, single)
     for k in range(n):
-        if not inv_total[k] > 0.13:  # above exp(-2) (NaN lands here too)
-            return False
-        inv_total[k] = 1.0 / inv_total[k]
+        if not total[k] > 0.13:  # above exp(-2) (NaN lands here too)
+            return -2
+        total[k] = 1.0 / total[k]
     for i in range(m):
         for k in range(span[0, i], span[1, i]):
-            basis[i, k] *= inv_total[k]
+            basis[i, k] *= total[k]
+    q = 0
+    for i in range(m):
+        for j in range(m - 1, i + q, -1):
+            if max(span[0, i], span[0, j]) < min(span[1, i], span[1, j]):
+                q = j - i
+                break
     for i in range(m):
         lo, hi = span[0, i], span[1, i]
         rhs[i] = _dot(basis, i, work, 2, lo, hi)  # work[2]: the targets
-        for j in range(i, m):
+        for j in range(i, min(m, i + q + 1)):
             a, z = max(lo, span[0, j]), min(hi, span[1, j])
-            gram[i, j] = _dot(basis, i, basis, j, a, z) if z > a else 0.0
+            band[j - i, i] = _dot(basis, i, basis, j, a, z) if z > a else 0.0
+    return q
+
+
+@kernel_jit(fastmath={"contract"})
+def _band_solve(band, rhs, m, q, regularization):
+    """Solve ``(G + lam I) v = rhs`` in place (``v`` in ``rhs``) for the symmetric ``G`` of half
+    bandwidth ``q`` stored by diagonals, ``band[o, i] = G[i, i + o]``; ``lam`` is
+    ``regularization`` times the mean diagonal (at least 1e-12), as the torch reference's.
+    Banded Cholesky (the factor overwrites the band: ``L[i, j]`` in ``band[i - j, j]``) and
+    the two triangular solves. False on a non-positive pivot or a solution that is not finite.
+    """
     trace = 0.0
     for i in range(m):
-        trace += gram[i, i]
+        trace += band[0, i]
     lam = max(regularization * trace / m, 1e-12)
-    # Cholesky factor L (lower, in the lower triangle of gram; the upper triangle holds G).
     for i in range(m):
-        for j in range(i + 1):
-            acc = (gram[j, i] + lam) if i == j else gram[j, i]
-            acc -= _dot(gram, i, gram, j, 0, j)
+        first = max(0, i - q)
+        for j in range(first, i + 1):
+            acc = (band[0, i] + lam) if i == j else band[i - j, j]
+            for p in range(first, j):
+                acc -= band[i - p, p] * band[j - p, p]
             if i == j:
                 if not acc > 0.0:
                     return False
-                gram[i, i] = math.sqrt(acc)
+                band[0, i] = math.sqrt(acc)
             else:
-                gram[i, j] = acc / gram[j, j]
+                band[i - j, j] = acc / band[0, j]
     for i in range(m):  # forward: L z = rhs
         acc = rhs[i]
-        for q in range(i):
-            acc -= gram[i, q] * rhs[q]
-        rhs[i] = acc / gram[i, i]
+        for p in range(max(0, i - q), i):
+            acc -= band[i - p, p] * rhs[p]
+        rhs[i] = acc / band[0, i]
     for i in range(m - 1, -1, -1):  # backward: L^T v = z
         acc = rhs[i]
-        for q in range(i + 1, m):
-            acc -= gram[q, i] * rhs[q]
-        rhs[i] = acc / gram[i, i]
+        for p in range(i + 1, min(m, i + q + 1)):
+            acc -= band[p - i, i] * rhs[p]
+        rhs[i] = acc / band[0, i]
     for i in range(m):
         if not math.isfinite(rhs[i]):
             return False
-    for i in range(m):
-        v_out[b, i] = rhs[i]
     return True
 
 
