@@ -167,38 +167,50 @@ def fit_minirocket_kernels(
     return MiniRocketKernels.from_arrays(arrays, n_channels=int(panel.shape[1]))
 
 
-def minirocket_transform(panel: np.ndarray, kernels: MiniRocketKernels) -> np.ndarray:
+def minirocket_transform(
+    panel: np.ndarray, kernels: MiniRocketKernels, *, channels_last: bool = False
+) -> np.ndarray:
     """MiniRocket features of a panel (the project's implementation, float32).
 
     Parameters
     ----------
-    panel : ndarray, shape (n, channels, length)
+    panel : ndarray, shape (n, channels, length), or (n, length, channels) with channels_last
         ``channels`` must be ``kernels.n_channels``; any length >= 9 (usually the fitted one).
+        float32 is used as it is; any other dtype is rounded to float32 (a float64 array is
+        rounded inside the compiled loop, the same values as ``panel.astype(np.float32)``).
     kernels : MiniRocketKernels
+    channels_last : bool, default=False
+        ``panel`` is ``(n, length, channels)``, the trajectories' own layout (no transposed
+        copy is made).
 
     Returns
     -------
     ndarray of float32, shape (n, kernels.n_features)
         PPV features, ordered dilation, kernel, bias (as aeon orders them).
     """
-    x = np.ascontiguousarray(panel, dtype=np.float32)
-    if x.ndim != 3 or x.shape[1] != kernels.n_channels:
+    x = np.asarray(panel)
+    if x.dtype not in (np.float32, np.float64):
+        x = x.astype(np.float32)
+    x = np.ascontiguousarray(x)
+    shape = (x.shape[0], x.shape[2], x.shape[1]) if x.ndim == 3 and channels_last else x.shape
+    if x.ndim != 3 or shape[1] != kernels.n_channels:
         raise ShapeError(
             f"MiniRocket kernels were fitted on {kernels.n_channels} channels, got a panel of "
-            f"shape {x.shape}"
+            f"shape {shape} (n, channels, length)"
         )
-    if x.shape[2] < MINIROCKET_MIN_LENGTH:
+    if shape[2] < MINIROCKET_MIN_LENGTH:
         raise ShapeError(
-            f"MiniRocket needs series of at least {MINIROCKET_MIN_LENGTH} samples, got {x.shape[2]}"
+            f"MiniRocket needs series of at least {MINIROCKET_MIN_LENGTH} samples, got {shape[2]}"
         )
-    if x.shape[2] <= 8 * int(kernels.dilations.max()):
+    if shape[2] <= 8 * int(kernels.dilations.max()):
         raise ShapeError(
-            f"series of {x.shape[2]} samples are too short for the kernels' largest dilation "
+            f"series of {shape[2]} samples are too short for the kernels' largest dilation "
             f"{int(kernels.dilations.max())} (fitted on longer series)"
         )
     out = np.empty((x.shape[0], kernels.n_features), dtype=np.float32)
     _transform(
         x,
+        bool(channels_last),
         kernels.n_channels_per_combination,
         kernels.channel_indices,
         kernels.dilations,
@@ -210,8 +222,11 @@ def minirocket_transform(panel: np.ndarray, kernels: MiniRocketKernels) -> np.nd
     return out
 
 
-def _transform_py(x, n_channels_per_comb, channel_indices, dilations, n_feat, biases, triples, out):
-    """Fill ``out`` (n, F) with the PPV features of ``x`` (n, C, T); see the module docstring.
+def _transform_py(
+    x, channels_last, n_channels_per_comb, channel_indices, dilations, n_feat, biases, triples, out
+):
+    """Fill ``out`` (n, F) with the PPV features of ``x`` (n, C, T), or (n, T, C) with
+    ``channels_last``; see the module docstring.
 
     For dilation ``d`` the tap ``m`` (0..8) sees ``x[t + (m - 4) d]`` (zero outside the series).
     A kernel with +2 taps ``(a, b, c)`` gives ``-sum_m tap_m + 3 (tap_a + tap_b + tap_c)`` on each
@@ -222,13 +237,15 @@ def _transform_py(x, n_channels_per_comb, channel_indices, dilations, n_feat, bi
     ``base + 3 (tap_a + tap_b + tap_c)`` per channel, summed over the combination's channels in
     their order):
 
-    - each series is copied once into a zero-padded buffer (``4 * max(dilations)`` zeros at both
-      ends), so that every tap is a contiguous slice and no loop tests the series' ends;
+    - each series is copied once into a zero-padded float32 buffer (``4 * max(dilations)``
+      zeros at both ends, channels first, rounded to float32 on the way), so that every tap is
+      a contiguous slice and no loop tests the series' ends;
     - ``base`` is computed once per dilation and channel and shared by the 84 kernels;
     - each kernel's convolution is a few passes over contiguous slices (one per channel of its
       combination), and each PPV counts over a contiguous slice: loops numba vectorises.
     """
-    n, n_ch, length = x.shape
+    n = x.shape[0]
+    n_ch, length = (x.shape[2], x.shape[1]) if channels_last else (x.shape[1], x.shape[2])
     n_kernels = triples.shape[0]
     max_d = 1
     for j in range(dilations.shape[0]):
@@ -239,11 +256,16 @@ def _transform_py(x, n_channels_per_comb, channel_indices, dilations, n_feat, bi
     conv = np.zeros(length, dtype=np.float32)
     three = np.float32(3.0)
     for i in range(n):
-        for c in range(n_ch):
-            dst = xpad[c, margin : margin + length]
-            src = x[i, c]
+        if channels_last:
             for t in range(length):
-                dst[t] = src[t]
+                for c in range(n_ch):
+                    xpad[c, margin + t] = np.float32(x[i, t, c])
+        else:
+            for c in range(n_ch):
+                dst = xpad[c, margin : margin + length]
+                src = x[i, c]
+                for t in range(length):
+                    dst[t] = np.float32(src[t])
         feature = 0
         combination = 0
         channel_start = 0

@@ -562,16 +562,17 @@ class MiniRocketClassifier(_TrajectoryClassifier):
         self.fit_time_ = time.perf_counter() - start
         return self
 
-    def _scores(self, panel: np.ndarray) -> np.ndarray:
+    def _scores(self, panel: np.ndarray, channels_last: bool = False) -> np.ndarray:
         from aldmp_torch.recognition.minirocket import minirocket_transform
 
-        features = minirocket_transform(panel, self.kernels_)
+        features = minirocket_transform(panel, self.kernels_, channels_last=channels_last)
         return (features / self.scale_) @ self.coef_.T + self.intercept_
 
-    def _fixed_length_panel(self, X) -> np.ndarray | None:
-        """The panel of an ``(n, length_, d)`` array of finite values in one vectorised step
-        (what arc-length views give), else None (the general path, which also names any bad
-        trajectory). The same float32 values as ``_panel(_prepare_predict(X))``."""
+    def _fixed_length_series(self, X) -> np.ndarray | None:
+        """An ``(n, length_, d)`` array of finite values as the transform takes it (channels
+        last, normalised; no list of trajectories, no transposed copy), else None (the general
+        path, which also names any bad trajectory). The transform sees the same float32 values
+        as from ``_panel(_prepare_predict(X))``."""
         if not (
             isinstance(X, np.ndarray)
             and X.ndim == 3
@@ -585,18 +586,18 @@ class MiniRocketClassifier(_TrajectoryClassifier):
         x = np.asarray(X, dtype=np.float64)
         if not np.isfinite(x).all():
             return None
-        if self.normalize == "start":
-            x = x - x[:, :1]
-        return np.ascontiguousarray(x.transpose(0, 2, 1), dtype=np.float32)
+        return x - x[:, :1] if self.normalize == "start" else x
 
     def decision_function(self, X) -> np.ndarray:
         """Ridge scores of every class, shape (n, n_classes) (columns follow ``classes_``)."""
         check_is_fitted(self, "classes_")
-        panel = self._fixed_length_panel(X)
-        if panel is None:
-            panel = self._panel(self._prepare_predict(X))
+        series = self._fixed_length_series(X)
         start = time.perf_counter()
-        scores = np.asarray(self._scores(panel), dtype=np.float64)
+        if series is not None:
+            scores = self._scores(series, channels_last=True)
+        else:
+            scores = self._scores(self._panel(self._prepare_predict(X)))
+        scores = np.asarray(scores, dtype=np.float64)
         self.predict_time_ = time.perf_counter() - start
         if scores.shape[1] == 1:  # two classes: one score for the second
             scores = np.concatenate([-scores, scores], axis=1)
