@@ -634,12 +634,24 @@ def _shared_ids(layouts: Sequence[_FileLayout]) -> dict[str, dict[str, tuple[int
 def _plan(
     path: PathLike, rows_per_unit: int, id_column: str
 ) -> tuple[list[ReadUnit], list[TrajectoryProblem], dict[str, _FileLayout]]:
+    import pyarrow as pa
+    import pyarrow.compute as pc
     import pyarrow.parquet as pq
 
     root = Path(path).expanduser()
     files = _list_parquet(root)
-    layouts = [_layout(f, id_column) for f in files]
-    shared = _shared_ids(layouts)
+    if len(files) > 1:  # pyarrow decodes without the GIL: the files' id columns in parallel
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(min(len(files), os.cpu_count() or 1)) as pool:
+            layouts = list(pool.map(lambda f: _layout(f, id_column), files))
+    else:
+        layouts = [_layout(f, id_column) for f in files]
+    # the usual case in one pass: every block of rows has its own id (no file grouped, no id
+    # shared between files); else the per-file checks below find which
+    every = pa.concat_arrays([layout.run_ids for layout in layouts])
+    unique = every.null_count == 0 and pc.count_distinct(every).as_py() == len(every)
+    shared = {} if unique else _shared_ids(layouts)
     units: list[ReadUnit] = []
     problems: list[TrajectoryProblem] = []
     for f, layout in zip(files, layouts, strict=True):
@@ -657,7 +669,7 @@ def _plan(
             problem = no_id_problem(rows, id_column, str(f), _ROW0)
             if problem is not None:
                 problems.append(problem)
-        if layout.grouped:  # read whole: ids not contiguous, or rows without id
+        if not unique and layout.grouped:  # read whole: ids not contiguous, or rows without id
             units.append(
                 ReadUnit(str(f), 0, meta.num_row_groups, meta.num_rows, part, True, repeated)
             )
