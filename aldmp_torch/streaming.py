@@ -36,6 +36,7 @@ line ``error: ...`` and exit code 2.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from collections.abc import Iterator, Mapping, Sequence
@@ -111,8 +112,13 @@ class _Fitted:
     features: dict[str, tuple[np.ndarray, np.ndarray]]  # name -> (column names, (n_f, B) values)
 
 
-def _fit(batch: Any, transformers: Mapping[str, Any]) -> _Fitted:
-    """The fits of one batch (the numba kernels: the costly part)."""
+def _fit(batch: Any, transformers: Mapping[str, Any], check: bool = True) -> _Fitted:
+    """The fits of one batch (the numba kernels: the costly part).
+
+    ``check``: verify that the features are exact in the fit's dtype (a pass over them; the
+    local engine checks its first batch, where a transformer that computed in another dtype
+    would show).
+    """
     b = len(batch)
     valid = batch.valid.copy()
     reasons: dict[int, list[str]] = {}
@@ -129,8 +135,10 @@ def _fit(batch: Any, transformers: Mapping[str, Any]) -> _Fitted:
         if index.size:
             feats, ok, problems = transformer.extract(good)
             full[:, index] = feats.T
-            if full.dtype != feats.dtype and not np.array_equal(
-                full[:, index], feats.T, equal_nan=True
+            if (
+                check
+                and full.dtype != feats.dtype
+                and not np.array_equal(full[:, index], feats.T, equal_nan=True)
             ):  # a guard: never round a feature silently
                 raise RuntimeError(f"{name}: features not exact in the fit's dtype {full.dtype}")
             valid[index[~ok]] = False
@@ -184,33 +192,64 @@ def unit_features(
         yield batch_features(batch, transformers)
 
 
-def _fits(batches: Iterator[Any], transformers: Mapping[str, Any]) -> Iterator[_Fitted]:
+def _fits(
+    batches: Iterator[Any], transformers: Mapping[str, Any], workers: int = 1
+) -> Iterator[_Fitted]:
+    """The fits of ``batches`` in order, up to ``workers`` batches at a time (threads: the
+    kernels release the GIL). The first batch is fitted alone, so that the kernels compile (or
+    load from numba's cache) once before threads share them."""
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    pending: deque[Any] = deque()
     try:
-        for batch in batches:
-            yield _fit(batch, transformers)
-            del batch  # its buffers go back to the reader before the next one is awaited
+        stream = iter(batches)
+        first = next(stream, None)
+        if first is None:
+            return
+        yield _fit(first, transformers)
+        del first  # its buffers go back to the reader
+        if workers <= 1:
+            for batch in stream:
+                yield _fit(batch, transformers, check=False)
+                del batch
+            return
+        with ThreadPoolExecutor(workers, thread_name_prefix="aldmp-fit") as pool:
+            for batch in stream:
+                pending.append(pool.submit(_fit, batch, transformers, False))
+                del batch
+                if len(pending) >= workers:
+                    yield pending.popleft().result()
+            while pending:
+                yield pending.popleft().result()
     finally:
+        for future in pending:
+            future.cancel()
         close = getattr(batches, "close", None)
         if close is not None:
             close()
 
 
-def _local_tables(source: Any, source_args: Mapping[str, Any], specs: Any) -> Iterator[Any]:
-    """The output tables, by a pipeline of three threads with bounded queues between them:
+def _local_tables(
+    source: Any, source_args: Mapping[str, Any], specs: Any, workers: int = 1
+) -> Iterator[Any]:
+    """The output tables, by a pipeline of threads with bounded queues between them:
 
     - a reader thread builds the batches (pyarrow decodes in its own threads, GIL released);
-    - a fit thread runs the transformers on each batch (the numba kernels release the GIL);
+    - ``workers`` fit threads run the transformers, each on its own batch and on one thread
+      (the numba kernels release the GIL), results kept in order;
     - the caller's thread makes each output table and writes it (pyarrow: GIL released).
 
-    At most two batches wait for the fits and two fitted batches for the writer, so memory
-    stays bounded by a few batches. On two cores the time is then about the larger of the
-    fits' and the reading's, instead of the fits plus the writing.
+    At most two batches wait for the fits, ``workers`` are fitted and two fitted batches wait
+    for the writer, so memory stays bounded by a few batches. On two cores the time is then
+    about the pipeline's CPU time over the two cores (the fits take the second core whenever
+    the reader waits), instead of the fits plus the reading plus the writing.
     """
     from aldmp_torch.datasets.streaming import prefetch
 
     transformers = build_transformers(specs, len(source.coord_names))
     batches = prefetch(iter(source), depth=2, name="aldmp-reader")
-    fitted = prefetch(_fits(batches, transformers), depth=2, name="aldmp-fit")
+    fitted = prefetch(_fits(batches, transformers, workers), depth=2, name="aldmp-fits")
     try:
         for item in fitted:
             yield _table(item)
@@ -276,6 +315,7 @@ def write_features(
     progress: bool = True,
     config_dir: str | Path | None = None,
     torch_threads: int | None = 1,
+    workers: int | None = None,
     **source_options: Any,
 ) -> dict[str, Any]:
     """Stream ``source_path`` through the feature transformers into the Parquet file ``output``.
@@ -301,6 +341,11 @@ def write_features(
         the reader thread decodes the next batch meanwhile; torch's own thread pool around
         them only competed for the cores (``scripts/bench_streaming.py``: 10^5 trajectories on
         this 2-core machine, 5,200 trajectories/s with torch's 2 threads, 31,000 with 1).
+        The kernels take as many threads as torch has, in each fit thread (``workers``).
+    workers : int or None
+        Batches fitted at a time by the local engine, each in its own thread (None: the
+        machine's CPU count). Beside the reader and the writer, the fits then use every core
+        whenever the reader waits (see :func:`_local_tables`).
     **source_options
         Passed to :class:`~aldmp_torch.datasets.streaming.ParquetTrajectorySource`
         (``batch_trajectories``, ``coords``, ``id_column``, ...).
@@ -321,13 +366,17 @@ def write_features(
 
     if engine not in ("local", "ray"):
         raise ConfigError(f"engine must be 'local' or 'ray', got {engine!r}")
+    if workers is None:
+        workers = os.cpu_count() or 1
+    if int(workers) < 1:
+        raise ConfigError(f"workers must be >= 1 or None, got {workers}")
     specs = feature_specs(features, config_dir)
     start = time.perf_counter()
     source = ParquetTrajectorySource(source_path, **source_options)
     # workers resolve nothing themselves: the same columns in every unit
     source_args = {**source_options, "path": str(source.path), "coords": source.coord_names}
     if engine == "local":
-        tables = _local_tables(source, source_args, specs)
+        tables = _local_tables(source, source_args, specs, int(workers))
     else:
         tables = _ray_tables(source, source_args, specs, address=address, num_cpus=num_cpus)
     output = Path(output)
@@ -423,6 +472,12 @@ def _parser() -> argparse.ArgumentParser:
         default=1,
         help="torch intra-op threads during the run (default 1: the numba kernels bring their own)",
     )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="batches fitted at a time, one thread each (default: the CPU count)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -449,6 +504,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             min_samples=args.min_samples,
             dt=args.dt,
             torch_threads=args.torch_threads,
+            workers=args.workers,
         )
     except ALDMPError as exc:
         _fail(str(exc))

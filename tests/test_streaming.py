@@ -159,6 +159,7 @@ def test_cli_writes_and_reports(long_file, tmp_path, capsys):
         (["IN", "o.parquet", "--engine", "spark"], "invalid choice: 'spark'"),
         (["IN", "o.parquet", "--batch-size", "0"], "batch_trajectories must be >= 1"),
         (["IN", "o.parquet", "--coords", "zz"], "missing column(s) ['zz']"),
+        (["IN", "o.parquet", "--workers", "0"], "workers must be >= 1"),
         (["IN"], "the following arguments are required: output"),
     ],
 )
@@ -473,3 +474,12 @@ def test_the_one_pass_kernel_fills_batches_as_the_numpy_reference(tmp_path):
                 assert _problem_keys(f.problems) == _problem_keys(s.problems)
     bad = [p for b in ParquetTrajectorySource(path) for p in b.problems]
     assert {p.trajectory_id for p in bad} == {"r1", "r3", "r4"}  # short, time, null
+
+
+def test_parallel_fits_keep_the_order_and_the_output(long_file, tmp_path):
+    options = dict(features=["aldmp", "dmp"], progress=False, batch_trajectories=2, read_rows=50)
+    one, three = tmp_path / "one.parquet", tmp_path / "three.parquet"
+    write_features(long_file, one, workers=1, **options)
+    summary = write_features(long_file, three, workers=3, **options)
+    assert summary["n_trajectories"] == 18
+    assert pq.read_table(three).equals(pq.read_table(one))

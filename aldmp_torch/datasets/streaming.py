@@ -505,7 +505,7 @@ class _Buffers:
     with fewer slots than that, every batch would get fresh memory.
     """
 
-    def __init__(self, slots: int = 10) -> None:
+    def __init__(self, slots: int = 16) -> None:
         self._pool: list[np.ndarray] = []
         self._slots = slots
 
