@@ -126,18 +126,21 @@ def moving_segments(
 
 
 def compact_time(keep: Tensor, lengths: Tensor, x: Tensor) -> Tensor:
-    """Move kept samples (last dim of ``x``: time) to the front, pad with the last kept one."""
-    k = keep.shape[1]
+    """Move kept samples (last dim of ``x``: time) to the front, pad with the last kept one.
+
+    One gather of ``x``: the time index of each kept sample is scattered to its place first,
+    integers of shape (B, K) rather than values of the shape of ``x``. ``keep`` holds at least
+    one sample per row (the fits always keep the first).
+    """
+    b, k = keep.shape
     dest = torch.cumsum(keep, dim=1) - 1
-    dest = torch.where(keep, dest, torch.full_like(dest, k))
-    new_len = keep.sum(1)
-    shape = x.shape[:-1] + (k + 1,)
-    idx = dest.view(dest.shape[0], *([1] * (x.dim() - 2)), k).expand(x.shape)
-    out = x.new_zeros(shape).scatter_(-1, idx, x)[..., :k]
-    last_idx = (new_len - 1).clamp_min(0).view(-1, *([1] * (x.dim() - 1)))
-    last = out.gather(-1, last_idx.expand(x.shape[:-1] + (1,)))
-    valid = torch.arange(k, device=x.device) < new_len.view(-1, *([1] * (x.dim() - 1)))
-    return torch.where(valid, out, last)
+    dest = torch.where(keep, dest, torch.full_like(dest, k))  # the dropped ones: slot k, cut off
+    new_len = keep.sum(1, keepdim=True)
+    ar = torch.arange(k, device=x.device)
+    src = dest.new_zeros(b, k + 1).scatter_(1, dest, ar.expand(b, k))[:, :k]
+    last = src.gather(1, (new_len - 1).clamp_min(0))
+    src = torch.where(ar < new_len, src, last)
+    return x.gather(-1, src.view(b, *([1] * (x.dim() - 2)), k).expand(x.shape))
 
 
 class MovingPath(NamedTuple):
@@ -308,9 +311,9 @@ def uniform_weights(
     hi = (clen - 2).clamp_min(0).unsqueeze(1)
     idx = torch.searchsorted(s, targets, right=True) - 1
     idx = torch.minimum(idx.clamp_min(0), hi)  # segment [idx, idx + 1] holds each target
-    h0_64 = hseg.to(f64).gather(1, idx)
+    h0 = hseg.gather(1, idx)
+    h0_64 = h0.to(f64)
     tau = ((targets - s.gather(1, idx)) / h0_64).clamp(0.0, 1.0).to(dtype)
-    h0 = h0_64.to(dtype)
     # Hermite form: y = y0 + h01 D0 + h10 h0 m0 + h11 h0 m1 and its derivatives in s.
     t2 = tau * tau
     t3 = t2 * tau
@@ -324,11 +327,12 @@ def uniform_weights(
     c_d = r0 * r0 * d2h01 + az * r0 * dh01 + ab * h01
     c_m0 = Lc * (r0 * d2h10 + az * dh10) + ab * h10 * h0
     c_m1 = Lc * (r0 * d2h11 + az * dh11) + ab * h11 * h0
+    # Accumulated in place into fresh gathers (the same products and sums, fewer temporaries).
     gi = idx.unsqueeze(1).expand(b, d, n_out)
-    f = ab * pt.gather(2, gi)
-    f = f + c_d.unsqueeze(1) * diffs.gather(2, gi)
-    f = f + c_m0.unsqueeze(1) * tangents.gather(2, gi)
-    f = f + c_m1.unsqueeze(1) * tangents.gather(2, gi + 1)
+    f = pt.gather(2, gi).mul_(ab)
+    f += diffs.gather(2, gi).mul_(c_d.unsqueeze(1))
+    f += tangents.gather(2, gi).mul_(c_m0.unsqueeze(1))
+    f += tangents.gather(2, (idx + 1).unsqueeze(1).expand(b, d, n_out)).mul_(c_m1.unsqueeze(1))
     return project_targets(f, goal, amp, proj, cfg), L_in.unsqueeze(-1) * tangents[:, :, 0]
 
 

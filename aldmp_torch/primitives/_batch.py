@@ -155,7 +155,9 @@ def validation_codes(
     mask = torch.arange(k, device=positions.device).unsqueeze(0) < lengths.unsqueeze(1)
     few = lengths < min_samples
     codes = torch.where(few, int(Problem.TOO_FEW_SAMPLES), torch.zeros_like(lengths))
-    finite = torch.isfinite(positions).all(-1)
+    # x - x is 0 exactly where x is finite (NaN at NaN and +-inf): isfinite of the same result
+    # in two passes over (B, K, d) instead of four.
+    finite = ((positions - positions) == 0).all(-1)
     if check_time:
         finite = finite & torch.isfinite(t)
     nonfinite = ~finite & mask

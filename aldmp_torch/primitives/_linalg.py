@@ -68,7 +68,10 @@ def thomas_solve(lower: Tensor, diag: Tensor, upper: Tensor, rhs: Tensor) -> Ten
     if n == 0:
         return rhs.clone()
     lo, di, up = lower.T.contiguous(), diag.T.contiguous(), upper.T.contiguous()  # (n, B)
-    r = rhs.permute(2, 0, 1).contiguous()  # (n, B, d)
+    b, d = rhs.shape[0], rhs.shape[1]
+    # (n, B, d) as the transpose of the (B d, n) matrix: torch copies 2-D transposes in blocks,
+    # about twice as fast as the strided 3-D permutation.
+    r = rhs.reshape(b * d, n).T.contiguous().view(n, b, d)
     if torch.is_grad_enabled() and any(x.requires_grad for x in (lower, diag, upper, rhs)):
         return _thomas_differentiable(lo, di, up, r).permute(1, 2, 0)
     inv = torch.empty_like(di)

@@ -104,9 +104,12 @@ def spline_tangents(
     m_inner = solve(lower, diag, upper, rhs)
     m = torch.cat([first.unsqueeze(2), m_inner, last.unsqueeze(2)], dim=2)
     idx = (lengths - 1).view(-1, 1, 1).expand(-1, d, 1)
-    spline = m.scatter(2, idx, last.unsqueeze(2))
     if not (torch.jit.is_tracing() or torch.compiler.is_compiling()):
-        return bessel_tangents(diffs, h, lengths) if k <= 3 else spline
+        # m is the fresh result of the cat: written in place rather than copied.
+        return (
+            bessel_tangents(diffs, h, lengths) if k <= 3 else m.scatter_(2, idx, last.unsqueeze(2))
+        )
+    spline = m.scatter(2, idx, last.unsqueeze(2))
     # In a trace, K <= 3 (the padded length) is a tensor, so that the graph keeps it symbolic.
     k_t = torch.ones_like(h[0]).sum() + 1
     return torch.where(k_t <= 3, bessel_tangents(diffs, h, lengths), spline)
