@@ -156,7 +156,7 @@ def _run_kernel(pos, t, lens, cfg: ALDMPConfig, dt, fit_speed, data_dtype, threa
         cfg.interpolation == "spline",
         float(cfg.alpha_z),
         float(cfg.beta),
-        proj.T.contiguous().numpy(),
+        proj.T.to(dtype).contiguous().numpy(),
         proj.sum(0).numpy(),
     )
     names = ("weights", "start", "goal", "amplitude", "length", "z0", "duration", "pause_duration")

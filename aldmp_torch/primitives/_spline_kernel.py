@@ -23,6 +23,8 @@ from __future__ import annotations
 import hashlib
 import math
 
+import numpy as np
+
 try:  # numba is a dependency, but the torch backends must keep working without it
     import numba
 
@@ -123,9 +125,16 @@ def steps_and_chords(y, n, dif, chords):
     the squares overflow).
 
     ``y`` (K, d) and ``dif`` (K, d) are C-contiguous: the steps run over the flattened rows and
-    the squares a dimension at a time, so that LLVM vectorises them.
+    the squares a dimension at a time, so that LLVM vectorises them (for d = 3 in one pass over
+    the rows); the sum is a vectorised reduction.
     """
     d = y.shape[1]
+    if d == 3:
+        for k in range(n - 1):
+            dx, dy, dz = y[k + 1, 0] - y[k, 0], y[k + 1, 1] - y[k, 1], y[k + 1, 2] - y[k, 2]
+            dif[k, 0], dif[k, 1], dif[k, 2] = dx, dy, dz
+            chords[k] = math.sqrt(dx * dx + dy * dy + dz * dz)
+        return _sum(chords, n - 1)
     flat_y = y.reshape(y.shape[0] * d)
     flat_dif = dif.reshape(dif.shape[0] * d)
     for i in range((n - 1) * d):
@@ -137,9 +146,15 @@ def steps_and_chords(y, n, dif, chords):
             chords[k] += dif[k, j] * dif[k, j]
     for k in range(n - 1):
         chords[k] = math.sqrt(chords[k])
+    return _sum(chords, n - 1)
+
+
+@kernel_jit(fastmath={"reassoc"})
+def _sum(a, n):
+    """``sum(a[:n])``, summed in any order (vectorised)."""
     total = 0.0
-    for k in range(n - 1):
-        total += chords[k]
+    for k in range(n):
+        total += a[k]
     return total
 
 
@@ -186,9 +201,13 @@ def c2_tangents(h, dif, c, first, last, m, cp):
     """Knot tangents ``m`` (c, d) of the C2 cubic spline with the end slopes ``first``/``last``.
 
     Rows ``r = 1 .. c-2`` of ``h_r m_{r-1} + 2 (h_{r-1} + h_r) m_r + h_{r-1} m_{r+1} = rhs_r``,
-    solved by a Thomas sweep (``cp``: scratch of length c).
+    solved by a Thomas sweep (``cp``: scratch of length c). Paths in three dimensions take
+    :func:`_c2_tangents_3d`, the same arithmetic with the dimensions unrolled.
     """
     d = dif.shape[1]
+    if d == 3:
+        _c2_tangents_3d(h, dif, c, first, last, m, cp)
+        return
     for j in range(d):
         m[0, j] = first[j]
         m[c - 1, j] = last[j]
@@ -216,6 +235,38 @@ def c2_tangents(h, dif, c, first, last, m, cp):
 
 
 @kernel_jit
+def _c2_tangents_3d(h, dif, c, first, last, m, cp):
+    """:func:`c2_tangents` for d = 3, each row's three values kept in registers: the sweep is
+    bound by the latency of its chain of pivots, and per-row loops over the dimensions (with
+    their run-time checks) came on top of it (about 20 % of the sweep)."""
+    m[0, 0], m[0, 1], m[0, 2] = first[0], first[1], first[2]
+    m[c - 1, 0], m[c - 1, 1], m[c - 1, 2] = last[0], last[1], last[2]
+    p0, p1, p2 = first[0], first[1], first[2]
+    for r in range(1, c - 1):
+        hl, hr = h[r - 1], h[r]
+        upper = hl if r < c - 2 else 0.0
+        pivot = 2.0 * (hl + hr)
+        if r > 1:
+            pivot -= hr * cp[r - 1]
+        inv = 1.0 / pivot
+        cp[r] = upper * inv
+        wl, wr = 3.0 * (hr / hl), 3.0 * (hl / hr)
+        r0 = wl * dif[r - 1, 0] + wr * dif[r, 0] - hr * p0
+        r1 = wl * dif[r - 1, 1] + wr * dif[r, 1] - hr * p1
+        r2 = wl * dif[r - 1, 2] + wr * dif[r, 2] - hr * p2
+        if r == c - 2:
+            r0 -= hl * last[0]
+            r1 -= hl * last[1]
+            r2 -= hl * last[2]
+        p0, p1, p2 = r0 * inv, r1 * inv, r2 * inv
+        m[r, 0], m[r, 1], m[r, 2] = p0, p1, p2
+    for r in range(c - 3, 0, -1):
+        f = cp[r]
+        p0, p1, p2 = m[r, 0] - f * p0, m[r, 1] - f * p1, m[r, 2] - f * p2
+        m[r, 0], m[r, 1], m[r, 2] = p0, p1, p2
+
+
+@kernel_jit
 def bessel_tangents(h, dif, c, first, last, m):
     """Knot tangents ``m`` (c, d): the end slopes at the ends, Bessel (the slope of the parabola
     through the two neighbours) inside."""
@@ -232,6 +283,32 @@ def bessel_tangents(h, dif, c, first, last, m):
 
 @kernel_jit
 def hermite_eval(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, out, b):
+    """:func:`hermite_grid` into ``out[b]`` (``out`` (B, d, J)), with its own scratch."""
+    n_grid = grid.shape[0]
+    if y.shape[1] == 3:
+        _hermite_grid_3d(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, out[b])
+        return
+    hermite_grid(
+        y,
+        dif,
+        h,
+        knots,
+        m,
+        c,
+        grid,
+        origin,
+        scale,
+        w0,
+        w1,
+        w2,
+        out[b],
+        np.empty(n_grid, dtype=np.int64),
+        np.empty((4, n_grid)),
+    )
+
+
+@kernel_jit(fastmath={"contract"})
+def hermite_grid(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, out, seg, coef):
     """``w0 y + w1 S y' + w2 S^2 y''`` of the cubic Hermite interpolant at ``origin + S grid``.
 
     The interpolant runs through ``y`` (c, d) at ``knots`` (c,) with tangents ``m`` (c, d);
@@ -239,11 +316,69 @@ def hermite_eval(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, out, b
     ``S = scale``. Values, derivatives and second derivatives of a segment are linear in
     ``y_i``, ``y_{i+1} - y_i`` and the two tangents, so each grid point takes four scalar
     coefficients. Points beyond the ends evaluate the end segments at their end (as the torch
-    code's clamp). Writes ``out[b, :, q]`` for the ``J`` points of ``grid`` (ascending).
+    code's clamp). Writes ``out[:, q]`` (``out`` (d, J)) for the ``J`` points of ``grid``
+    (ascending); ``seg`` (J,) int64 and ``coef`` (4, J) are scratch.
+
+    The segment of a point is the number of inner knots at or below it (``searchsorted(...,
+    right=True) - 1`` clamped to the segments): each inner knot is counted at the first point at
+    or above it, found from the uniform spacing and corrected by exact comparisons, and the
+    counts are summed along the grid; no loop branches on the data, and the evaluation runs
+    vectorised over the points. Paths in three dimensions take :func:`_hermite_grid_3d`.
     """
     d = y.shape[1]
+    if d == 3:
+        _hermite_grid_3d(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, out)
+        return
+    n_grid = grid.shape[0]
+    target = coef[3]
+    for q in range(n_grid):
+        target[q] = origin + scale * grid[q]
+        seg[q] = 0
+    span = target[n_grid - 1] - target[0]
+    per = (n_grid - 1) / span if span > 0.0 else 0.0
+    for k in range(1, c - 1):
+        x = knots[k]
+        if not x <= target[n_grid - 1]:
+            continue  # beyond the last point (or NaN): counted by no point
+        q = int(min(max((x - target[0]) * per, 0.0), n_grid - 1.0))
+        while q > 0 and target[q - 1] >= x:
+            q -= 1
+        while target[q] < x:
+            q += 1
+        seg[q] += 1
+    for q in range(1, n_grid):
+        seg[q] += seg[q - 1]
+    c_d, c_m0, c_m1 = coef[0], coef[1], coef[2]
+    for q in range(n_grid):
+        i = seg[q]
+        hs = h[i]
+        tau = min(max((target[q] - knots[i]) / hs, 0.0), 1.0)
+        t2 = tau * tau
+        t3 = t2 * tau
+        h01, h10, h11 = -2 * t3 + 3 * t2, t3 - 2 * t2 + tau, t3 - t2
+        dh01, dh10, dh11 = -6 * t2 + 6 * tau, 3 * t2 - 4 * tau + 1, 3 * t2 - 2 * tau
+        d2h01, d2h10, d2h11 = -12 * tau + 6, 6 * tau - 4, 6 * tau - 2
+        r = scale / hs
+        c_d[q] = w0 * h01 + (w1 * dh01 + w2 * r * d2h01) * r
+        c_m0[q] = w0 * h10 * hs + scale * (w1 * dh10 + w2 * r * d2h10)
+        c_m1[q] = w0 * h11 * hs + scale * (w1 * dh11 + w2 * r * d2h11)
+    for j in range(d):
+        for q in range(n_grid):
+            i = seg[q]
+            out[j, q] = (
+                w0 * y[i, j] + c_d[q] * dif[i, j] + c_m0[q] * m[i, j] + c_m1[q] * m[i + 1, j]
+            )
+
+
+@kernel_jit(fastmath={"contract"})
+def _hermite_grid_3d(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, out):
+    """:func:`hermite_grid` for d = 3: one pass over the points, each finding its segment by
+    walking the knots (about one step a point) and writing its three values from registers.
+    For d = 3 this beat the vectorised passes (about 20 %: their gathers cost more than the
+    walk's mispredicted branches)."""
+    n_grid = grid.shape[0]
     i = 0
-    for q in range(grid.shape[0]):
+    for q in range(n_grid):
         target = origin + scale * grid[q]
         while i + 1 <= c - 2 and knots[i + 1] <= target:
             i += 1
@@ -258,17 +393,20 @@ def hermite_eval(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, out, b
         c_d = w0 * h01 + (w1 * dh01 + w2 * r * d2h01) * r
         c_m0 = w0 * h10 * hs + scale * (w1 * dh10 + w2 * r * d2h10)
         c_m1 = w0 * h11 * hs + scale * (w1 * dh11 + w2 * r * d2h11)
-        for j in range(d):
-            out[b, j, q] = w0 * y[i, j] + c_d * dif[i, j] + c_m0 * m[i, j] + c_m1 * m[i + 1, j]
+        out[0, q] = w0 * y[i, 0] + c_d * dif[i, 0] + c_m0 * m[i, 0] + c_m1 * m[i + 1, 0]
+        out[1, q] = w0 * y[i, 1] + c_d * dif[i, 1] + c_m0 * m[i, 1] + c_m1 * m[i + 1, 1]
+        out[2, q] = w0 * y[i, 2] + c_d * dif[i, 2] + c_m0 * m[i, 2] + c_m1 * m[i + 1, 2]
 
 
 @kernel_jit(fastmath={"contract", "reassoc"})
 def project_rows(vals, proj_t, acc):
     """``acc[j, n] = sum_q vals[j, q] proj_t[n, q]``: targets (d, J) onto a basis projection
-    (its transpose ``proj_t``, (N, J), C-contiguous), summed in any order (vectorised)."""
+    (its transpose ``proj_t``, (N, J), C-contiguous), summed in any order (vectorised) in the
+    dtype of ``acc``."""
     for j in range(vals.shape[0]):
         for n in range(proj_t.shape[0]):
-            s = 0.0
+            acc[j, n] = 0
+            s = acc[j, n]
             for q in range(vals.shape[1]):
                 s += vals[j, q] * proj_t[n, q]
             acc[j, n] = s

@@ -34,7 +34,7 @@ from ._spline_kernel import (
     c2_tangents,
     copy_with_chords,
     end_slopes,
-    hermite_eval,
+    hermite_grid,
     kernel_jit,
     near_degenerate,
     project_rows,
@@ -101,7 +101,7 @@ def uniform_targets(
     """Per-trajectory part of the uniform fit for trajectories ``lo .. hi - 1``.
 
     Writes the weights of eqs. (21)-(23) (the forcing targets at ``n_out`` points uniform in
-    ``s / L``, projected onto the basis in float64), the start, goal and scaling of eq. (4), L,
+    ``s / L``, projected onto the basis), the start, goal and scaling of eq. (4), L,
     z0, the duration, the pause time and (``want_speed``) the speed weights of eq. (28), each in
     the dtype of its output array, and a status: ``STATUS_OK``, or ``STATUS_DEFER`` for a
     trajectory left to the torch code (outputs unset).
@@ -123,10 +123,11 @@ def uniform_targets(
         torch).
     use_spline : bool
         C2 spline tangents (``interpolation="spline"``), else Bessel tangents.
-    proj_t, proj_sum : ndarray, shapes (N, n_out), (N,), float64
-        The transpose of ``uniform_projection``'s ``P / x`` and its sums over the grid: the
-        weights are ``(f P - a_z b_z g sum(P)) / amp`` with ``f = L^2 y'' + a_z L y' + a_z b_z y``
-        at the grid points (eq. 23).
+    proj_t, proj_sum : ndarray, shapes (N, n_out), (N,)
+        The transpose of ``uniform_projection``'s ``P / x`` (in the input dtype: the targets are
+        rounded to it and projected in it, as a torch matrix product in that dtype would) and
+        its sums over the grid (float64): the weights are ``(f P - a_z b_z g sum(P)) / amp``
+        with ``f = L^2 y'' + a_z L y' + a_z b_z y`` at the grid points (eq. 23).
     w_out : ndarray, shape (B, d, N)
     start_out, goal_out, amp_out : ndarray, shape (B, d)
     length_out, z0_out, duration_out, pause_out : ndarray, shapes (B,), (B, d), (B,), (B,)
@@ -143,8 +144,10 @@ def uniform_targets(
     n_basis = proj_t.shape[0]
     goal_scaling = scaling == 2
     ab = alpha_z * beta
-    f_loc = np.empty((1, d, n_out))
-    acc = np.empty((d, n_basis))
+    f_loc = np.empty((d, n_out), dtype=proj_t.dtype)
+    grid_seg = np.empty(n_out, dtype=np.int64)
+    grid_coef = np.empty((4, n_out))
+    acc = np.empty((d, n_basis), dtype=proj_t.dtype)
     chords = np.empty(k_pad)
     input_max = np.finfo(pos.dtype).max  # squares beyond it: the torch code decides
     smov = np.empty(k_pad)
@@ -234,10 +237,15 @@ def uniform_targets(
             keep[before] = False
         # Compaction and the chord-length parameter, rescaled to L.
         c = 0
-        for k in range(n):  # branch-free: a sample not kept is overwritten by the next one
-            for j in range(d):
-                y[c, j] = y_all[k, j]
-            c += 1 if keep[k] else 0
+        if d == 3:  # branch-free: a sample not kept is overwritten by the next one
+            for k in range(n):
+                y[c, 0], y[c, 1], y[c, 2] = y_all[k, 0], y_all[k, 1], y_all[k, 2]
+                c += 1 if keep[k] else 0
+        else:
+            for k in range(n):
+                for j in range(d):
+                    y[c, j] = y_all[k, j]
+                c += 1 if keep[k] else 0
         steps_and_chords(y, c, dif, h)
         s[0] = 0.0
         for i in range(c - 1):
@@ -253,8 +261,10 @@ def uniform_targets(
             c2_tangents(h, dif, c, first, last, m, cp)
         else:
             bessel_tangents(h, dif, c, first, last, m)
-        hermite_eval(y, dif, h, s, m, c, grid, 0.0, length, ab, alpha_z, 1.0, f_loc, 0)
-        project_rows(f_loc[0], proj_t, acc)
+        hermite_grid(
+            y, dif, h, s, m, c, grid, 0.0, length, ab, alpha_z, 1.0, f_loc, grid_seg, grid_coef
+        )
+        project_rows(f_loc, proj_t, acc)
         for j in range(d):
             y0, g = y_all[0, j], y_all[n - 1, j]
             amp = (g - y0) if scaling == 2 else (length if scaling == 1 else 1.0)
