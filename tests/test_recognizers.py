@@ -139,3 +139,44 @@ def test_recommended_classifier_sums_position_and_tangent_views_by_default():
     ).fit(ts, y)
     assert small.selected_ == ["body", "body_tangent"] and small.calibrated_
     assert small.score(ts, y) > 0.9
+
+
+def test_ensemble_hands_its_resampler_views_the_trajectories_packed_once():
+    # the arc-length views get the trajectories converted and checked once (PackedTrajectories),
+    # another view gets X itself; scores are those of every view on X
+    from aldmp_torch.errors import InvalidTrajectoryError
+    from aldmp_torch.features.views import PackedTrajectories, pack_trajectories
+    from aldmp_torch.recognition.ensemble import normalized_scores
+
+    ts = _shapes()
+    y = np.asarray(ts.labels)
+    seen = []
+
+    class _Spy(_Flat):
+        def decision_function(self, X):
+            seen.append(type(X))
+            return super().decision_function(
+                ArcLengthResampler(16).fit(ts).transform(X).reshape(len(X), -1)
+            )
+
+        def fit(self, X, y):
+            return super().fit(ArcLengthResampler(16).fit(ts).transform(X), y)
+
+    views = [("all", _view()), ("hand", _view(joints=[1], output="tangent")), ("spy", _Spy())]
+    model = ViewEnsembleClassifier(views, cv=3).fit(ts, y)
+    seen.clear()
+    scores = model.view_scores(ts)
+    assert seen == [TrajectorySet]
+    for name, view in model.estimators_.items():
+        np.testing.assert_array_equal(scores[name], normalized_scores(view, ts, model.classes_))
+    packed = pack_trajectories(ts)
+    assert isinstance(packed, PackedTrajectories) and len(packed) == len(ts)
+    np.testing.assert_array_equal(packed[2], ts.positions[2])
+    resampler = model.estimators_["hand"].named_steps["arclengthresampler"]
+    np.testing.assert_array_equal(resampler.transform(packed), resampler.transform(ts))
+    bad = list(ts.positions)
+    bad[4] = bad[4].copy()
+    bad[4][2, 0] = np.nan
+    with pytest.raises(InvalidTrajectoryError, match="index 4"):
+        model.predict(bad)
+    assert pack_trajectories([np.zeros((3, 2)), np.zeros((4, 3))]) is None

@@ -53,9 +53,11 @@ __all__ = [
     "ARC_LENGTH_MODES",
     "VIEW_OUTPUTS",
     "ArcLengthResampler",
+    "PackedTrajectories",
     "arc_length_resample",
     "body_centred",
     "most_moving_joints",
+    "pack_trajectories",
     "select_joints",
     "trajectory_list",
     "unit_tangents",
@@ -76,11 +78,56 @@ def trajectory_list(X: Any) -> list[np.ndarray]:
     """
     if hasattr(X, "positions") and hasattr(X, "to_padded"):
         return [np.asarray(p, dtype=np.float64) for p in X.positions]
+    if isinstance(X, PackedTrajectories):
+        return list(X)
     pos, _, lengths = to_padded_batch(X, dtype=torch.float64)
     arr = pos.numpy()
     if lengths is None:
         return list(arr)
     return [arr[i, : int(n)] for i, n in enumerate(lengths.tolist())]
+
+
+class PackedTrajectories(Sequence):
+    """Trajectories stored one after another, converted and checked once.
+
+    ``rows`` (N, d) float64 holds trajectory ``i`` in rows ``offsets[i]:offsets[i + 1]``;
+    ``finite`` says whether every value is finite. An ensemble of arc-length views builds it once
+    and hands it to each view (:func:`pack_trajectories`): :meth:`ArcLengthResampler.transform`
+    then skips its own conversion, copy and check. Anything else sees a sequence of ``(T_i, d)``
+    arrays (views into ``rows``).
+    """
+
+    def __init__(self, rows: np.ndarray, lengths: np.ndarray):
+        self.rows = rows
+        self.lengths = lengths
+        self.offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
+        self.finite = bool(lengths.all() and np.isfinite(rows).all())
+
+    def __len__(self) -> int:
+        return int(self.lengths.shape[0])
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(len(self)))]
+        i = range(len(self))[i]
+        return self.rows[self.offsets[i] : self.offsets[i + 1]]
+
+
+def pack_trajectories(X: Any) -> PackedTrajectories | None:
+    """:class:`PackedTrajectories` of any accepted input, or None when the trajectories do not
+    share one dimension (the caller then passes ``X`` on, and each view reports the problem)."""
+    if isinstance(X, PackedTrajectories):
+        return X
+    try:
+        trajectories = trajectory_list(X)
+    except ShapeError:
+        return None
+    if not trajectories or any(x.ndim != 2 for x in trajectories):
+        return None
+    if len({x.shape[1] for x in trajectories}) != 1:
+        return None
+    lengths = np.asarray([x.shape[0] for x in trajectories], dtype=np.int64)
+    return PackedTrajectories(np.concatenate(trajectories, axis=0), lengths)
 
 
 def _n_joints(d: int, joint_dim: int) -> int:
@@ -514,16 +561,22 @@ class ArcLengthResampler(TransformerMixin, BaseEstimator):
         """
         check_is_fitted(self, "joints_")
         self._check()
-        trajectories = trajectory_list(X)
-        for i, x in enumerate(trajectories):
-            if x.ndim != 2 or x.shape[1] != self.n_dims_:
-                raise ShapeError(
-                    f"ArcLengthResampler was fitted on {self.n_dims_}-dimensional trajectories, "
-                    f"trajectory {i} has shape {x.shape}"
-                )
-        lengths = np.asarray([x.shape[0] for x in trajectories], dtype=np.int64)
-        rows = np.concatenate(trajectories, axis=0) if trajectories else np.empty((0, 0))
-        if not (lengths.all() and np.isfinite(rows).all()):
+        packed = X if isinstance(X, PackedTrajectories) else None
+        trajectories = trajectory_list(X) if packed is None else packed
+        if packed is None or packed.rows.shape[1] != self.n_dims_:
+            for i, x in enumerate(trajectories):
+                if x.ndim != 2 or x.shape[1] != self.n_dims_:
+                    raise ShapeError(
+                        f"ArcLengthResampler was fitted on {self.n_dims_}-dimensional "
+                        f"trajectories, trajectory {i} has shape {x.shape}"
+                    )
+        if packed is None:
+            lengths = np.asarray([x.shape[0] for x in trajectories], dtype=np.int64)
+            rows = np.concatenate(trajectories, axis=0) if trajectories else np.empty((0, 0))
+            finite = bool(lengths.all() and np.isfinite(rows).all())
+        else:
+            rows, lengths, finite = packed.rows, packed.lengths, packed.finite
+        if not finite:
             problems = [
                 TrajectoryProblem(i, "empty, or NaN or Inf in positions")
                 for i, x in enumerate(trajectories)

@@ -36,6 +36,7 @@ from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted
 
 from aldmp_torch.errors import ConfigError, DataError
+from aldmp_torch.features.views import ArcLengthResampler, pack_trajectories
 
 __all__ = [
     "ViewEnsembleClassifier",
@@ -128,6 +129,11 @@ def normalized_scores(estimator: Any, X: Any, classes: np.ndarray) -> np.ndarray
     out = np.zeros((raw.shape[0], classes.shape[0]))
     out[:, np.searchsorted(classes, own)] = norm
     return out
+
+
+def _starts_with_resampler(estimator: Any) -> bool:
+    steps = getattr(estimator, "steps", None)
+    return bool(steps) and isinstance(steps[0][1], ArcLengthResampler)
 
 
 def _softmax(z: np.ndarray) -> np.ndarray:
@@ -336,9 +342,21 @@ class ViewEnsembleClassifier(ClassifierMixin, BaseEstimator):
         return self
 
     def view_scores(self, X) -> dict[str, np.ndarray]:
-        """Normalised class scores of every selected view, name -> (n, n_classes)."""
+        """Normalised class scores of every selected view, name -> (n, n_classes).
+
+        Views that start with an :class:`~aldmp_torch.features.views.ArcLengthResampler` get
+        the trajectories converted, stored one after another and checked once for all of them
+        (:func:`~aldmp_torch.features.views.pack_trajectories`); the others get ``X``.
+        """
         check_is_fitted(self, "estimators_")
-        return {n: normalized_scores(m, X, self.classes_) for n, m in self.estimators_.items()}
+        takes_packed = {n: _starts_with_resampler(m) for n, m in self.estimators_.items()}
+        packed = pack_trajectories(X) if sum(takes_packed.values()) > 1 else None
+        return {
+            n: normalized_scores(
+                m, packed if packed is not None and takes_packed[n] else X, self.classes_
+            )
+            for n, m in self.estimators_.items()
+        }
 
     def decision_function(self, X) -> np.ndarray:
         """Combined class scores, shape (n, n_classes) (summed or the stacker's log-odds)."""
