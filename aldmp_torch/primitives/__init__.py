@@ -8,7 +8,6 @@ dtype and device of ``positions``.
 
 from ._batch import chord_arc_length
 from ._params import default_chunk_size
-from ._spline_kernel import kernel_jit
 from .aldmp import ALDMPConfig, ALDMPParams, IllConditionedWarning, amplitude_of, fit_aldmp
 from .arclength import arc_length, sample_speed
 from .basis import (
@@ -55,3 +54,13 @@ __all__ = [
     "sample_speed",
     "speed_profile",
 ]
+
+
+def __getattr__(name: str):
+    """``kernel_jit`` on first use: it imports numba (about 1 s), which the primitives load only
+    when something compiles a kernel."""
+    if name == "kernel_jit":
+        from ._spline_kernel import kernel_jit
+
+        return kernel_jit
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
