@@ -97,14 +97,14 @@ def _random_batch(rng: np.random.Generator, b: int, k_max: int, d: int, spoil: b
     scaling=st.sampled_from(["length", "goal", "none"]),
     interpolation=st.sampled_from(["spline", "hermite"]),
     timed=st.booleans(),
-    n_speed=st.sampled_from([1, 5, 8, 12, 20]),
+    n_speed=st.sampled_from([1, 5, 7, 12, 20]),
 )
 def test_kernel_equals_the_torch_reference(
     seed, b, k_max, d, spoil, scaling, interpolation, timed, n_speed
 ):
     """Random ragged batches (garbage padding, non-uniform times, some spoilt trajectories):
-    same values to rounding, same validity, same problem reports. ``n_speed`` = 8 takes the
-    speed fit's windowed path in float64, the others its per-basis-function path."""
+    same values to rounding, same validity, same problem reports. ``n_speed`` = 7 (the window
+    of the speed fit) takes its windowed path, the others its per-basis-function path."""
     pos, t, lengths = _random_batch(np.random.default_rng(seed), b, k_max, d, spoil)
     cfg = ALDMPConfig(
         scaling=scaling, interpolation=interpolation, n_basis=7, n_speed_basis=n_speed
@@ -200,7 +200,7 @@ def test_speed_solve_reports_a_matrix_it_cannot_factor():
 
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 @pytest.mark.parametrize("alpha_x", [0.5, 2.0, 8.0, 40.0])
-@pytest.mark.parametrize("m", [1, 2, 5, 8, 20, 60])
+@pytest.mark.parametrize("m", [1, 2, 5, 7, 8, 20, 60])
 def test_speed_basis_sums_match_the_softmax(m, alpha_x, dtype):
     """The speed fit's basis (windows or runs of samples a basis function matters on, no shift
     by the largest logit, the vectorised exponential; float32's cut and exponentials for float32
@@ -230,7 +230,7 @@ def test_speed_basis_sums_match_the_softmax(m, alpha_x, dtype):
 
 @pytest.mark.parametrize("eps", [float(np.finfo(np.float64).eps), float(np.finfo(np.float32).eps)])
 @pytest.mark.parametrize("alpha_x", [0.5, 2.0, 8.0, 40.0])
-@pytest.mark.parametrize("m", [1, 2, 5, 8, 9, 20, 60])
+@pytest.mark.parametrize("m", [1, 2, 5, 7, 8, 20, 60])
 def test_speed_basis_cut_leaves_out_less_than_the_unit_roundoff(m, alpha_x, eps):
     """The bound behind the speed fit's banded basis, on a dense grid of phases of the whole
     range [exp(-alpha_x), 1] (eqs. 24-26), in float64: the largest logit of a phase is at least

@@ -308,7 +308,7 @@ _T0, _T1, _T2, _T3, _T4, _T5, _T6, _T7 = (np.float32(1.0 / math.factorial(q)) fo
 _BIAS_F32 = np.int32(127)
 _SHIFT_F32 = np.int32(23)
 #: Width of the window of basis functions the banded speed fit evaluates at each sample.
-_BAND = 8
+_BAND = 7
 
 
 @kernel_jit(fastmath={"contract"}, inline="always")
@@ -544,9 +544,13 @@ def _band_normal_equations(
     Sample ``k`` gets the window that starts at the first basis function that matters there
     (``start[k]``, at most ``M - _BAND``; the phase falls along the samples, so the start is
     found by one pointer). All ``_BAND`` logits of the window are computed, then exponentiated
-    in one vectorised pass (:func:`exp_flat`); the sums of products of a window are kept in
-    registers while consecutive samples share it (``g<a><b>``: entry ``(start + a, start + b)``)
-    and added to the band (``band[b - a, start + a]``) when the window moves.
+    in one vectorised pass (:func:`exp_flat`). While consecutive samples share a window, its
+    centres and widths (``c<a>``, ``h<a>``) and its sums of products (``g<a><b>``: entry
+    ``(start + a, start + b)`` of the normal matrix; ``r<a>``: of the right-hand side) stay in
+    registers; the sums are added to the band (``band[b - a, start + a]``) when the window
+    moves. The statements are written out one per term for that reason (a loop over a local
+    array would keep them in memory); a window of 7 keeps every sum in a register (8 was 20 %
+    slower here).
 
     Returns the half bandwidth ``_BAND - 1``; -1 (nothing written) where a basis function past
     the window can matter (``lim``); -2 where a sum of basis terms is below 0.13.
@@ -559,35 +563,57 @@ def _band_normal_equations(
         if lim[0, i] < lim[1, i + _BAND]:
             return -1
     first = 0
+    cur = -1
+    c0 = c1 = c2 = c3 = c4 = c5 = c6 = 0.0
+    h0 = h1 = h2 = h3 = h4 = h5 = h6 = 0.0
     for k in range(n):
         x = xk[k]
         while first < m - 1 and not x > lim[0, first]:
             first += 1
         w = min(first, m - _BAND)
         start[k] = w
+        if w != cur:  # a new window: its centres and widths
+            cur = w
+            c0, h0 = centers[w + 0], -widths[w + 0]
+            c1, h1 = centers[w + 1], -widths[w + 1]
+            c2, h2 = centers[w + 2], -widths[w + 2]
+            c3, h3 = centers[w + 3], -widths[w + 3]
+            c4, h4 = centers[w + 4], -widths[w + 4]
+            c5, h5 = centers[w + 5], -widths[w + 5]
+            c6, h6 = centers[w + 6], -widths[w + 6]
         q = k * _BAND
-        for a in range(_BAND):
-            e = x - centers[w + a]
-            vals[q + a] = max(-widths[w + a] * (e * e), floor)
+        e0 = x - c0
+        e1 = x - c1
+        e2 = x - c2
+        e3 = x - c3
+        e4 = x - c4
+        e5 = x - c5
+        e6 = x - c6
+        vals[q + 0] = max(h0 * (e0 * e0), floor)
+        vals[q + 1] = max(h1 * (e1 * e1), floor)
+        vals[q + 2] = max(h2 * (e2 * e2), floor)
+        vals[q + 3] = max(h3 * (e3 * e3), floor)
+        vals[q + 4] = max(h4 * (e4 * e4), floor)
+        vals[q + 5] = max(h5 * (e5 * e5), floor)
+        vals[q + 6] = max(h6 * (e6 * e6), floor)
     exp_flat(vals, bits, n * _BAND, single)
     for o in range(_BAND):
         for i in range(m):
             band[o, i] = 0.0
     for i in range(m):
         rhs[i] = 0.0
-    g00 = g11 = g22 = g33 = g44 = g55 = g66 = g77 = 0.0
-    g01 = g12 = g23 = g34 = g45 = g56 = g67 = 0.0
-    g02 = g13 = g24 = g35 = g46 = g57 = 0.0
-    g03 = g14 = g25 = g36 = g47 = 0.0
-    g04 = g15 = g26 = g37 = 0.0
-    g05 = g16 = g27 = 0.0
-    g06 = g17 = 0.0
-    g07 = 0.0
-    r0 = r1 = r2 = r3 = r4 = r5 = r6 = r7 = 0.0
+    g00 = g11 = g22 = g33 = g44 = g55 = g66 = 0.0
+    g01 = g12 = g23 = g34 = g45 = g56 = 0.0
+    g02 = g13 = g24 = g35 = g46 = 0.0
+    g03 = g14 = g25 = g36 = 0.0
+    g04 = g15 = g26 = 0.0
+    g05 = g16 = 0.0
+    g06 = 0.0
+    r0 = r1 = r2 = r3 = r4 = r5 = r6 = 0.0
     cur = start[0]
     for k in range(n + 1):
         w = start[k] if k < n else -1
-        if w != cur:  # a new window: its sums go into the band
+        if w != cur:  # a new window: the sums of the last one go into the band
             band[0, cur + 0] += g00
             band[0, cur + 1] += g11
             band[0, cur + 2] += g22
@@ -595,35 +621,27 @@ def _band_normal_equations(
             band[0, cur + 4] += g44
             band[0, cur + 5] += g55
             band[0, cur + 6] += g66
-            band[0, cur + 7] += g77
             band[1, cur + 0] += g01
             band[1, cur + 1] += g12
             band[1, cur + 2] += g23
             band[1, cur + 3] += g34
             band[1, cur + 4] += g45
             band[1, cur + 5] += g56
-            band[1, cur + 6] += g67
             band[2, cur + 0] += g02
             band[2, cur + 1] += g13
             band[2, cur + 2] += g24
             band[2, cur + 3] += g35
             band[2, cur + 4] += g46
-            band[2, cur + 5] += g57
             band[3, cur + 0] += g03
             band[3, cur + 1] += g14
             band[3, cur + 2] += g25
             band[3, cur + 3] += g36
-            band[3, cur + 4] += g47
             band[4, cur + 0] += g04
             band[4, cur + 1] += g15
             band[4, cur + 2] += g26
-            band[4, cur + 3] += g37
             band[5, cur + 0] += g05
             band[5, cur + 1] += g16
-            band[5, cur + 2] += g27
             band[6, cur + 0] += g06
-            band[6, cur + 1] += g17
-            band[7, cur + 0] += g07
             rhs[cur + 0] += r0
             rhs[cur + 1] += r1
             rhs[cur + 2] += r2
@@ -631,16 +649,14 @@ def _band_normal_equations(
             rhs[cur + 4] += r4
             rhs[cur + 5] += r5
             rhs[cur + 6] += r6
-            rhs[cur + 7] += r7
-            g00 = g11 = g22 = g33 = g44 = g55 = g66 = g77 = 0.0
-            g01 = g12 = g23 = g34 = g45 = g56 = g67 = 0.0
-            g02 = g13 = g24 = g35 = g46 = g57 = 0.0
-            g03 = g14 = g25 = g36 = g47 = 0.0
-            g04 = g15 = g26 = g37 = 0.0
-            g05 = g16 = g27 = 0.0
-            g06 = g17 = 0.0
-            g07 = 0.0
-            r0 = r1 = r2 = r3 = r4 = r5 = r6 = r7 = 0.0
+            g00 = g11 = g22 = g33 = g44 = g55 = g66 = 0.0
+            g01 = g12 = g23 = g34 = g45 = g56 = 0.0
+            g02 = g13 = g24 = g35 = g46 = 0.0
+            g03 = g14 = g25 = g36 = 0.0
+            g04 = g15 = g26 = 0.0
+            g05 = g16 = 0.0
+            g06 = 0.0
+            r0 = r1 = r2 = r3 = r4 = r5 = r6 = 0.0
             cur = w
         if k == n:
             break
@@ -652,8 +668,7 @@ def _band_normal_equations(
         v4 = vals[q + 4]
         v5 = vals[q + 5]
         v6 = vals[q + 6]
-        v7 = vals[q + 7]
-        total = v0 + v1 + v2 + v3 + v4 + v5 + v6 + v7
+        total = v0 + v1 + v2 + v3 + v4 + v5 + v6
         if not total > 0.13:  # above exp(-2) (NaN lands here too)
             return -2
         inv = 1.0 / total
@@ -664,7 +679,6 @@ def _band_normal_equations(
         v4 *= inv
         v5 *= inv
         v6 *= inv
-        v7 *= inv
         tk = target[k]
         r0 += v0 * tk
         r1 += v1 * tk
@@ -673,7 +687,6 @@ def _band_normal_equations(
         r4 += v4 * tk
         r5 += v5 * tk
         r6 += v6 * tk
-        r7 += v7 * tk
         g00 += v0 * v0
         g11 += v1 * v1
         g22 += v2 * v2
@@ -681,35 +694,27 @@ def _band_normal_equations(
         g44 += v4 * v4
         g55 += v5 * v5
         g66 += v6 * v6
-        g77 += v7 * v7
         g01 += v0 * v1
         g12 += v1 * v2
         g23 += v2 * v3
         g34 += v3 * v4
         g45 += v4 * v5
         g56 += v5 * v6
-        g67 += v6 * v7
         g02 += v0 * v2
         g13 += v1 * v3
         g24 += v2 * v4
         g35 += v3 * v5
         g46 += v4 * v6
-        g57 += v5 * v7
         g03 += v0 * v3
         g14 += v1 * v4
         g25 += v2 * v5
         g36 += v3 * v6
-        g47 += v4 * v7
         g04 += v0 * v4
         g15 += v1 * v5
         g26 += v2 * v6
-        g37 += v3 * v7
         g05 += v0 * v5
         g16 += v1 * v6
-        g27 += v2 * v7
         g06 += v0 * v6
-        g17 += v1 * v7
-        g07 += v0 * v7
     return _BAND - 1
 
 
@@ -773,8 +778,9 @@ def _band_solve(band, rhs, m, q, regularization):
     """Solve ``(G + lam I) v = rhs`` in place (``v`` in ``rhs``) for the symmetric ``G`` of half
     bandwidth ``q`` stored by diagonals, ``band[o, i] = G[i, i + o]``; ``lam`` is
     ``regularization`` times the mean diagonal (at least 1e-12), as the torch reference's.
-    Banded Cholesky (the factor overwrites the band: ``L[i, j]`` in ``band[i - j, j]``) and
-    the two triangular solves. False on a non-positive pivot or a solution that is not finite.
+    Banded Cholesky (the factor overwrites the band: ``L[i, j]`` in ``band[i - j, j]``, and
+    ``1 / L[i, i]`` on the diagonal, so that the sweeps multiply) and the two triangular solves.
+    False on a non-positive pivot or a solution that is not finite.
     """
     trace = 0.0
     for i in range(m):
@@ -782,26 +788,27 @@ def _band_solve(band, rhs, m, q, regularization):
     lam = max(regularization * trace / m, 1e-12)
     for i in range(m):
         first = max(0, i - q)
-        for j in range(first, i + 1):
-            acc = (band[0, i] + lam) if i == j else band[i - j, j]
+        for j in range(first, i):
+            acc = band[i - j, j]
             for p in range(first, j):
                 acc -= band[i - p, p] * band[j - p, p]
-            if i == j:
-                if not acc > 0.0:
-                    return False
-                band[0, i] = math.sqrt(acc)
-            else:
-                band[i - j, j] = acc / band[0, j]
+            band[i - j, j] = acc * band[0, j]  # band[0, j] holds 1 / L[j, j]
+        acc = band[0, i] + lam
+        for p in range(first, i):
+            acc -= band[i - p, p] * band[i - p, p]
+        if not acc > 0.0:
+            return False
+        band[0, i] = 1.0 / math.sqrt(acc)
     for i in range(m):  # forward: L z = rhs
         acc = rhs[i]
         for p in range(max(0, i - q), i):
             acc -= band[i - p, p] * rhs[p]
-        rhs[i] = acc / band[0, i]
+        rhs[i] = acc * band[0, i]
     for i in range(m - 1, -1, -1):  # backward: L^T v = z
         acc = rhs[i]
         for p in range(i + 1, min(m, i + q + 1)):
             acc -= band[p - i, i] * rhs[p]
-        rhs[i] = acc / band[0, i]
+        rhs[i] = acc * band[0, i]
     for i in range(m):
         if not math.isfinite(rhs[i]):
             return False
