@@ -337,11 +337,11 @@ def write_features(
         A progress bar over the input rows.
     torch_threads : int or None
         Torch's intra-op threads during the run (restored after it); None leaves them. The
-        default 1: the fits run on the fused numba kernels, which have their own threads, and
-        the reader thread decodes the next batch meanwhile; torch's own thread pool around
-        them only competed for the cores (``scripts/bench_streaming.py``: 10^5 trajectories on
-        this 2-core machine, 5,200 trajectories/s with torch's 2 threads, 31,000 with 1).
-        The kernels take as many threads as torch has, in each fit thread (``workers``).
+        numba kernels take as many threads as torch has, in each fit thread (``workers``). The
+        default 1: the ``workers`` fit threads share the cores instead, and torch's own (OpenMP)
+        pool around the kernels only competed for them (``scripts/bench_streaming.py``: 10^5
+        trajectories on this 2-core machine, 5,200 trajectories/s with torch's 2 threads,
+        31,000 with 1; with 2 fit threads, 2 torch threads cost 20-40 % more CPU, loaded).
     workers : int or None
         Batches fitted at a time by the local engine, each in its own thread (None: the
         machine's CPU count). Beside the reader and the writer, the fits then use every core
@@ -470,7 +470,8 @@ def _parser() -> argparse.ArgumentParser:
         "--torch-threads",
         type=int,
         default=1,
-        help="torch intra-op threads during the run (default 1: the numba kernels bring their own)",
+        help="torch intra-op threads during the run, also the kernels' threads in each fit "
+        "thread (default 1: --workers fit threads share the cores)",
     )
     p.add_argument(
         "--workers",

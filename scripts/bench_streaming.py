@@ -29,7 +29,8 @@ by others; the ratios are taken between figures of the same run).
 
 Usage::
 
-    nice -n 10 python scripts/bench_streaming.py --n 1000000            # the issue's target
+    nice -n 10 python scripts/bench_streaming.py --n 1000000 --repeat 2 --kernel-n 100000  # target
+    nice -n 10 python scripts/bench_streaming.py --n 200000 --ab OLD_TREE .  # A/B two checkouts
     nice -n 10 python scripts/bench_streaming.py --n 200000 --repeat 3  # loaded machine
     nice -n 10 python scripts/bench_streaming.py --n 20000 --ray-n 20000  # quick, with Ray
 """
@@ -38,6 +39,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import time
@@ -102,7 +104,7 @@ if job["kind"] == "raw":
     from pathlib import Path
     import pyarrow.parquet as pq
     files = sorted(Path(job["data"]).glob("*.parquet"))
-    t = time.perf_counter(); rows = 0
+    t = time.perf_counter(); cpu0 = time.process_time(); rows = 0
     for f in files:
         if job["columns"] == "all":
             rows += pq.read_table(f).num_rows
@@ -115,7 +117,7 @@ if job["kind"] == "raw":
 elif job["kind"] == "loader":
     from aldmp_torch.datasets.streaming import ParquetTrajectorySource
     import pyarrow.compute, pyarrow.parquet  # one-off imports (seconds on a loaded machine)
-    t = time.perf_counter(); n = 0
+    t = time.perf_counter(); cpu0 = time.process_time(); n = 0
     for batch in ParquetTrajectorySource(job["data"], batch_trajectories=job["batch"]):
         n += len(batch)
     out["seconds"] = time.perf_counter() - t; out["n"] = n
@@ -130,11 +132,13 @@ elif job["kind"] == "kernel":
     import torch
     tr = ALDMPFeatures(**spec).fit(X[:10]); tr.extract(X[:200])  # compile / warm up
     # the faster of torch's default threads and 1 thread (what aldmp-features uses)
-    runs = []
+    runs, cpus = [], []
     for threads in (torch.get_num_threads(), 1):
         torch.set_num_threads(threads)
-        t = time.perf_counter(); tr.extract(X); runs.append(time.perf_counter() - t)
+        t = time.perf_counter(); c = time.process_time(); tr.extract(X)
+        runs.append(time.perf_counter() - t); cpus.append(time.process_time() - c)
     out["seconds"] = min(runs); out["threads_seconds"] = runs
+    out["cpu_s"] = cpus[runs.index(min(runs))]
     out["n"] = job["n"]
 elif job["kind"] == "experiment":
     from aldmp_torch.recognition import experiment as ex
@@ -151,7 +155,7 @@ elif job["kind"] == "experiment":
            "split": {"protocol": "ratio", "ratios": [0.5], "seeds": [0]},
            "warp": {"tests": {"warped": {"_target_": "aldmp_torch.datasets.warps.warp_set",
                                          "warp": "paper"}}}}
-    t = time.perf_counter(); final = ex.run(cfg, NullLogger())
+    t = time.perf_counter(); cpu0 = time.process_time(); final = ex.run(cfg, NullLogger())
     out["seconds"] = time.perf_counter() - t; out["n"] = job["n"]
     out["accuracy"] = final["accuracy/aldmp/lin/r0.5/mean"]
 else:
@@ -160,18 +164,23 @@ else:
         from aldmp_torch.streaming import build_transformers, feature_specs
         tr = build_transformers(feature_specs(["aldmp"]), job["dim"])["aldmp"]
         tr.extract(np.cumsum(np.ones((4, 50, job["dim"])), axis=1))
+    cpu0 = time.process_time()
     s = write_features(job["data"], job["out"], engine=job["engine"], num_cpus=job.get("cpus"),
                        progress=False, batch_trajectories=job["batch"])
     out["seconds"] = s["seconds"]; out["n"] = s["n_trajectories"]
 out["rate"] = out["n"] / out["seconds"]
+if "cpu_s" not in out:  # CPU time of the timed part, every thread of the process
+    out["cpu_s"] = time.process_time() - cpu0
 out["peak_rss_mb"] = hwm_mb()
 print("RESULT " + json.dumps(out))
 """
 
 
-def child(job: dict) -> dict:
+def child(job: dict, tree: str | None = None) -> dict:
+    """Run one job in a fresh process (``tree``: import ``aldmp_torch`` from that checkout)."""
+    env = None if tree is None else {**os.environ, "PYTHONPATH": str(Path(tree).resolve())}
     run = subprocess.run(
-        [sys.executable, "-c", _CHILD, json.dumps(job)], capture_output=True, text=True
+        [sys.executable, "-c", _CHILD, json.dumps(job)], capture_output=True, text=True, env=env
     )
     lines = [x for x in run.stdout.splitlines() if x.startswith("RESULT ")]
     if run.returncode != 0 or not lines:
@@ -197,8 +206,17 @@ def main() -> None:
     p.add_argument("--ray-cpus", type=int, default=2)
     p.add_argument("--repeat", type=int, default=1, help="runs of each figure; the fastest counts")
     p.add_argument("--workdir", default="/tmp/aldmp_bench_streaming")
+    p.add_argument(
+        "--ab",
+        nargs="+",
+        metavar="TREE",
+        default=None,
+        help="A/B mode: only the in-memory kernel and aldmp-features, with aldmp_torch imported "
+        "from each checkout TREE in turn, --repeat rounds interleaved; prints every run's ratio",
+    )
     args = p.parse_args()
     work = Path(args.workdir)
+    load_start = os.getloadavg()
     t = time.perf_counter()
     data = make_data(
         work / f"data_{args.n}x{args.length}x{args.dim}", args.n, args.length, args.dim
@@ -217,6 +235,18 @@ def main() -> None:
         },
         "local": {**common, "kind": "stream", "engine": "local", "out": str(work / "out.parquet")},
     }
+    if args.ab:
+        for r in range(args.repeat):
+            for tree in args.ab:
+                k, s = child(jobs["kernel"], tree), child(jobs["local"], tree)
+                print(
+                    f"  round {r + 1} {tree}: load {os.getloadavg()[0]:.1f}, in-memory kernel "
+                    f"{k['rate']:.0f}/s, aldmp-features {s['rate']:.0f}/s ({s['seconds']:.1f} s, "
+                    f"{s['cpu_s']:.1f} s CPU, {s['peak_rss_mb']:.0f} MB), "
+                    f"ratio {s['rate'] / k['rate']:.2f}",
+                    flush=True,
+                )
+        return
     best: dict[str, dict] = {}
     for r in range(args.repeat):
         for key, job in jobs.items():
@@ -282,12 +312,34 @@ def main() -> None:
             pq.read_table(work / "sub_ray.parquet")
         )
         print(f"ray output identical to local: {same}")
+    load_end = os.getloadavg()
     print(f"\n{args.n} trajectories of {args.length} x {args.dim}, batch {args.batch}")
-    print(f"{'what':58s} {'trajectories/s':>15s} {'seconds':>9s} {'peak RSS MB':>12s}")
+    print(
+        f"machine: {os.cpu_count()} CPUs, load average {load_start[0]:.1f} at the start, "
+        f"{load_end[0]:.1f} at the end (above ~0.5 the wall-clock figures are disturbed)"
+    )
+    print(
+        f"{'what':58s} {'trajectories/s':>15s} {'seconds':>9s} {'CPU s':>7s} {'peak RSS MB':>12s}"
+    )
     for name, r in rows:
-        print(f"{name:58s} {r['rate']:15.0f} {r['seconds']:9.1f} {r['peak_rss_mb']:12.0f}")
+        cpu = r.get("cpu_s", float("nan"))
+        print(
+            f"{name:58s} {r['rate']:15.0f} {r['seconds']:9.1f} {cpu:7.1f} {r['peak_rss_mb']:12.0f}"
+        )
     print(f"loader / raw pyarrow (same columns): {loader['rate'] / raw['rate']:.2f}")
-    print(f"stream local / in-memory kernel throughput: {local['rate'] / kernel['rate']:.2f}")
+    ratio = local["rate"] / kernel["rate"]
+    print(
+        "\nissue 14 target: streaming throughput (aldmp-features, all --n, from Parquet to "
+        "Parquet)\n  / in-memory kernel throughput (ALDMPFeatures.extract on --kernel-n "
+        "trajectories in one array, no timestamps,\n  the faster of torch's default threads and "
+        "1 thread), fastest run of each:"
+    )
+    verdict = "met" if ratio >= 0.5 else "NOT met"
+    print(f"  stream local / in-memory kernel throughput = {ratio:.2f} (>= 0.50: {verdict})")
+    peak = local["peak_rss_mb"]
+    print(
+        f"  peak RSS of aldmp-features: {peak:.0f} MB (< 2048 MB: {'met' if peak < 2048 else 'NOT met'})"
+    )
 
 
 if __name__ == "__main__":
