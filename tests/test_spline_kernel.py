@@ -14,6 +14,7 @@ import subprocess
 import sys
 import textwrap
 
+import numpy as np
 import pytest
 
 from aldmp_torch.primitives import _spline_kernel, _time_kernel, _uniform_kernel
@@ -111,3 +112,52 @@ def test_an_edit_of_a_helper_reaches_the_cached_kernel(tmp_path):
     versioned, plain, hits = run()
     assert versioned == "3.0" and hits == "0"  # the edit is seen: compiled afresh
     assert plain == "2.0"  # numba's own key misses it: the stale helper runs
+
+
+def _spline_data(rng, c: int, d: int):
+    h = rng.uniform(0.05, 2.0, c)
+    knots = np.concatenate([[0.0], np.cumsum(h[: c - 1])])
+    y = rng.normal(size=(c, d))
+    dif = np.zeros((c, d))
+    dif[: c - 1] = np.diff(y, axis=0)
+    return h, knots, y, dif, rng.normal(size=d), rng.normal(size=d)
+
+
+@pytest.mark.parametrize("c", [3, 4, 5, 6, 7, 8, 9, 10, 11, 57, 200])
+def test_c2_tangents_solve_the_spline_system_in_every_dimension_count(c):
+    """The sweep for d = 3 (from both ends at once from four rows on) and the generic sweep give
+    the solution of the tridiagonal system of the C2 spline's tangents (dense solve)."""
+    rng = np.random.default_rng(c)
+    for d in (1, 2, 3, 4):
+        h, _, _, dif, first, last = _spline_data(rng, c, d)
+        m, cp = np.full((c, d), np.nan), np.empty(c)
+        _spline_kernel.c2_tangents(h, dif, c, first, last, m, cp)
+        a = np.zeros((c, c))
+        rhs = np.zeros((c, d))
+        a[0, 0] = a[c - 1, c - 1] = 1.0
+        rhs[0], rhs[c - 1] = first, last
+        for r in range(1, c - 1):
+            hl, hr = h[r - 1], h[r]
+            a[r, r - 1], a[r, r], a[r, r + 1] = hr, 2 * (hl + hr), hl
+            rhs[r] = 3 * (hr / hl) * dif[r - 1] + 3 * (hl / hr) * dif[r]
+        np.testing.assert_allclose(m, np.linalg.solve(a, rhs), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("c", [2, 3, 4, 9, 150])
+def test_hermite_grid_for_three_dimensions_equals_the_generic_path(c):
+    """The d = 3 evaluation (one pass, segments by walking the knots) against the generic one
+    (segments by counting, vectorised passes), run on the same data with a fourth, zero
+    dimension; grid points beyond both ends included."""
+    rng = np.random.default_rng(c)
+    h, knots, y, dif, first, last = _spline_data(rng, c, 3)
+    m = rng.normal(size=(c, 3))
+    grid = np.linspace(-0.1, 1.1, 100)
+    length = knots[c - 1]
+    pad = lambda a: np.concatenate([a, np.zeros((a.shape[0], 1))], axis=1)  # noqa: E731
+    out3, out4 = np.empty((3, 100)), np.empty((4, 100))
+    seg, coef = np.empty(100, dtype=np.int64), np.empty((4, 100))
+    args = (grid, 0.1, length, 625.0, 25.0, 1.0)
+    _spline_kernel.hermite_grid(y, dif, h, knots, m, c, *args, out3, seg, coef)
+    _spline_kernel.hermite_grid(pad(y), pad(dif), h, knots, pad(m), c, *args, out4, seg, coef)
+    np.testing.assert_allclose(out3, out4[:3], rtol=1e-13, atol=1e-13 * np.abs(out4).max())
+    assert np.all(out4[3] == 0.0)
