@@ -145,6 +145,9 @@ def main(argv=None) -> None:
                 f"first call of the {name} (kernel compile or cache load): "
                 f"{time.perf_counter() - t0:.1f} s"
             )
+    g = torch.Generator().manual_seed(1)
+    t_ragged = (0.5 + torch.rand(args.samples, generator=g, dtype=torch.float64)).cumsum(0)
+    t_ragged = t_ragged.to(device).expand(b, -1)
     cases = [
         (
             "AL-DMP weights, uniform (fast)",
@@ -174,6 +177,11 @@ def main(argv=None) -> None:
             lambda: fit_aldmp(x, config=ALDMPConfig(n_basis=n), fit_speed=True, backend="torch"),
         ),
         ("DMP weights", 6, lambda: fit_dmp(x, config=DMPConfig(n_basis=n))),
+        (  # samples uniform in time (above) take the linear fast path; these the spline path
+            "DMP weights, timestamps not uniform (spline)",
+            None,
+            lambda: fit_dmp(x, t_ragged, config=DMPConfig(n_basis=n)),
+        ),
         (
             "DMP weights, torch backend",
             None,
