@@ -301,6 +301,33 @@ def test_float32_speed_fit_matches_the_float64_fit_of_the_same_data(kit):
     assert float((err / ref.speed_weights.norm(dim=1)).max()) < 1e-5
 
 
+@pytest.mark.parametrize("q", [0, 1, 3, 6, 9])
+@pytest.mark.parametrize("m", [7, 12, 20])
+def test_band_solve_equals_a_dense_ridge_solve(m, q):
+    """The banded Cholesky solve of the speed fit (its general loops, and the unrolled ones on
+    an extended matrix for the window's half bandwidth) against numpy's dense solve of the same
+    ridge system, with garbage in the band entries outside the matrix."""
+    from aldmp_torch.primitives._uniform_kernel import _band_solve, speed_scratch
+
+    q = min(q, m - 1)
+    rng = np.random.default_rng(m * 10 + q)
+    a = rng.uniform(0, 1, (3 * m, m))
+    i = np.arange(m)
+    a *= np.abs(i[None] - np.linspace(0, m - 1, 3 * m)[:, None]) <= q / 2  # band of width q
+    g = a.T @ a
+    g[np.abs(i[:, None] - i[None]) > q] = 0.0
+    f = rng.normal(size=m)
+    band, rhs = speed_scratch(m, 4)[:2]
+    band[:] = rng.normal(size=band.shape) * 1e3
+    rhs[:] = rng.normal(size=rhs.shape) * 1e3
+    for o in range(q + 1):
+        band[o, : m - o] = np.diagonal(g, o)
+    rhs[:m] = f
+    assert _band_solve(band, rhs, m, q, 1e-8)
+    lam = max(1e-8 * np.trace(g) / m, 1e-12)
+    np.testing.assert_allclose(rhs[:m], np.linalg.solve(g + lam * np.eye(m), f), rtol=1e-8)
+
+
 def test_vectorised_float32_exponential_is_within_two_ulp():
     from aldmp_torch.primitives._uniform_kernel import exp_flat
 

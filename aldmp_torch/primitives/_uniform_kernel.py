@@ -778,8 +778,10 @@ def _band_solve(band, rhs, m, q, regularization):
     """Solve ``(G + lam I) v = rhs`` in place (``v`` in ``rhs``) for the symmetric ``G`` of half
     bandwidth ``q`` stored by diagonals, ``band[o, i] = G[i, i + o]``; ``lam`` is
     ``regularization`` times the mean diagonal (at least 1e-12), as the torch reference's.
-    Banded Cholesky (the factor overwrites the band: ``L[i, j]`` in ``band[i - j, j]``, and
-    ``1 / L[i, i]`` on the diagonal, so that the sweeps multiply) and the two triangular solves.
+    Banded Cholesky, right-looking (column ``j`` of the factor, then the update of the rows
+    below it: independent multiply-adds), overwriting the band: ``L[i, j]`` in
+    ``band[i - j, j]``, ``1 / L[i, i]`` on the diagonal so that the sweeps multiply; then the two
+    triangular solves. ``band`` and ``rhs`` need ``m + q`` columns (:func:`speed_scratch`).
     False on a non-positive pivot or a solution that is not finite.
     """
     trace = 0.0
@@ -787,28 +789,62 @@ def _band_solve(band, rhs, m, q, regularization):
         trace += band[0, i]
     lam = max(regularization * trace / m, 1e-12)
     for i in range(m):
-        first = max(0, i - q)
-        for j in range(first, i):
-            acc = band[i - j, j]
-            for p in range(first, j):
-                acc -= band[i - p, p] * band[j - p, p]
-            band[i - j, j] = acc * band[0, j]  # band[0, j] holds 1 / L[j, j]
-        acc = band[0, i] + lam
-        for p in range(first, i):
-            acc -= band[i - p, p] * band[i - p, p]
-        if not acc > 0.0:
-            return False
-        band[0, i] = 1.0 / math.sqrt(acc)
-    for i in range(m):  # forward: L z = rhs
-        acc = rhs[i]
-        for p in range(max(0, i - q), i):
-            acc -= band[i - p, p] * rhs[p]
-        rhs[i] = acc * band[0, i]
-    for i in range(m - 1, -1, -1):  # backward: L^T v = z
-        acc = rhs[i]
-        for p in range(i + 1, min(m, i + q + 1)):
-            acc -= band[p - i, i] * rhs[p]
-        rhs[i] = acc * band[0, i]
+        band[0, i] += lam
+    if q == _BAND - 1:
+        # Extended by q rows and columns of the identity, so that every loop below has a
+        # constant trip count (unrolled): the solution's first m entries are unchanged.
+        for o in range(_BAND):
+            for i in range(m - o, m + _BAND - 1):
+                if i >= m or o > 0:
+                    band[o, i] = 1.0 if o == 0 else 0.0
+        for i in range(m, m + _BAND - 1):
+            rhs[i] = 0.0
+        for j in range(m):
+            d = band[0, j]
+            if not d > 0.0:
+                return False
+            r = 1.0 / math.sqrt(d)
+            band[0, j] = r
+            for o in range(1, _BAND):
+                band[o, j] *= r
+            for o1 in range(1, _BAND):
+                l1 = band[o1, j]
+                for o2 in range(o1, _BAND):
+                    band[o2 - o1, j + o1] -= l1 * band[o2, j]
+        for j in range(m):
+            z = rhs[j] * band[0, j]
+            rhs[j] = z
+            for o in range(1, _BAND):
+                rhs[j + o] -= band[o, j] * z
+        for i in range(m - 1, -1, -1):
+            acc = rhs[i]
+            for o in range(_BAND - 1, 0, -1):
+                acc -= band[o, i] * rhs[i + o]
+            rhs[i] = acc * band[0, i]
+    else:
+        for j in range(m):  # right-looking: column j of L, then the update of what follows
+            d = band[0, j]
+            if not d > 0.0:
+                return False
+            r = 1.0 / math.sqrt(d)
+            band[0, j] = r
+            top = min(q, m - 1 - j)
+            for o in range(1, top + 1):
+                band[o, j] *= r
+            for o1 in range(1, top + 1):
+                l1 = band[o1, j]
+                for o2 in range(o1, top + 1):
+                    band[o2 - o1, j + o1] -= l1 * band[o2, j]
+        for j in range(m):  # forward: L z = rhs, a column at a time
+            z = rhs[j] * band[0, j]
+            rhs[j] = z
+            for o in range(1, min(q, m - 1 - j) + 1):
+                rhs[j + o] -= band[o, j] * z
+        for i in range(m - 1, -1, -1):  # backward: L^T v = z, the newest term last
+            acc = rhs[i]
+            for o in range(min(q, m - 1 - i), 0, -1):
+                acc -= band[o, i] * rhs[i + o]
+            rhs[i] = acc * band[0, i]
     for i in range(m):
         if not math.isfinite(rhs[i]):
             return False
