@@ -85,16 +85,20 @@ def spline_tangents(
     ks = torch.arange(1, k - 1, device=h.device).view(1, -1)
     inside = ks < n_last  # (B, K-2)
     hl, hr = h[:, :-1], h[:, 1:]
-    zero = torch.zeros_like(hr)
-    lower = torch.where(inside, hr, zero)
-    diag = torch.where(inside, 2 * (hl + hr), torch.ones_like(hr))
+    lower = torch.where(inside, hr, 0.0)
+    diag = torch.where(inside, 2 * (hl + hr), 1.0)
     couples_last = ks + 1 == n_last
-    upper = torch.where(inside & ~couples_last, hl, zero)
+    upper = torch.where(inside & ~couples_last, hl, 0.0)
     # 3 (h_k s_{k-1} + h_{k-1} s_k) with s the chord slopes, as scalar weights of the chords.
-    # (Denominators are 1 outside the rows that use them, so that gradients stay finite.)
-    one = torch.ones_like(hr)
-    c_prev = torch.where(inside, 3 * hr / torch.where(inside, hl, one), zero).unsqueeze(1)
-    c_next = torch.where(inside, 3 * hl / torch.where(inside, hr, one), zero).unsqueeze(1)
+    # (Denominators are 1 outside the rows that use them, so that gradients stay finite; without
+    # gradients the outer where alone gives the same values.)
+    eager = not (torch.jit.is_tracing() or torch.compiler.is_compiling())
+    if eager and not (torch.is_grad_enabled() and h.requires_grad):
+        hl_in, hr_in = hl, hr
+    else:
+        hl_in, hr_in = torch.where(inside, hl, 1.0), torch.where(inside, hr, 1.0)
+    c_prev = torch.where(inside, 3 * hr / hl_in, 0.0).unsqueeze(1)
+    c_next = torch.where(inside, 3 * hl / hr_in, 0.0).unsqueeze(1)
     rhs = torch.addcmul(c_prev * diffs[:, :, :-1], c_next, diffs[:, :, 1:])
     # Known end tangents move to the right-hand side: m_0 into row 1, m_{n-1} into row n-2.
     rhs[:, :, 0] -= lower[:, 0:1] * first
