@@ -19,8 +19,8 @@ batches, not the data set. The batches' dtype follows the data (float32 columns 
 batches, as ``load_long`` gives float32 arrays); a float32 batch is fitted as the in-memory
 path fits a float32 TrajectorySet, so the features are the same numbers.
 
-The local engine is a pipeline of three threads (reading, fits, writing; see
-:func:`_local_tables`).
+The local engine is a pipeline of threads with bounded queues: a reader, ``workers`` fit threads
+and the writer (see :func:`_local_tables`).
 
 ``--engine ray`` maps the same per-unit computation (:func:`unit_features`) over the row-group
 units of :func:`~aldmp_torch.datasets.streaming.plan_units` with Ray Data (the ``ray`` extra),
@@ -343,8 +343,8 @@ def write_features(
         trajectories on this 2-core machine, 5,200 trajectories/s with torch's 2 threads,
         31,000 with 1; with 2 fit threads, 2 torch threads cost 20-40 % more CPU, loaded).
     workers : int or None
-        Batches fitted at a time by the local engine, each in its own thread (None: the
-        machine's CPU count). Beside the reader and the writer, the fits then use every core
+        Batches fitted at a time by the local engine, each in its own thread (None: the CPUs
+        this process may use). Beside the reader and the writer, the fits then use every core
         whenever the reader waits (see :func:`_local_tables`).
     **source_options
         Passed to :class:`~aldmp_torch.datasets.streaming.ParquetTrajectorySource`
@@ -366,8 +366,9 @@ def write_features(
 
     if engine not in ("local", "ray"):
         raise ConfigError(f"engine must be 'local' or 'ray', got {engine!r}")
-    if workers is None:
-        workers = os.cpu_count() or 1
+    if workers is None:  # the CPUs this process may run on
+        workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
+        workers = workers or os.cpu_count() or 1
     if int(workers) < 1:
         raise ConfigError(f"workers must be >= 1 or None, got {workers}")
     specs = feature_specs(features, config_dir)
@@ -477,7 +478,7 @@ def _parser() -> argparse.ArgumentParser:
         "--workers",
         type=int,
         default=None,
-        help="batches fitted at a time, one thread each (default: the CPU count)",
+        help="batches fitted at a time, one thread each (default: the CPUs this process may use)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
