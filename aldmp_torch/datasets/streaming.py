@@ -25,6 +25,9 @@ The rules are those of :mod:`~aldmp_torch.datasets.long_format` (one set, worded
   trajectory (:attr:`ParquetTrajectorySource.file_problems`). The samples of each trajectory
   are checked by the one validator,
   :func:`~aldmp_torch.datasets._samples.find_sample_problems`.
+- dtypes as ``load_long``'s: float32 coordinate columns give float32 positions, a float32 time
+  column float32 timestamps; any other numbers give float64 (per file: the columns of the batch's
+  file decide, so a folder mixing float32 and float64 files gives batches of both).
 - Trajectories come in order of their first row, files in sorted path order (``**/*.parquet``);
   hive-style partition folders (``label=walk/part-0.parquet``) supply constant columns.
   Unlike ``load_long``, the ids of a folder are not prefixed with the file name: an id found in
