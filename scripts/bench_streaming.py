@@ -172,15 +172,24 @@ out["rate"] = out["n"] / out["seconds"]
 if "cpu_s" not in out:  # CPU time of the timed part, every thread of the process
     out["cpu_s"] = time.process_time() - cpu0
 out["peak_rss_mb"] = hwm_mb()
+out["package"] = getattr(sys.modules.get("aldmp_torch"), "__file__", None)  # which checkout
 print("RESULT " + json.dumps(out))
 """
 
 
 def child(job: dict, tree: str | None = None) -> dict:
-    """Run one job in a fresh process (``tree``: import ``aldmp_torch`` from that checkout)."""
-    env = None if tree is None else {**os.environ, "PYTHONPATH": str(Path(tree).resolve())}
+    """Run one job in a fresh process (``tree``: import ``aldmp_torch`` from that checkout; the
+    child runs in it, since ``python -c`` puts its working folder before ``PYTHONPATH``)."""
+    env, cwd = None, None
+    if tree is not None:
+        cwd = str(Path(tree).resolve())
+        env = {**os.environ, "PYTHONPATH": cwd}
     run = subprocess.run(
-        [sys.executable, "-c", _CHILD, json.dumps(job)], capture_output=True, text=True, env=env
+        [sys.executable, "-c", _CHILD, json.dumps(job)],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=cwd,
     )
     lines = [x for x in run.stdout.splitlines() if x.startswith("RESULT ")]
     if run.returncode != 0 or not lines:
@@ -215,7 +224,7 @@ def main() -> None:
         "from each checkout TREE in turn, --repeat rounds interleaved; prints every run's ratio",
     )
     args = p.parse_args()
-    work = Path(args.workdir)
+    work = Path(args.workdir).resolve()
     load_start = os.getloadavg()
     t = time.perf_counter()
     data = make_data(
@@ -243,7 +252,7 @@ def main() -> None:
                     f"  round {r + 1} {tree}: load {os.getloadavg()[0]:.1f}, in-memory kernel "
                     f"{k['rate']:.0f}/s, aldmp-features {s['rate']:.0f}/s ({s['seconds']:.1f} s, "
                     f"{s['cpu_s']:.1f} s CPU, {s['peak_rss_mb']:.0f} MB), "
-                    f"ratio {s['rate'] / k['rate']:.2f}",
+                    f"ratio {s['rate'] / k['rate']:.2f} [{Path(s['package']).parents[1]}]",
                     flush=True,
                 )
         return
