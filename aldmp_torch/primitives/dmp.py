@@ -529,6 +529,7 @@ def uniform_operator(n: int, cfg: DMPConfig) -> Tensor:
 @functools.lru_cache(maxsize=64)
 def _uniform_operator(n: int, cfg: DMPConfig) -> Tensor:
     from ._aldmp_core import project_uniform_targets
+    from ._time_kernel import STATUS_OK
 
     f64 = torch.float64
     rows = []
@@ -537,7 +538,9 @@ def _uniform_operator(n: int, cfg: DMPConfig) -> Tensor:
         pos = torch.zeros(m, n, 1, dtype=f64)
         pos[torch.arange(m), torch.arange(lo, lo + m), 0] = 1.0
         lengths = torch.full((m,), n, dtype=torch.long)
-        f, _, _, z0, _, _ = _dmp_kernel_targets(pos, None, lengths, cfg, 1.0)
+        f, _, _, z0, status, _ = _dmp_kernel_targets(pos, None, lengths, cfg, 1.0)
+        if not bool((status == STATUS_OK).all()):  # cannot happen: impulses are valid paths
+            raise RuntimeError(f"the DMP kernel deferred a unit impulse of {n} samples")
         w = project_uniform_targets(f, pos[:, -1], torch.ones(m, 1, dtype=f64), cfg)
         rows.append(torch.cat([w[:, 0], z0], 1))
     return torch.cat(rows).contiguous()
