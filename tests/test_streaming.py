@@ -483,3 +483,27 @@ def test_parallel_fits_keep_the_order_and_the_output(long_file, tmp_path):
     summary = write_features(long_file, three, workers=3, **options)
     assert summary["n_trajectories"] == 18
     assert pq.read_table(three).equals(pq.read_table(one))
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_failing_fit_stops_the_pipeline_with_its_error(long_file, tmp_path, monkeypatch, workers):
+    import threading
+
+    import aldmp_torch.streaming as streaming
+
+    real, calls = streaming._fit, []
+
+    def failing(batch, transformers, check=True):
+        calls.append(len(batch))
+        if len(calls) == 3:
+            raise DataError("a fit failed")
+        return real(batch, transformers, check)
+
+    monkeypatch.setattr(streaming, "_fit", failing)
+    before = threading.active_count()
+    with pytest.raises(DataError, match="a fit failed"):
+        write_features(
+            long_file, tmp_path / "f.parquet", progress=False, batch_trajectories=2, workers=workers
+        )
+    assert threading.active_count() == before  # reader, fit and writer threads all ended
+    assert len(calls) <= 3 + workers + 2  # it stopped: no batch fitted long after the error
