@@ -164,6 +164,35 @@ def test_thread_count_and_chunks_do_not_change_the_results():
         assert one.problems == other.problems
 
 
+def test_torch_runs_on_one_thread_beside_the_kernel_threads(monkeypatch):
+    """Inside a fit on the kernel, torch's operations run on one intra-op thread (a woken OpenMP
+    pool spins beside the kernel's threads) while the kernel gets the threads torch had; the
+    deferred rows' torch refit gets them too; the setting is restored afterwards."""
+    from aldmp_torch.primitives import _threads, aldmp
+
+    seen, chunks = [], []
+    run, fit_chunk = _threads.run_in_threads, aldmp._fit_chunk
+
+    def watched_run(work, n, threads=None, **kw):
+        seen.append((threads, torch.get_num_threads()))
+        return run(work, n, threads, **kw)
+
+    def watched_chunk(*args, backend="torch", **kw):
+        chunks.append((backend, torch.get_num_threads()))
+        return fit_chunk(*args, backend=backend, **kw)
+
+    monkeypatch.setattr(_threads, "run_in_threads", watched_run)
+    monkeypatch.setattr(aldmp, "_fit_chunk", watched_chunk)
+    pos, t, lengths = _random_batch(np.random.default_rng(5), 600, 40, 3, spoil=True)
+    torch.set_num_threads(2)  # the single_thread fixture restores the setting afterwards
+    fit = fit_aldmp(pos, t, lengths, backend="numba", on_error="skip")
+    assert not bool(fit.valid.all())  # some rows were deferred to the torch code
+    assert seen == [(2, 1)]
+    assert chunks == [("numba", 1), ("torch", 2)]  # the checks before the kernel; the refit
+    assert torch.get_num_threads() == 2
+    assert _threads.kernel_threads() == 2
+
+
 def test_auto_backend_and_its_limits(demo_2d):
     pos, t = demo_2d.batch()
     assert aldmp_chunk_size(pos) == UNIFORM_KERNEL_CHUNK_SIZE

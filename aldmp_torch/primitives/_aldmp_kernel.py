@@ -14,7 +14,7 @@ from ._aldmp_config import ALDMPConfig, ALDMPParams
 from ._aldmp_core import uniform_projection
 from ._batch import raise_or_keep
 from ._params import default_chunk_size, run_chunked
-from ._threads import intra_op_threads
+from ._threads import intra_op_threads, kernel_threads, torch_on_one_thread
 from .basis import basis_centers, basis_widths
 
 __all__ = ["use_uniform_kernel", "fit_chunk_kernel"]
@@ -62,8 +62,8 @@ def fit_chunk_kernel(
     (``aldmp._fit_chunk``).
 
     The kernel writes every result (the weights already projected onto the basis), so the torch
-    side only allocates: it runs on one intra-op thread, because a woken torch thread pool keeps
-    spinning on a core for milliseconds after each operation, beside the kernel's own threads.
+    side only allocates: it runs on one intra-op thread (:func:`~._threads.torch_on_one_thread`),
+    the torch refit of deferred rows on the kernel's threads.
     """
     raise_or_keep([], on_error)  # validates on_error before any work
     b, k, d = positions.shape
@@ -81,8 +81,8 @@ def fit_chunk_kernel(
     pos = positions.detach().contiguous()
     t = None if timestamps is None else timestamps.detach().contiguous()
     lens = lengths.contiguous()
-    threads = torch.get_num_threads()
-    with intra_op_threads(1):
+    threads = kernel_threads()
+    with torch_on_one_thread():
         results, ok = _run_kernel(pos, t, lens, cfg, dt, fit_speed, data_dtype, threads)
         deferred = None if bool(ok.all()) else torch.nonzero(~ok).flatten()
     problems: list[TrajectoryProblem] = []
@@ -92,19 +92,20 @@ def fit_chunk_kernel(
             t_sub = torch.as_tensor(raw_t)[idx.to(torch.as_tensor(raw_t).device)]
         else:
             t_sub = None if t is None else t[idx]
-        sub = run_chunked(  # in the torch code's chunks: its temporaries are large
-            reference,
-            pos[idx],
-            t_sub,
-            lens[idx],
-            default_chunk_size(pos.device),
-            config=cfg,
-            dt=dt,
-            on_error="skip",
-            fit_speed=fit_speed,
-            backend="torch",
-            data_dtype=data_dtype,
-        )
+        with intra_op_threads(threads):  # in the torch code's chunks: its temporaries are large
+            sub = run_chunked(
+                reference,
+                pos[idx],
+                t_sub,
+                lens[idx],
+                default_chunk_size(pos.device),
+                config=cfg,
+                dt=dt,
+                on_error="skip",
+                fit_speed=fit_speed,
+                backend="torch",
+                data_dtype=data_dtype,
+            )
         for name, out in results.items():
             out[idx] = getattr(sub, name)
         problems = [replace(p, index=int(idx[p.index])) for p in sub.problems]

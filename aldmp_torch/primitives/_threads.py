@@ -9,6 +9,7 @@ slower with 2 threads than with 1 (``scripts/bench_features.py`` reports the sca
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -49,6 +50,39 @@ def intra_op_threads(n: int | None) -> Iterator[None]:
         torch.set_num_threads(before)
 
 
+_KERNEL_THREADS = threading.local()
+
+
+def kernel_threads() -> int:
+    """Threads for the numba kernels: ``torch.get_num_threads()``, or inside
+    :func:`torch_on_one_thread` the count torch had when the block began."""
+    n = getattr(_KERNEL_THREADS, "n", None)
+    return torch.get_num_threads() if n is None else n
+
+
+@contextmanager
+def torch_on_one_thread(enabled: bool = True) -> Iterator[None]:
+    """Run torch's operations in the block on one intra-op thread while the kernels in it keep
+    the thread count torch had (:func:`kernel_threads`).
+
+    A parallel torch operation wakes torch's OpenMP pool, whose workers then spin on the cores
+    for milliseconds (about 4 ms of CPU per woken thread here), beside the kernel's own threads;
+    on a busy machine the operation itself also waits for a core for its second thread (10-20 ms
+    for a fill of 50,000 values at load 8). The few small operations around a kernel (checks,
+    allocations) gain nothing from a second thread. Per Python thread; nests.
+    """
+    if not enabled:
+        yield
+        return
+    outer = getattr(_KERNEL_THREADS, "n", None)
+    _KERNEL_THREADS.n = kernel_threads()
+    try:
+        with intra_op_threads(1):
+            yield
+    finally:
+        _KERNEL_THREADS.n = outer
+
+
 def threads_for(elements: int, device: torch.device | str = "cpu") -> int | None:
     """Thread count for a loop whose operations touch about ``elements`` values each.
 
@@ -70,14 +104,13 @@ def run_in_threads(
     """Call ``work(lo, hi)`` on contiguous ranges covering ``range(n)``, on ``threads`` threads.
 
     The numba kernels release the GIL, so plain threads run them in parallel; the thread count
-    (default ``torch.get_num_threads()``) follows torch's so that one setting governs every
-    backend (a caller that runs its torch code on one thread beside the kernel passes the
-    setting it found). The range is
+    (default :func:`kernel_threads`) follows torch's so that one setting governs every backend.
+    The range is
     cut into about ``blocks_per_thread`` blocks per thread that the threads take in turn: when
     another process holds a core, the other threads take over its share instead of waiting for
     it (the results do not depend on the split: every trajectory is fitted on its own).
     """
-    threads = torch.get_num_threads() if threads is None else int(threads)
+    threads = kernel_threads() if threads is None else int(threads)
     threads = max(1, min(threads, n // min_per_thread))
     if threads == 1:
         work(0, n)

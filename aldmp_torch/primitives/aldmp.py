@@ -56,7 +56,7 @@ from dataclasses import replace
 import torch
 from torch import Tensor
 
-from ..errors import TrajectoryProblem
+from ..errors import ConfigError, TrajectoryProblem
 from ..problems import Problem
 from ._aldmp_config import INTERPOLATIONS, ALDMPConfig, ALDMPParams
 from ._aldmp_core import (
@@ -89,7 +89,7 @@ from ._scaling import (
     scaling_reports,
     warn_ill_conditioned,
 )
-from ._threads import KERNEL_CHUNK_SIZE, UNIFORM_KERNEL_CHUNK_SIZE
+from ._threads import KERNEL_CHUNK_SIZE, UNIFORM_KERNEL_CHUNK_SIZE, torch_on_one_thread
 
 __all__ = [
     "ALDMPConfig",
@@ -157,24 +157,35 @@ def fit_aldmp(
     """
     if not torch.is_tensor(positions):
         positions = torch.as_tensor(positions)  # once, for the chunk size and the fit
+    on_kernel = _on_the_kernel(positions, config, backend)
     if chunk_size is None:
         chunk_size = aldmp_chunk_size(positions, config, backend)
-    params = run_chunked(
-        _fit_aldmp_chunk,
-        positions,
-        timestamps,
-        lengths,
-        chunk_size,
-        on_error=on_error,
-        dt=dt,
-        config=config,
-        fit_speed=fit_speed,
-        backend=backend,
-    )
-    warn_ill_conditioned(
-        params.config.scaling, params.valid, params.start, params.goal, params.length
-    )
+    with torch_on_one_thread(on_kernel):  # the kernel takes the cores (see _threads.py)
+        params = run_chunked(
+            _fit_aldmp_chunk,
+            positions,
+            timestamps,
+            lengths,
+            chunk_size,
+            on_error=on_error,
+            dt=dt,
+            config=config,
+            fit_speed=fit_speed,
+            backend=backend,
+        )
+        warn_ill_conditioned(
+            params.config.scaling, params.valid, params.start, params.goal, params.length
+        )
     return params
+
+
+def _on_the_kernel(positions: Tensor, config: ALDMPConfig | None, backend: str) -> bool:
+    """Whether the fit runs on the fused kernel (a bad option: no; the fit reports it)."""
+    try:
+        cfg = (config or ALDMPConfig()).check()
+        return positions.dim() == 3 and use_uniform_kernel(backend, positions, cfg)
+    except ConfigError:
+        return False
 
 
 def aldmp_chunk_size(positions, config: ALDMPConfig | None = None, backend: str = "auto") -> int:
