@@ -150,6 +150,29 @@ def test_float32_kernel_is_within_the_float32_bound_of_the_float64_reference(kit
         assert kit.rel_change(getattr(k32, name), getattr(ref, name)) < 1e-5, name
 
 
+@pytest.mark.parametrize("seed", [1, 3, 7])
+def test_float32_kernel_on_ragged_spoilt_batches(seed):
+    """float32 data, ragged, partly spoilt (the speed fit's float32 path): the same validity
+    and problem reports as the float32 torch reference, and speed weights within the float32
+    bound of the weights in tests/test_aldmp.py (1e-3) of the float64 fit of the same numbers
+    on the trajectories of 40 samples or more (here up to 6e-5; the float32 torch reference's
+    own error is of the same order, up to 1e-4)."""
+    pos, t, lengths = _random_batch(np.random.default_rng(seed), 40, 150, 3, spoil=True)
+    pos, t = pos.float(), t.float()
+    kernel = fit_aldmp(pos, t, lengths, backend="numba", on_error="skip")
+    ref = fit_aldmp(pos, t, lengths, backend="torch", on_error="skip")
+    assert kernel.valid.tolist() == ref.valid.tolist()
+    assert [dataclasses.astuple(p) for p in kernel.problems] == [
+        dataclasses.astuple(p) for p in ref.problems
+    ]
+    ref64 = fit_aldmp(pos.double(), t.double(), lengths, backend="torch", on_error="skip")
+    rows = kernel.valid & ref64.valid & (lengths >= 40)
+    assert int(rows.sum()) >= 10
+    v, v64 = kernel.speed_weights.double()[rows], ref64.speed_weights[rows]
+    assert kernel.speed_weights.dtype == torch.float32
+    assert float(((v - v64).norm(dim=1) / v64.norm(dim=1)).max()) < 1e-3
+
+
 def test_thread_count_and_chunks_do_not_change_the_results():
     pos, t, lengths = _random_batch(np.random.default_rng(3), 600, 50, 3, spoil=True)
     one = fit_aldmp(pos, t, lengths, backend="numba", on_error="skip")
