@@ -364,3 +364,20 @@ def test_float32_dmp_features_of_a_long_recording_match_float64():
     f32 = DMPFeatures(n_basis=10).fit_transform(pos)
     f64 = DMPFeatures(n_basis=10, dtype="float64").fit_transform(pos)
     assert np.abs(f32 - f64).max() <= 1e-6 * np.abs(f64).max()
+
+
+@pytest.mark.parametrize("cls", [ALDMPFeatures, DMPFeatures, BSplineFeatures])
+def test_extract_hands_the_positions_over_in_the_fits_dtype_and_leaves_them_alone(cls):
+    """float32 data reach the fit without a float64 copy on the way (a view where the dtype
+    already fits): the caller's tensor is untouched and the features are those of the same
+    data given as float64 (the positions are rounded to the fit's dtype either way)."""
+    g = torch.Generator().manual_seed(3)
+    x = torch.cumsum(torch.rand(12, 40, 3, generator=g), 1).float()
+    x[2, 7] = float("nan")
+    kept = x.clone()
+    tr = cls(on_error="skip").fit(x.double())
+    f32, ok32, _ = tr.extract(x)
+    f64, ok64, _ = tr.extract(x.double())
+    assert torch.equal(torch.nan_to_num(x, 7.0), torch.nan_to_num(kept, 7.0))
+    np.testing.assert_array_equal(ok32, ok64)
+    np.testing.assert_array_equal(f32, f64)

@@ -143,13 +143,20 @@ class TrajectoryBatch:
         return self.padded_positions
 
     def to_padded(
-        self, dtype: torch.dtype = torch.float64, device: torch.device | str | None = None
+        self,
+        dtype: torch.dtype = torch.float64,
+        device: torch.device | str | None = None,
+        time_dtype: torch.dtype | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor]:
-        """``positions (B, K, d)``, ``timestamps (B, K)`` or None, ``lengths (B,)`` as tensors."""
+        """``positions (B, K, d)``, ``timestamps (B, K)`` or None, ``lengths (B,)`` as tensors
+        (``time_dtype``, default ``dtype``: the timestamps' dtype). Positions already in
+        ``dtype`` on the CPU are a view of the batch's buffer, not a copy."""
         pos = torch.from_numpy(self.padded_positions).to(dtype=dtype, device=device)
         tim = None
         if self.padded_timestamps is not None:
-            tim = torch.from_numpy(self.padded_timestamps).to(dtype=dtype, device=device)
+            tim = torch.from_numpy(self.padded_timestamps).to(
+                dtype=dtype if time_dtype is None else time_dtype, device=device
+            )
         return pos, tim, torch.from_numpy(self.lengths).to(device=device)
 
     def select(self, mask: np.ndarray) -> TrajectoryBatch:

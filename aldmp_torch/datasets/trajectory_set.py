@@ -423,9 +423,15 @@ class TrajectorySet:
     # ---------------------------------------------------------------- conversion
 
     def to_padded(
-        self, dtype: torch.dtype = torch.float64, device: torch.device | str | None = None
+        self,
+        dtype: torch.dtype = torch.float64,
+        device: torch.device | str | None = None,
+        time_dtype: torch.dtype | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Padded batch in the core's shape contract.
+
+        ``time_dtype`` (default ``dtype``) is the timestamps' dtype: the fits take float64 clock
+        times beside float32 positions.
 
         Padding repeats the last sample (positions and timestamps); samples ``k >= lengths[b]``
         are padding.
@@ -433,7 +439,7 @@ class TrajectorySet:
         Returns
         -------
         positions : Tensor, shape (B, K, d), ``dtype``, ``device``
-        timestamps : Tensor, shape (B, K), ``dtype``, ``device``, or None
+        timestamps : Tensor, shape (B, K), ``time_dtype``, ``device``, or None
             None for a set without timestamps and without ``dt`` (the consumer's step applies);
             ``k * dt`` for a set with ``dt``.
         lengths : LongTensor, shape (B,)
@@ -442,10 +448,11 @@ class TrajectorySet:
         n, d = len(self), self.dim
         k_max = int(lengths.max()) if n else 0
         times = None if self.timestamps is None and self.dt is None else self.sample_times()
+        time_dtype = dtype if time_dtype is None else time_dtype
         if n == 0:
             return (
                 torch.zeros((0, 0, d), dtype=dtype, device=device),
-                None if times is None else torch.zeros((0, 0), dtype=dtype, device=device),
+                None if times is None else torch.zeros((0, 0), dtype=time_dtype, device=device),
                 torch.zeros((0,), dtype=torch.long, device=device),
             )
         offsets = np.concatenate(([0], np.cumsum(lengths)[:-1]))
@@ -455,7 +462,7 @@ class TrajectorySet:
         tim = None
         if times is not None:
             flat_t = np.concatenate(times, axis=0)
-            tim = torch.from_numpy(flat_t[take]).to(dtype=dtype, device=device)
+            tim = torch.from_numpy(flat_t[take]).to(dtype=time_dtype, device=device)
         lens = torch.from_numpy(lengths).to(device=device)
         return pos, tim, lens
 

@@ -72,7 +72,11 @@ def _real_array(x, what: str) -> np.ndarray:
 
 
 def to_padded_batch(
-    X, *, dtype: torch.dtype = torch.float32, device: str | torch.device | None = None
+    X,
+    *,
+    dtype: torch.dtype = torch.float32,
+    device: str | torch.device | None = None,
+    time_dtype: torch.dtype | None = None,
 ) -> tuple[Tensor, Tensor | None, Tensor | None]:
     """Padded ``positions (B, K, d)``, ``timestamps (B, K)`` or None, ``lengths (B,)`` or None.
 
@@ -85,10 +89,12 @@ def to_padded_batch(
         trajectories.
     dtype, device
         Of the returned tensors.
+    time_dtype : torch.dtype, optional
+        Of the timestamps (default ``dtype``).
     """
     X = as_trajectories(X)
     if _is_trajectory_set(X):
-        pos, t, lengths = X.to_padded(dtype=dtype, device=device)
+        pos, t, lengths = X.to_padded(dtype=dtype, device=device, time_dtype=time_dtype)
         return pos, t, lengths
     if hasattr(X, "toarray") or type(X).__module__.startswith("scipy.sparse"):
         raise ShapeError("sparse input is not supported: pass dense trajectories")

@@ -59,8 +59,8 @@ NORMALIZATIONS = ("none", "translation", "length", "translation+length")
 _DTYPES = {"float32": torch.float32, "float64": torch.float64}
 
 
-def _as_batch(X, dtype, device):
-    return to_padded_batch(X, dtype=dtype, device=device)
+def _as_batch(X, dtype, device, time_dtype=None):
+    return to_padded_batch(X, dtype=dtype, device=device, time_dtype=time_dtype)
 
 
 #: Name of the lenient mode (a bad trajectory gives a NaN row and is reported), and its old name.
@@ -216,9 +216,11 @@ class _TrajectoryFeatures(TransformerMixin, BaseEstimator):
         dtype = _DTYPES[self.dtype]
         X = as_trajectories(X)
         # Timestamps stay float64: the fits make them relative to each trajectory's start before
-        # the positions' dtype applies (float32 clock times of 1e4-1e9 s lose their steps).
-        pos, t, lengths = _as_batch(X, torch.float64, self.device)
-        pos = pos.to(self._input_dtype(dtype))
+        # the positions' dtype applies (float32 clock times of 1e4-1e9 s lose their steps). The
+        # positions go straight to the fit's dtype (no float64 copy of the whole set on the way).
+        pos, t, lengths = _as_batch(
+            X, self._input_dtype(dtype), self.device, time_dtype=torch.float64
+        )
         if hasattr(self, "n_dims_") and pos.shape[-1] != self.n_dims_:
             raise ShapeError(
                 f"{type(self).__name__} was fitted on {self.n_dims_}-dimensional trajectories, "
