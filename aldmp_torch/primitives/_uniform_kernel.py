@@ -511,11 +511,23 @@ def speed_weights(
     for k in range(n):
         arg[k] = -alpha_x * smov[k] / length
     exp_into(arg, work, 1, bits, 0, n)  # the phase, eq. (24), in xk
-    for k in range(n):
-        seg = k if k < n - 2 else n - 2
-        dt_k = (t[b, seg + 1] - t[b, seg]) if has_t else dt
+    # Sample k < n - 1 starts segment k; the last repeats segment n - 2. Views from 0 up and
+    # no branch in the loops, so that they vectorise.
+    sk, xs, ys = smov[:n], xk[:n], target[:n]
+    if has_t:
+        tb = t[b, :n]
+        for k in range(n - 1):
+            dt_k = tb[k + 1] - tb[k]
+            dt_k = dt_k if dt_k > 1e-300 else 1e-300
+            ys[k] = ((sk[k + 1] - sk[k]) / dt_k - 1.0) / xs[k]
+        dt_k = tb[n - 1] - tb[n - 2]
+    else:
+        dt_k = dt
         dt_k = dt_k if dt_k > 1e-300 else 1e-300
-        target[k] = ((smov[seg + 1] - smov[seg]) / dt_k - 1.0) / xk[k]
+        for k in range(n - 1):
+            ys[k] = ((sk[k + 1] - sk[k]) / dt_k - 1.0) / xs[k]
+    dt_k = dt_k if dt_k > 1e-300 else 1e-300
+    ys[n - 1] = ((sk[n - 1] - sk[n - 2]) / dt_k - 1.0) / xs[n - 1]
     for i in range(m):
         reach = math.sqrt(cut / widths[i])
         lim[0, i], lim[1, i] = centers[i] - reach, centers[i] + reach
@@ -543,14 +555,13 @@ def _band_normal_equations(
 
     Sample ``k`` gets the window that starts at the first basis function that matters there
     (``start[k]``, at most ``M - _BAND``; the phase falls along the samples, so the start is
-    found by one pointer). All ``_BAND`` logits of the window are computed, then exponentiated
-    in one vectorised pass (:func:`exp_flat`). While consecutive samples share a window, its
-    centres and widths (``c<a>``, ``h<a>``) and its sums of products (``g<a><b>``: entry
-    ``(start + a, start + b)`` of the normal matrix; ``r<a>``: of the right-hand side) stay in
-    registers; the sums are added to the band (``band[b - a, start + a]``) when the window
-    moves. The statements are written out one per term for that reason (a loop over a local
-    array would keep them in memory); a window of 7 keeps every sum in a register (8 was 20 %
-    slower here).
+    found by one pointer and the samples of one window form a run). The basis is held by
+    window position, ``vals[a * n + k]`` (function ``start[k] + a`` at sample ``k``), so that
+    every pass below runs along the samples and is vectorised: the logits of each run with its
+    window's centres and widths, their exponentials (:func:`exp_flat`), the normalisation by
+    each sample's sum, and per run the window's 28 sums of products and 7 right-hand sides as
+    dot products over the run (:func:`_window_sums`, summed in any order), added to the band
+    (``band[b - a, start + a]``).
 
     Returns the half bandwidth ``_BAND - 1``; -1 (nothing written) where a basis function past
     the window can matter (``lim``); -2 where a sum of basis terms is below 0.13.
@@ -563,45 +574,68 @@ def _band_normal_equations(
         if lim[0, i] < lim[1, i + _BAND]:
             return -1
     first = 0
-    cur = -1
-    c0 = c1 = c2 = c3 = c4 = c5 = c6 = 0.0
-    h0 = h1 = h2 = h3 = h4 = h5 = h6 = 0.0
     for k in range(n):
         x = xk[k]
         while first < m - 1 and not x > lim[0, first]:
             first += 1
-        w = min(first, m - _BAND)
-        start[k] = w
-        if w != cur:  # a new window: its centres and widths
-            cur = w
-            c0, h0 = centers[w + 0], -widths[w + 0]
-            c1, h1 = centers[w + 1], -widths[w + 1]
-            c2, h2 = centers[w + 2], -widths[w + 2]
-            c3, h3 = centers[w + 3], -widths[w + 3]
-            c4, h4 = centers[w + 4], -widths[w + 4]
-            c5, h5 = centers[w + 5], -widths[w + 5]
-            c6, h6 = centers[w + 6], -widths[w + 6]
-        q = k * _BAND
-        e0 = x - c0
-        e1 = x - c1
-        e2 = x - c2
-        e3 = x - c3
-        e4 = x - c4
-        e5 = x - c5
-        e6 = x - c6
-        vals[q + 0] = max(h0 * (e0 * e0), floor)
-        vals[q + 1] = max(h1 * (e1 * e1), floor)
-        vals[q + 2] = max(h2 * (e2 * e2), floor)
-        vals[q + 3] = max(h3 * (e3 * e3), floor)
-        vals[q + 4] = max(h4 * (e4 * e4), floor)
-        vals[q + 5] = max(h5 * (e5 * e5), floor)
-        vals[q + 6] = max(h6 * (e6 * e6), floor)
+        start[k] = min(first, m - _BAND)
+    lo = 0
+    while lo < n:  # the logits, a run of samples with one window at a time
+        w = start[lo]
+        hi = lo + 1
+        while hi < n and start[hi] == w:
+            hi += 1
+        xr = xk[lo:hi]
+        for a in range(_BAND):
+            c, h = centers[w + a], -widths[w + a]
+            out = vals[a * n + lo : a * n + hi]
+            for k in range(hi - lo):
+                e = xr[k] - c
+                out[k] = max(h * (e * e), floor)
+        lo = hi
     exp_flat(vals, bits, n * _BAND, single)
+    x0, x1, x2 = vals[:n], vals[n : 2 * n], vals[2 * n : 3 * n]
+    x3, x4, x5, x6 = vals[3 * n : 4 * n], vals[4 * n : 5 * n], vals[5 * n : 6 * n], vals[6 * n :]
+    good = 0
+    for k in range(n):
+        total = x0[k] + x1[k]
+        total += x2[k]
+        total += x3[k]
+        total += x4[k]
+        total += x5[k]
+        total += x6[k]
+        good += total > 0.13  # above exp(-2) (NaN is not)
+        inv = 1.0 / total
+        x0[k] *= inv
+        x1[k] *= inv
+        x2[k] *= inv
+        x3[k] *= inv
+        x4[k] *= inv
+        x5[k] *= inv
+        x6[k] *= inv
+    if good != n:
+        return -2
     for o in range(_BAND):
         for i in range(m):
             band[o, i] = 0.0
     for i in range(m):
         rhs[i] = 0.0
+    lo = 0
+    while lo < n:
+        w = start[lo]
+        hi = lo + 1
+        while hi < n and start[hi] == w:
+            hi += 1
+        _window_sums(vals, target, n, lo, hi, w, band, rhs)
+        lo = hi
+    return _BAND - 1
+
+
+@kernel_jit(fastmath={"reassoc", "contract"})
+def _window_sums(vals, y, n, lo, hi, w, band, rhs):
+    """The sums of :func:`_band_normal_equations` over samples ``lo .. hi - 1`` (one window,
+    starting at basis function ``w``) added to ``band`` and ``rhs``: dot products over the
+    run, summed in any order (a loop LLVM vectorises along the samples)."""
     g00 = g11 = g22 = g33 = g44 = g55 = g66 = 0.0
     g01 = g12 = g23 = g34 = g45 = g56 = 0.0
     g02 = g13 = g24 = g35 = g46 = 0.0
@@ -610,76 +644,20 @@ def _band_normal_equations(
     g05 = g16 = 0.0
     g06 = 0.0
     r0 = r1 = r2 = r3 = r4 = r5 = r6 = 0.0
-    cur = start[0]
-    for k in range(n + 1):
-        w = start[k] if k < n else -1
-        if w != cur:  # a new window: the sums of the last one go into the band
-            band[0, cur + 0] += g00
-            band[0, cur + 1] += g11
-            band[0, cur + 2] += g22
-            band[0, cur + 3] += g33
-            band[0, cur + 4] += g44
-            band[0, cur + 5] += g55
-            band[0, cur + 6] += g66
-            band[1, cur + 0] += g01
-            band[1, cur + 1] += g12
-            band[1, cur + 2] += g23
-            band[1, cur + 3] += g34
-            band[1, cur + 4] += g45
-            band[1, cur + 5] += g56
-            band[2, cur + 0] += g02
-            band[2, cur + 1] += g13
-            band[2, cur + 2] += g24
-            band[2, cur + 3] += g35
-            band[2, cur + 4] += g46
-            band[3, cur + 0] += g03
-            band[3, cur + 1] += g14
-            band[3, cur + 2] += g25
-            band[3, cur + 3] += g36
-            band[4, cur + 0] += g04
-            band[4, cur + 1] += g15
-            band[4, cur + 2] += g26
-            band[5, cur + 0] += g05
-            band[5, cur + 1] += g16
-            band[6, cur + 0] += g06
-            rhs[cur + 0] += r0
-            rhs[cur + 1] += r1
-            rhs[cur + 2] += r2
-            rhs[cur + 3] += r3
-            rhs[cur + 4] += r4
-            rhs[cur + 5] += r5
-            rhs[cur + 6] += r6
-            g00 = g11 = g22 = g33 = g44 = g55 = g66 = 0.0
-            g01 = g12 = g23 = g34 = g45 = g56 = 0.0
-            g02 = g13 = g24 = g35 = g46 = 0.0
-            g03 = g14 = g25 = g36 = 0.0
-            g04 = g15 = g26 = 0.0
-            g05 = g16 = 0.0
-            g06 = 0.0
-            r0 = r1 = r2 = r3 = r4 = r5 = r6 = 0.0
-            cur = w
-        if k == n:
-            break
-        q = k * _BAND
-        v0 = vals[q + 0]
-        v1 = vals[q + 1]
-        v2 = vals[q + 2]
-        v3 = vals[q + 3]
-        v4 = vals[q + 4]
-        v5 = vals[q + 5]
-        v6 = vals[q + 6]
-        total = v0 + v1 + v2 + v3 + v4 + v5 + v6
-        if not total > 0.13:  # above exp(-2) (NaN lands here too)
-            return -2
-        inv = 1.0 / total
-        v0 *= inv
-        v1 *= inv
-        v2 *= inv
-        v3 *= inv
-        v4 *= inv
-        v5 *= inv
-        v6 *= inv
-        tk = target[k]
+    # Views, indexed from 0 up: no wraparound of negative indices to keep LLVM from vectorising.
+    x0, x1, x2 = vals[lo:hi], vals[n + lo : n + hi], vals[2 * n + lo : 2 * n + hi]
+    x3, x4 = vals[3 * n + lo : 3 * n + hi], vals[4 * n + lo : 4 * n + hi]
+    x5, x6 = vals[5 * n + lo : 5 * n + hi], vals[6 * n + lo : 6 * n + hi]
+    yk = y[lo:hi]
+    for k in range(hi - lo):
+        v0 = x0[k]
+        v1 = x1[k]
+        v2 = x2[k]
+        v3 = x3[k]
+        v4 = x4[k]
+        v5 = x5[k]
+        v6 = x6[k]
+        tk = yk[k]
         r0 += v0 * tk
         r1 += v1 * tk
         r2 += v2 * tk
@@ -715,7 +693,41 @@ def _band_normal_equations(
         g05 += v0 * v5
         g16 += v1 * v6
         g06 += v0 * v6
-    return _BAND - 1
+    band[0, w + 0] += g00
+    band[0, w + 1] += g11
+    band[0, w + 2] += g22
+    band[0, w + 3] += g33
+    band[0, w + 4] += g44
+    band[0, w + 5] += g55
+    band[0, w + 6] += g66
+    band[1, w + 0] += g01
+    band[1, w + 1] += g12
+    band[1, w + 2] += g23
+    band[1, w + 3] += g34
+    band[1, w + 4] += g45
+    band[1, w + 5] += g56
+    band[2, w + 0] += g02
+    band[2, w + 1] += g13
+    band[2, w + 2] += g24
+    band[2, w + 3] += g35
+    band[2, w + 4] += g46
+    band[3, w + 0] += g03
+    band[3, w + 1] += g14
+    band[3, w + 2] += g25
+    band[3, w + 3] += g36
+    band[4, w + 0] += g04
+    band[4, w + 1] += g15
+    band[4, w + 2] += g26
+    band[5, w + 0] += g05
+    band[5, w + 1] += g16
+    band[6, w + 0] += g06
+    rhs[w + 0] += r0
+    rhs[w + 1] += r1
+    rhs[w + 2] += r2
+    rhs[w + 3] += r3
+    rhs[w + 4] += r4
+    rhs[w + 5] += r5
+    rhs[w + 6] += r6
 
 
 @kernel_jit(fastmath={"contract"})
