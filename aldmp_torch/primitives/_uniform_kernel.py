@@ -447,7 +447,7 @@ def speed_scratch(m, k):
         np.empty((4, k)),  # work: logits, phases, targets, sums
         np.empty(_BAND * k, dtype=np.int64),  # bits: exponent bits of the exponentials
         np.empty((2, m), dtype=np.int64),  # span: the runs
-        np.empty(k, dtype=np.int64),  # start: the windows
+        np.empty(max(k, m) + 1, dtype=np.int64),  # start: the runs of the windows
         np.empty((2, m)),  # lim: where each basis function matters
     )
 
@@ -554,14 +554,14 @@ def _band_normal_equations(
     """Normal equations of eq. (28), one window of ``_BAND`` basis functions per sample.
 
     Sample ``k`` gets the window that starts at the first basis function that matters there
-    (``start[k]``, at most ``M - _BAND``; the phase falls along the samples, so the start is
-    found by one pointer and the samples of one window form a run). The basis is held by
-    window position, ``vals[a * n + k]`` (function ``start[k] + a`` at sample ``k``), so that
-    every pass below runs along the samples and is vectorised: the logits of each run with its
-    window's centres and widths, their exponentials (:func:`exp_flat`), the normalisation by
-    each sample's sum, and per run the window's 28 sums of products and 7 right-hand sides as
-    dot products over the run (:func:`_window_sums`, summed in any order), added to the band
-    (``band[b - a, start + a]``).
+    (at most ``M - _BAND``). The phase falls along the samples, so the samples of one window
+    form a run, ``start[w] .. start[w + 1] - 1`` for the window that starts at ``w``, found by
+    one scan. The basis of a run is held by window position along its samples (``vals[7 lo +
+    a (hi - lo) + j]``: function ``w + a`` at sample ``lo + j``), so that every pass runs along
+    the samples and is vectorised: the run's logits with its window's centres and widths, all
+    exponentials (:func:`exp_flat`), the normalisation by each sample's sum, and the window's 28
+    sums of products and 7 right-hand sides as dot products over the run
+    (:func:`_window_sums`, summed in any order), added to the band (``band[b - a, w + a]``).
 
     Returns the half bandwidth ``_BAND - 1``; -1 (nothing written) where a basis function past
     the window can matter (``lim``); -2 where a sum of basis terms is below 0.13.
@@ -573,69 +573,94 @@ def _band_normal_equations(
         # the basis functions past the window must not matter there.
         if lim[0, i] < lim[1, i + _BAND]:
             return -1
-    first = 0
-    for k in range(n):
-        x = xk[k]
-        while first < m - 1 and not x > lim[0, first]:
-            first += 1
-        start[k] = min(first, m - _BAND)
-    lo = 0
-    while lo < n:  # the logits, a run of samples with one window at a time
-        w = start[lo]
-        hi = lo + 1
-        while hi < n and start[hi] == w:
-            hi += 1
+    nw = m - _BAND + 1  # windows
+    k = 0
+    for w in range(nw - 1):  # window w takes the samples above lim[0, w] after window w - 1
+        start[w] = k
+        down = lim[0, w]
+        while k < n and xk[k] > down:
+            k += 1
+    start[nw - 1] = k
+    start[nw] = n
+    for w in range(nw):  # the logits, a run at a time
+        lo, hi = start[w], start[w + 1]
+        ln = hi - lo
+        if ln == 0:
+            continue
+        c0, h0 = centers[w + 0], -widths[w + 0]
+        c1, h1 = centers[w + 1], -widths[w + 1]
+        c2, h2 = centers[w + 2], -widths[w + 2]
+        c3, h3 = centers[w + 3], -widths[w + 3]
+        c4, h4 = centers[w + 4], -widths[w + 4]
+        c5, h5 = centers[w + 5], -widths[w + 5]
+        c6, h6 = centers[w + 6], -widths[w + 6]
         xr = xk[lo:hi]
-        for a in range(_BAND):
-            c, h = centers[w + a], -widths[w + a]
-            out = vals[a * n + lo : a * n + hi]
-            for k in range(hi - lo):
-                e = xr[k] - c
-                out[k] = max(h * (e * e), floor)
-        lo = hi
+        q = _BAND * lo
+        y0, y1 = vals[q : q + ln], vals[q + ln : q + 2 * ln]
+        y2, y3 = vals[q + 2 * ln : q + 3 * ln], vals[q + 3 * ln : q + 4 * ln]
+        y4, y5 = vals[q + 4 * ln : q + 5 * ln], vals[q + 5 * ln : q + 6 * ln]
+        y6 = vals[q + 6 * ln : q + 7 * ln]
+        for j in range(ln):
+            x = xr[j]
+            e0 = x - c0
+            e1 = x - c1
+            e2 = x - c2
+            e3 = x - c3
+            e4 = x - c4
+            e5 = x - c5
+            e6 = x - c6
+            y0[j] = max(h0 * (e0 * e0), floor)
+            y1[j] = max(h1 * (e1 * e1), floor)
+            y2[j] = max(h2 * (e2 * e2), floor)
+            y3[j] = max(h3 * (e3 * e3), floor)
+            y4[j] = max(h4 * (e4 * e4), floor)
+            y5[j] = max(h5 * (e5 * e5), floor)
+            y6[j] = max(h6 * (e6 * e6), floor)
     exp_flat(vals, bits, n * _BAND, single)
-    x0, x1, x2 = vals[:n], vals[n : 2 * n], vals[2 * n : 3 * n]
-    x3, x4, x5, x6 = vals[3 * n : 4 * n], vals[4 * n : 5 * n], vals[5 * n : 6 * n], vals[6 * n :]
-    good = 0
-    for k in range(n):
-        total = x0[k] + x1[k]
-        total += x2[k]
-        total += x3[k]
-        total += x4[k]
-        total += x5[k]
-        total += x6[k]
-        good += total > 0.13  # above exp(-2) (NaN is not)
-        inv = 1.0 / total
-        x0[k] *= inv
-        x1[k] *= inv
-        x2[k] *= inv
-        x3[k] *= inv
-        x4[k] *= inv
-        x5[k] *= inv
-        x6[k] *= inv
-    if good != n:
-        return -2
     for o in range(_BAND):
         for i in range(m):
             band[o, i] = 0.0
     for i in range(m):
         rhs[i] = 0.0
-    lo = 0
-    while lo < n:
-        w = start[lo]
-        hi = lo + 1
-        while hi < n and start[hi] == w:
-            hi += 1
-        _window_sums(vals, target, n, lo, hi, w, band, rhs)
-        lo = hi
+    for w in range(nw):  # normalised, then the sums, a run at a time
+        lo, hi = start[w], start[w + 1]
+        ln = hi - lo
+        if ln == 0:
+            continue
+        q = _BAND * lo
+        y0, y1 = vals[q : q + ln], vals[q + ln : q + 2 * ln]
+        y2, y3 = vals[q + 2 * ln : q + 3 * ln], vals[q + 3 * ln : q + 4 * ln]
+        y4, y5 = vals[q + 4 * ln : q + 5 * ln], vals[q + 5 * ln : q + 6 * ln]
+        y6 = vals[q + 6 * ln : q + 7 * ln]
+        good = 0
+        for j in range(ln):
+            total = y0[j] + y1[j]
+            total += y2[j]
+            total += y3[j]
+            total += y4[j]
+            total += y5[j]
+            total += y6[j]
+            good += total > 0.13  # above exp(-2) (NaN is not)
+            inv = 1.0 / total
+            y0[j] *= inv
+            y1[j] *= inv
+            y2[j] *= inv
+            y3[j] *= inv
+            y4[j] *= inv
+            y5[j] *= inv
+            y6[j] *= inv
+        if good != ln:
+            return -2
+        _window_sums(vals[q : q + _BAND * ln], ln, target[lo:hi], w, band, rhs)
     return _BAND - 1
 
 
 @kernel_jit(fastmath={"reassoc", "contract"})
-def _window_sums(vals, y, n, lo, hi, w, band, rhs):
-    """The sums of :func:`_band_normal_equations` over samples ``lo .. hi - 1`` (one window,
-    starting at basis function ``w``) added to ``band`` and ``rhs``: dot products over the
-    run, summed in any order (a loop LLVM vectorises along the samples)."""
+def _window_sums(vals, n, y, w, band, rhs):
+    """The sums of :func:`_band_normal_equations` over one run of ``n`` samples (basis
+    ``vals[a * n + j]``, targets ``y[j]``) of the window that starts at basis function ``w``,
+    added to ``band`` and ``rhs``: dot products over the run, summed in any order (a loop LLVM
+    vectorises along the samples)."""
     g00 = g11 = g22 = g33 = g44 = g55 = g66 = 0.0
     g01 = g12 = g23 = g34 = g45 = g56 = 0.0
     g02 = g13 = g24 = g35 = g46 = 0.0
@@ -645,11 +670,10 @@ def _window_sums(vals, y, n, lo, hi, w, band, rhs):
     g06 = 0.0
     r0 = r1 = r2 = r3 = r4 = r5 = r6 = 0.0
     # Views, indexed from 0 up: no wraparound of negative indices to keep LLVM from vectorising.
-    x0, x1, x2 = vals[lo:hi], vals[n + lo : n + hi], vals[2 * n + lo : 2 * n + hi]
-    x3, x4 = vals[3 * n + lo : 3 * n + hi], vals[4 * n + lo : 4 * n + hi]
-    x5, x6 = vals[5 * n + lo : 5 * n + hi], vals[6 * n + lo : 6 * n + hi]
-    yk = y[lo:hi]
-    for k in range(hi - lo):
+    x0, x1, x2, x3 = vals[:n], vals[n : 2 * n], vals[2 * n : 3 * n], vals[3 * n : 4 * n]
+    x4, x5, x6 = vals[4 * n : 5 * n], vals[5 * n : 6 * n], vals[6 * n : 7 * n]
+    yk = y[:n]
+    for k in range(n):
         v0 = x0[k]
         v1 = x1[k]
         v2 = x2[k]
