@@ -622,36 +622,15 @@ def _band_normal_equations(
             band[o, i] = 0.0
     for i in range(m):
         rhs[i] = 0.0
-    for w in range(nw):  # normalised, then the sums, a run at a time
+    for w in range(nw):  # the sums, a run at a time
         lo, hi = start[w], start[w + 1]
         ln = hi - lo
         if ln == 0:
             continue
         q = _BAND * lo
-        y0, y1 = vals[q : q + ln], vals[q + ln : q + 2 * ln]
-        y2, y3 = vals[q + 2 * ln : q + 3 * ln], vals[q + 3 * ln : q + 4 * ln]
-        y4, y5 = vals[q + 4 * ln : q + 5 * ln], vals[q + 5 * ln : q + 6 * ln]
-        y6 = vals[q + 6 * ln : q + 7 * ln]
-        good = 0
-        for j in range(ln):
-            total = y0[j] + y1[j]
-            total += y2[j]
-            total += y3[j]
-            total += y4[j]
-            total += y5[j]
-            total += y6[j]
-            good += total > 0.13  # above exp(-2) (NaN is not)
-            inv = 1.0 / total
-            y0[j] *= inv
-            y1[j] *= inv
-            y2[j] *= inv
-            y3[j] *= inv
-            y4[j] *= inv
-            y5[j] *= inv
-            y6[j] *= inv
-        if good != ln:
+        good = _window_sums(vals[q : q + _BAND * ln], ln, target[lo:hi], w, band, rhs)
+        if good != ln:  # a sum of basis terms below 0.13
             return -2
-        _window_sums(vals[q : q + _BAND * ln], ln, target[lo:hi], w, band, rhs)
     return _BAND - 1
 
 
@@ -673,6 +652,7 @@ def _window_sums(vals, n, y, w, band, rhs):
     x0, x1, x2, x3 = vals[:n], vals[n : 2 * n], vals[2 * n : 3 * n], vals[3 * n : 4 * n]
     x4, x5, x6 = vals[4 * n : 5 * n], vals[5 * n : 6 * n], vals[6 * n : 7 * n]
     yk = y[:n]
+    good = 0
     for k in range(n):
         v0 = x0[k]
         v1 = x1[k]
@@ -681,6 +661,16 @@ def _window_sums(vals, n, y, w, band, rhs):
         v4 = x4[k]
         v5 = x5[k]
         v6 = x6[k]
+        total = v0 + v1 + v2 + v3 + v4 + v5 + v6
+        good += total > 0.13  # above exp(-2) (NaN is not)
+        inv = 1.0 / total  # the normalised basis of eqs. (22), (27)
+        v0 *= inv
+        v1 *= inv
+        v2 *= inv
+        v3 *= inv
+        v4 *= inv
+        v5 *= inv
+        v6 *= inv
         tk = yk[k]
         r0 += v0 * tk
         r1 += v1 * tk
@@ -752,6 +742,7 @@ def _window_sums(vals, n, y, w, band, rhs):
     rhs[w + 4] += r4
     rhs[w + 5] += r5
     rhs[w + 6] += r6
+    return good
 
 
 @kernel_jit(fastmath={"contract"})
