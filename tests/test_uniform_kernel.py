@@ -396,6 +396,21 @@ def test_vectorised_float32_exponential_is_within_two_ulp():
     np.testing.assert_allclose(out, np.exp(a), rtol=2.3e-16, atol=0)
 
 
+def test_float32_storage_exponential_is_the_float32_path_of_exp_flat():
+    """exp_flat32 (the windowed speed fit's float32 storage) gives exp_flat's float32 values
+    to the bit, down to the floor of the logits (-87, where p 2^n is still a normal float32)."""
+    from aldmp_torch.primitives._uniform_kernel import exp_flat, exp_flat32
+
+    a = -np.concatenate([np.linspace(0, 87, 100_001), np.geomspace(1e-30, 1.0, 1001)])
+    a32 = a.astype(np.float32)
+    ref = a32.astype(np.float64)
+    exp_flat(ref, np.empty(a.shape[0], dtype=np.int64), a.shape[0], True)
+    out = a32.copy()
+    exp_flat32(out, np.empty(a.shape[0], dtype=np.int32), a.shape[0])
+    assert out.dtype == np.float32
+    assert (out.astype(np.float64) == ref).all()
+
+
 def test_vectorised_exponential_is_within_one_ulp():
     from aldmp_torch.primitives._uniform_kernel import exp_into
 

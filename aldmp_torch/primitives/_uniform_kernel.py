@@ -444,6 +444,7 @@ def speed_scratch(m, k):
         np.empty(m + _BAND),  # rhs: right-hand side, then the solution
         np.empty((m, k)),  # basis: per basis function (runs)
         np.empty(_BAND * k),  # vals: per sample (windows)
+        np.empty(_BAND * k, dtype=np.float32),  # vals32: the same for float32 data
         np.empty((4, k)),  # work: logits, phases, targets, sums
         np.empty(_BAND * k, dtype=np.int64),  # bits: exponent bits of the exponentials
         np.empty((2, m), dtype=np.int64),  # span: the runs
@@ -500,7 +501,7 @@ def speed_weights(
     the solution is not finite; the inputs are checked beforehand, so none of these should
     happen.
     """
-    band, rhs, basis, vals, work, bits, span, start, lim = scratch
+    band, rhs, basis, vals, vals32, work, bits, span, start, lim = scratch
     m = centers.shape[0]
     if not alpha_x <= 700.0:  # the phase would underflow (exp_into's range): torch decides
         return False
@@ -534,7 +535,7 @@ def speed_weights(
     q = -1
     if m >= _BAND:
         q = _band_normal_equations(
-            xk, target, n, centers, widths, single, lim, vals, bits, start, band, rhs
+            xk, target, n, centers, widths, single, lim, vals, vals32, bits, start, band, rhs
         )
     if q == -1:  # the window is too narrow for this basis (or M < _BAND)
         q = _run_normal_equations(
@@ -549,7 +550,7 @@ def speed_weights(
 
 @kernel_jit(fastmath={"contract"})
 def _band_normal_equations(
-    xk, target, n, centers, widths, single, lim, vals, bits, start, band, rhs
+    xk, target, n, centers, widths, single, lim, vals, vals32, bits, start, band, rhs
 ):
     """Normal equations of eq. (28), one window of ``_BAND`` basis functions per sample.
 
@@ -587,36 +588,14 @@ def _band_normal_equations(
         ln = hi - lo
         if ln == 0:
             continue
-        c0, h0 = centers[w + 0], -widths[w + 0]
-        c1, h1 = centers[w + 1], -widths[w + 1]
-        c2, h2 = centers[w + 2], -widths[w + 2]
-        c3, h3 = centers[w + 3], -widths[w + 3]
-        c4, h4 = centers[w + 4], -widths[w + 4]
-        c5, h5 = centers[w + 5], -widths[w + 5]
-        c6, h6 = centers[w + 6], -widths[w + 6]
-        xr = xk[lo:hi]
-        q = _BAND * lo
-        y0, y1 = vals[q : q + ln], vals[q + ln : q + 2 * ln]
-        y2, y3 = vals[q + 2 * ln : q + 3 * ln], vals[q + 3 * ln : q + 4 * ln]
-        y4, y5 = vals[q + 4 * ln : q + 5 * ln], vals[q + 5 * ln : q + 6 * ln]
-        y6 = vals[q + 6 * ln : q + 7 * ln]
-        for j in range(ln):
-            x = xr[j]
-            e0 = x - c0
-            e1 = x - c1
-            e2 = x - c2
-            e3 = x - c3
-            e4 = x - c4
-            e5 = x - c5
-            e6 = x - c6
-            y0[j] = max(h0 * (e0 * e0), floor)
-            y1[j] = max(h1 * (e1 * e1), floor)
-            y2[j] = max(h2 * (e2 * e2), floor)
-            y3[j] = max(h3 * (e3 * e3), floor)
-            y4[j] = max(h4 * (e4 * e4), floor)
-            y5[j] = max(h5 * (e5 * e5), floor)
-            y6[j] = max(h6 * (e6 * e6), floor)
-    exp_flat(vals, bits, n * _BAND, single)
+        if single:  # float32 storage: the exponentials vectorise twice as wide
+            _run_logits(xk, lo, hi, w, centers, widths, floor, vals32)
+        else:
+            _run_logits(xk, lo, hi, w, centers, widths, floor, vals)
+    if single:
+        exp_flat32(vals32, bits.view(np.int32), n * _BAND)
+    else:
+        exp_flat(vals, bits, n * _BAND, False)
     for o in range(_BAND):
         for i in range(m):
             band[o, i] = 0.0
@@ -628,10 +607,61 @@ def _band_normal_equations(
         if ln == 0:
             continue
         q = _BAND * lo
-        good = _window_sums(vals[q : q + _BAND * ln], ln, target[lo:hi], w, band, rhs)
+        if single:
+            good = _window_sums(vals32[q : q + _BAND * ln], ln, target[lo:hi], w, band, rhs)
+        else:
+            good = _window_sums(vals[q : q + _BAND * ln], ln, target[lo:hi], w, band, rhs)
         if good != ln:  # a sum of basis terms below 0.13
             return -2
     return _BAND - 1
+
+
+@kernel_jit(fastmath={"contract"})
+def _run_logits(xk, lo, hi, w, centers, widths, floor, out):
+    """The logits of :func:`_band_normal_equations` for the run ``lo .. hi - 1`` of window
+    ``w``, ``out[7 lo + a (hi - lo) + j]``, at least ``floor``, stored in ``out``'s dtype."""
+    c0, h0 = centers[w + 0], -widths[w + 0]
+    c1, h1 = centers[w + 1], -widths[w + 1]
+    c2, h2 = centers[w + 2], -widths[w + 2]
+    c3, h3 = centers[w + 3], -widths[w + 3]
+    c4, h4 = centers[w + 4], -widths[w + 4]
+    c5, h5 = centers[w + 5], -widths[w + 5]
+    c6, h6 = centers[w + 6], -widths[w + 6]
+    xr = xk[lo:hi]
+    ln = hi - lo
+    q = _BAND * lo
+    y0, y1 = out[q : q + ln], out[q + ln : q + 2 * ln]
+    y2, y3 = out[q + 2 * ln : q + 3 * ln], out[q + 3 * ln : q + 4 * ln]
+    y4, y5 = out[q + 4 * ln : q + 5 * ln], out[q + 5 * ln : q + 6 * ln]
+    y6 = out[q + 6 * ln : q + 7 * ln]
+    for j in range(ln):
+        x = xr[j]
+        e0 = x - c0
+        e1 = x - c1
+        e2 = x - c2
+        e3 = x - c3
+        e4 = x - c4
+        e5 = x - c5
+        e6 = x - c6
+        y0[j] = max(h0 * (e0 * e0), floor)
+        y1[j] = max(h1 * (e1 * e1), floor)
+        y2[j] = max(h2 * (e2 * e2), floor)
+        y3[j] = max(h3 * (e3 * e3), floor)
+        y4[j] = max(h4 * (e4 * e4), floor)
+        y5[j] = max(h5 * (e5 * e5), floor)
+        y6[j] = max(h6 * (e6 * e6), floor)
+
+
+@kernel_jit(fastmath={"contract"})
+def exp_flat32(a, bits32, n):
+    """:func:`exp_flat` with ``single`` for a float32 ``a`` (``-87 < a[k] <= 0``), in place,
+    with int32 scratch ``bits32``: all in 32-bit lanes. The same values as :func:`exp_flat`
+    of the same float32 logits: ``p 2^n`` is exact in float32 above ``exp(-87)``."""
+    for k in range(n):
+        a[k], bits32[k] = _exp_parts_f32(a[k])
+    scale = bits32.view(np.float32)
+    for k in range(n):
+        a[k] *= scale[k]
 
 
 @kernel_jit(fastmath={"reassoc", "contract"})
@@ -654,13 +684,13 @@ def _window_sums(vals, n, y, w, band, rhs):
     yk = y[:n]
     good = 0
     for k in range(n):
-        v0 = x0[k]
-        v1 = x1[k]
-        v2 = x2[k]
-        v3 = x3[k]
-        v4 = x4[k]
-        v5 = x5[k]
-        v6 = x6[k]
+        v0 = np.float64(x0[k])  # float32 storage: the arithmetic stays float64
+        v1 = np.float64(x1[k])
+        v2 = np.float64(x2[k])
+        v3 = np.float64(x3[k])
+        v4 = np.float64(x4[k])
+        v5 = np.float64(x5[k])
+        v6 = np.float64(x6[k])
         total = v0 + v1 + v2 + v3 + v4 + v5 + v6
         good += total > 0.13  # above exp(-2) (NaN is not)
         inv = 1.0 / total  # the normalised basis of eqs. (22), (27)
