@@ -509,8 +509,9 @@ def speed_weights(
     single = eps > 1e-10  # float32 data
     cut = -negligible_logit(eps, m)
     arg, xk, target = work[0], work[1], work[2]
+    per_length = -alpha_x / length
     for k in range(n):
-        arg[k] = -alpha_x * smov[k] / length
+        arg[k] = smov[k] * per_length
     exp_into(arg, work, 1, bits, 0, n)  # the phase, eq. (24), in xk
     # Sample k < n - 1 starts segment k; the last repeats segment n - 2. Views from 0 up and
     # no branch in the loops, so that they vectorise.
@@ -522,13 +523,14 @@ def speed_weights(
             dt_k = dt_k if dt_k > 1e-300 else 1e-300
             ys[k] = ((sk[k + 1] - sk[k]) / dt_k - 1.0) / xs[k]
         dt_k = tb[n - 1] - tb[n - 2]
-    else:
-        dt_k = dt
         dt_k = dt_k if dt_k > 1e-300 else 1e-300
+        ys[n - 1] = ((sk[n - 1] - sk[n - 2]) / dt_k - 1.0) / xs[n - 1]
+    else:  # one step: times its reciprocal (a division a sample is the pass's cost)
+        dt_k = dt if dt > 1e-300 else 1e-300
+        rate = 1.0 / dt_k
         for k in range(n - 1):
-            ys[k] = ((sk[k + 1] - sk[k]) / dt_k - 1.0) / xs[k]
-    dt_k = dt_k if dt_k > 1e-300 else 1e-300
-    ys[n - 1] = ((sk[n - 1] - sk[n - 2]) / dt_k - 1.0) / xs[n - 1]
+            ys[k] = ((sk[k + 1] - sk[k]) * rate - 1.0) / xs[k]
+        ys[n - 1] = ((sk[n - 1] - sk[n - 2]) * rate - 1.0) / xs[n - 1]
     for i in range(m):
         reach = math.sqrt(cut / widths[i])
         lim[0, i], lim[1, i] = centers[i] - reach, centers[i] + reach
