@@ -85,15 +85,13 @@ _kernel = None
 
 def put_rows(columns, j, out, starts, lengths, row0, rising=False):
     """:func:`_put_rows_py` for 1-3 numpy columns (one chunk each); the kernel compiles (or
-    loads from numba's cache) on first use."""
+    loads from numba's cache) on first use, by the project's one way of compiling kernels
+    (:func:`aldmp_torch.primitives.kernel_jit`: GIL released, disk cache where writable)."""
     global _kernel
     if _kernel is None:
-        import numba
+        from aldmp_torch.primitives import kernel_jit
 
-        try:
-            _kernel = numba.njit(nogil=True, cache=True)(_put_rows_py)
-        except RuntimeError:  # pragma: no cover - no writable cache location
-            _kernel = numba.njit(nogil=True)(_put_rows_py)
+        _kernel = kernel_jit(_put_rows_py)
     m = len(columns)
     a = columns[0]
     b = columns[1] if m > 1 else a
