@@ -443,11 +443,11 @@ def speed_scratch(m, k):
         np.empty((w, m + _BAND)),  # band: the normal matrix, then its Cholesky factor
         np.empty(m + _BAND),  # rhs: right-hand side, then the solution
         np.empty((m, k)),  # basis: per basis function (runs)
-        np.empty(_BAND * k),  # vals: per sample (windows)
+        np.empty(_BAND * k),  # vals: the windows' basis terms, a function at a time
         np.empty(_BAND * k, dtype=np.float32),  # vals32: the same for float32 data
         np.empty((4, k)),  # work: logits, phases, targets, sums
         np.empty(_BAND * k, dtype=np.int64),  # bits: exponent bits of the exponentials
-        np.empty((2, m), dtype=np.int64),  # span: the runs
+        np.empty((2, m), dtype=np.int64),  # span: the runs (windows: offsets in vals)
         np.empty(max(k, m) + 1, dtype=np.int64),  # start: the runs of the windows
         np.empty((2, m)),  # lim: where each basis function matters
     )
@@ -487,7 +487,7 @@ def speed_weights(
 
     Where the basis functions that matter at any phase fit in a window of ``_BAND`` (float32
     data and M = 20, alpha_x = 2: at most 7), each sample gets the window that starts at its
-    first one (:func:`_band_normal_equations`, one pass over the samples). Otherwise the work
+    first one (:func:`_band_normal_equations`, long vectorised passes). Otherwise the work
     is done a basis function at a time over its run of samples (:func:`_run_normal_equations`).
 
     Precision: float64 throughout for float64 data (``t.dtype``). For float32 data the cut is
@@ -537,7 +537,20 @@ def speed_weights(
     q = -1
     if m >= _BAND:
         q = _band_normal_equations(
-            xk, target, n, centers, widths, single, lim, vals, vals32, bits, start, band, rhs
+            xk,
+            target,
+            n,
+            centers,
+            widths,
+            single,
+            lim,
+            vals,
+            vals32,
+            bits,
+            start,
+            span[0],
+            band,
+            rhs,
         )
     if q == -1:  # the window is too narrow for this basis (or M < _BAND)
         q = _run_normal_equations(
@@ -552,19 +565,21 @@ def speed_weights(
 
 @kernel_jit(fastmath={"contract"})
 def _band_normal_equations(
-    xk, target, n, centers, widths, single, lim, vals, vals32, bits, start, band, rhs
+    xk, target, n, centers, widths, single, lim, vals, vals32, bits, start, off, band, rhs
 ):
     """Normal equations of eq. (28), one window of ``_BAND`` basis functions per sample.
 
     Sample ``k`` gets the window that starts at the first basis function that matters there
     (at most ``M - _BAND``). The phase falls along the samples, so the samples of one window
     form a run, ``start[w] .. start[w + 1] - 1`` for the window that starts at ``w``, found by
-    one scan. The basis of a run is held by window position along its samples (``vals[7 lo +
-    a (hi - lo) + j]``: function ``w + a`` at sample ``lo + j``), so that every pass runs along
-    the samples and is vectorised: the run's logits with its window's centres and widths, all
-    exponentials (:func:`exp_flat`), the normalisation by each sample's sum, and the window's 28
-    sums of products and 7 right-hand sides as dot products over the run
-    (:func:`_window_sums`, summed in any order), added to the band (``band[b - a, w + a]``).
+    one scan; basis function ``i`` is evaluated on the runs of the windows that hold it, one
+    run of samples ``start[max(i - 6, 0)] .. start[min(i, M - 7) + 1] - 1`` (7 n terms in
+    all). Its terms are stored one function after the other (function ``i`` at sample ``k``
+    in ``vals[off[i] + k]``), so that every pass is a long loop that LLVM vectorises: the
+    logits a function at a time (:func:`_function_logits`), all exponentials at once
+    (:func:`exp_flat`), then the normalisation by each sample's sum and the window's 28 sums
+    of products and 7 right-hand sides over its run, added to the band (``band[b - a, w + a]``;
+    :func:`_window_sums`, every window in one call).
 
     Returns the half bandwidth ``_BAND - 1``; -1 (nothing written) where a basis function past
     the window can matter (``lim``); -2 where a sum of basis terms is below 0.13.
@@ -585,73 +600,44 @@ def _band_normal_equations(
             k += 1
     start[nw - 1] = k
     start[nw] = n
-    for w in range(nw):  # the logits, a run at a time
-        lo, hi = start[w], start[w + 1]
-        ln = hi - lo
-        if ln == 0:
-            continue
-        if single:  # float32 storage: the exponentials vectorise twice as wide
-            _run_logits(xk, lo, hi, w, centers, widths, floor, vals32)
-        else:
-            _run_logits(xk, lo, hi, w, centers, widths, floor, vals)
-    if single:
-        exp_flat32(vals32, bits.view(np.int32), n * _BAND)
-    else:
-        exp_flat(vals, bits, n * _BAND, False)
+    q = 0
+    for i in range(m):  # the logits, a basis function at a time over the runs that hold it
+        lo = start[max(i - _BAND + 1, 0)]
+        hi = start[min(i, nw - 1) + 1]
+        off[i] = q - lo
+        if hi > lo:
+            if single:  # float32 storage: the exponentials vectorise twice as wide
+                _function_logits(xk, lo, hi, centers[i], widths[i], floor, vals32, q)
+            else:
+                _function_logits(xk, lo, hi, centers[i], widths[i], floor, vals, q)
+        q += hi - lo
     for o in range(_BAND):
         for i in range(m):
             band[o, i] = 0.0
     for i in range(m):
         rhs[i] = 0.0
-    for w in range(nw):  # the sums, a run at a time
-        lo, hi = start[w], start[w + 1]
-        ln = hi - lo
-        if ln == 0:
-            continue
-        q = _BAND * lo
-        if single:
-            good = _window_sums(vals32[q : q + _BAND * ln], ln, target[lo:hi], w, band, rhs)
-        else:
-            good = _window_sums(vals[q : q + _BAND * ln], ln, target[lo:hi], w, band, rhs)
-        if good != ln:  # a sum of basis terms below 0.13
-            return -2
+    if single:
+        exp_flat32(vals32, bits.view(np.int32), q)
+        good = _window_sums(vals32, off, start, nw, target, band, rhs)
+    else:
+        exp_flat(vals, bits, q, False)
+        good = _window_sums(vals, off, start, nw, target, band, rhs)
+    if good != n:  # a sum of basis terms below 0.13
+        return -2
     return _BAND - 1
 
 
 @kernel_jit(fastmath={"contract"})
-def _run_logits(xk, lo, hi, w, centers, widths, floor, out):
-    """The logits of :func:`_band_normal_equations` for the run ``lo .. hi - 1`` of window
-    ``w``, ``out[7 lo + a (hi - lo) + j]``, at least ``floor``, stored in ``out``'s dtype."""
-    c0, h0 = centers[w + 0], -widths[w + 0]
-    c1, h1 = centers[w + 1], -widths[w + 1]
-    c2, h2 = centers[w + 2], -widths[w + 2]
-    c3, h3 = centers[w + 3], -widths[w + 3]
-    c4, h4 = centers[w + 4], -widths[w + 4]
-    c5, h5 = centers[w + 5], -widths[w + 5]
-    c6, h6 = centers[w + 6], -widths[w + 6]
+def _function_logits(xk, lo, hi, c, h, floor, out, q):
+    """The logits ``-h (x_k - c)^2`` of one basis function of :func:`_band_normal_equations`
+    for the samples ``lo .. hi - 1``, at least ``floor``, stored in ``out[q : q + hi - lo]``
+    in ``out``'s dtype (one output stream: the loop vectorises at any length)."""
     xr = xk[lo:hi]
-    ln = hi - lo
-    q = _BAND * lo
-    y0, y1 = out[q : q + ln], out[q + ln : q + 2 * ln]
-    y2, y3 = out[q + 2 * ln : q + 3 * ln], out[q + 3 * ln : q + 4 * ln]
-    y4, y5 = out[q + 4 * ln : q + 5 * ln], out[q + 5 * ln : q + 6 * ln]
-    y6 = out[q + 6 * ln : q + 7 * ln]
-    for j in range(ln):
-        x = xr[j]
-        e0 = x - c0
-        e1 = x - c1
-        e2 = x - c2
-        e3 = x - c3
-        e4 = x - c4
-        e5 = x - c5
-        e6 = x - c6
-        y0[j] = max(h0 * (e0 * e0), floor)
-        y1[j] = max(h1 * (e1 * e1), floor)
-        y2[j] = max(h2 * (e2 * e2), floor)
-        y3[j] = max(h3 * (e3 * e3), floor)
-        y4[j] = max(h4 * (e4 * e4), floor)
-        y5[j] = max(h5 * (e5 * e5), floor)
-        y6[j] = max(h6 * (e6 * e6), floor)
+    y = out[q : q + hi - lo]
+    neg = -h
+    for j in range(hi - lo):
+        e = xr[j] - c
+        y[j] = max(neg * (e * e), floor)
 
 
 @kernel_jit(fastmath={"contract"})
@@ -667,113 +653,118 @@ def exp_flat32(a, bits32, n):
 
 
 @kernel_jit(fastmath={"reassoc", "contract"})
-def _window_sums(vals, n, y, w, band, rhs):
-    """The sums of :func:`_band_normal_equations` over one run of ``n`` samples (basis
-    ``vals[a * n + j]``, targets ``y[j]``) of the window that starts at basis function ``w``,
-    added to ``band`` and ``rhs``: dot products over the run, summed in any order (a loop LLVM
-    vectorises along the samples)."""
-    g00 = g11 = g22 = g33 = g44 = g55 = g66 = 0.0
-    g01 = g12 = g23 = g34 = g45 = g56 = 0.0
-    g02 = g13 = g24 = g35 = g46 = 0.0
-    g03 = g14 = g25 = g36 = 0.0
-    g04 = g15 = g26 = 0.0
-    g05 = g16 = 0.0
-    g06 = 0.0
-    r0 = r1 = r2 = r3 = r4 = r5 = r6 = 0.0
-    # Views, indexed from 0 up: no wraparound of negative indices to keep LLVM from vectorising.
-    x0, x1, x2, x3 = vals[:n], vals[n : 2 * n], vals[2 * n : 3 * n], vals[3 * n : 4 * n]
-    x4, x5, x6 = vals[4 * n : 5 * n], vals[5 * n : 6 * n], vals[6 * n : 7 * n]
-    yk = y[:n]
+def _window_sums(vals, off, start, nw, y, band, rhs):
+    """The sums of :func:`_band_normal_equations`: for each window ``w`` of its ``nw``, over
+    its run ``start[w] .. start[w + 1] - 1`` (basis function ``w + a`` at sample ``k`` in
+    ``vals[off[w + a] + k]``, targets ``y[k]``), added to ``band`` and ``rhs``: dot products
+    over the run, summed in any order (a loop LLVM vectorises along the samples). Returns the
+    number of samples whose sum of basis terms is above 0.13."""
     good = 0
-    for k in range(n):
-        v0 = np.float64(x0[k])  # float32 storage: the arithmetic stays float64
-        v1 = np.float64(x1[k])
-        v2 = np.float64(x2[k])
-        v3 = np.float64(x3[k])
-        v4 = np.float64(x4[k])
-        v5 = np.float64(x5[k])
-        v6 = np.float64(x6[k])
-        total = v0 + v1 + v2 + v3 + v4 + v5 + v6
-        good += total > 0.13  # above exp(-2) (NaN is not)
-        inv = 1.0 / total  # the normalised basis of eqs. (22), (27)
-        v0 *= inv
-        v1 *= inv
-        v2 *= inv
-        v3 *= inv
-        v4 *= inv
-        v5 *= inv
-        v6 *= inv
-        tk = yk[k]
-        r0 += v0 * tk
-        r1 += v1 * tk
-        r2 += v2 * tk
-        r3 += v3 * tk
-        r4 += v4 * tk
-        r5 += v5 * tk
-        r6 += v6 * tk
-        g00 += v0 * v0
-        g11 += v1 * v1
-        g22 += v2 * v2
-        g33 += v3 * v3
-        g44 += v4 * v4
-        g55 += v5 * v5
-        g66 += v6 * v6
-        g01 += v0 * v1
-        g12 += v1 * v2
-        g23 += v2 * v3
-        g34 += v3 * v4
-        g45 += v4 * v5
-        g56 += v5 * v6
-        g02 += v0 * v2
-        g13 += v1 * v3
-        g24 += v2 * v4
-        g35 += v3 * v5
-        g46 += v4 * v6
-        g03 += v0 * v3
-        g14 += v1 * v4
-        g25 += v2 * v5
-        g36 += v3 * v6
-        g04 += v0 * v4
-        g15 += v1 * v5
-        g26 += v2 * v6
-        g05 += v0 * v5
-        g16 += v1 * v6
-        g06 += v0 * v6
-    band[0, w + 0] += g00
-    band[0, w + 1] += g11
-    band[0, w + 2] += g22
-    band[0, w + 3] += g33
-    band[0, w + 4] += g44
-    band[0, w + 5] += g55
-    band[0, w + 6] += g66
-    band[1, w + 0] += g01
-    band[1, w + 1] += g12
-    band[1, w + 2] += g23
-    band[1, w + 3] += g34
-    band[1, w + 4] += g45
-    band[1, w + 5] += g56
-    band[2, w + 0] += g02
-    band[2, w + 1] += g13
-    band[2, w + 2] += g24
-    band[2, w + 3] += g35
-    band[2, w + 4] += g46
-    band[3, w + 0] += g03
-    band[3, w + 1] += g14
-    band[3, w + 2] += g25
-    band[3, w + 3] += g36
-    band[4, w + 0] += g04
-    band[4, w + 1] += g15
-    band[4, w + 2] += g26
-    band[5, w + 0] += g05
-    band[5, w + 1] += g16
-    band[6, w + 0] += g06
-    rhs[w + 0] += r0
-    rhs[w + 1] += r1
-    rhs[w + 2] += r2
-    rhs[w + 3] += r3
-    rhs[w + 4] += r4
-    rhs[w + 5] += r5
-    rhs[w + 6] += r6
+    for w in range(nw):
+        lo, hi = start[w], start[w + 1]
+        g00 = g11 = g22 = g33 = g44 = g55 = g66 = 0.0
+        g01 = g12 = g23 = g34 = g45 = g56 = 0.0
+        g02 = g13 = g24 = g35 = g46 = 0.0
+        g03 = g14 = g25 = g36 = 0.0
+        g04 = g15 = g26 = 0.0
+        g05 = g16 = 0.0
+        g06 = 0.0
+        r0 = r1 = r2 = r3 = r4 = r5 = r6 = 0.0
+        # Views, indexed from 0 up: no wraparound of negative indices to keep LLVM from vectorising.
+        x0, x1 = vals[off[w] + lo : off[w] + hi], vals[off[w + 1] + lo : off[w + 1] + hi]
+        x2, x3 = vals[off[w + 2] + lo : off[w + 2] + hi], vals[off[w + 3] + lo : off[w + 3] + hi]
+        x4, x5 = vals[off[w + 4] + lo : off[w + 4] + hi], vals[off[w + 5] + lo : off[w + 5] + hi]
+        x6 = vals[off[w + 6] + lo : off[w + 6] + hi]
+        yk = y[lo:hi]
+        for k in range(hi - lo):
+            v0 = np.float64(x0[k])  # float32 storage: the arithmetic stays float64
+            v1 = np.float64(x1[k])
+            v2 = np.float64(x2[k])
+            v3 = np.float64(x3[k])
+            v4 = np.float64(x4[k])
+            v5 = np.float64(x5[k])
+            v6 = np.float64(x6[k])
+            total = v0 + v1 + v2 + v3 + v4 + v5 + v6
+            good += total > 0.13  # above exp(-2) (NaN is not)
+            inv = 1.0 / total  # the normalised basis of eqs. (22), (27)
+            v0 *= inv
+            v1 *= inv
+            v2 *= inv
+            v3 *= inv
+            v4 *= inv
+            v5 *= inv
+            v6 *= inv
+            tk = yk[k]
+            r0 += v0 * tk
+            r1 += v1 * tk
+            r2 += v2 * tk
+            r3 += v3 * tk
+            r4 += v4 * tk
+            r5 += v5 * tk
+            r6 += v6 * tk
+            g00 += v0 * v0
+            g11 += v1 * v1
+            g22 += v2 * v2
+            g33 += v3 * v3
+            g44 += v4 * v4
+            g55 += v5 * v5
+            g66 += v6 * v6
+            g01 += v0 * v1
+            g12 += v1 * v2
+            g23 += v2 * v3
+            g34 += v3 * v4
+            g45 += v4 * v5
+            g56 += v5 * v6
+            g02 += v0 * v2
+            g13 += v1 * v3
+            g24 += v2 * v4
+            g35 += v3 * v5
+            g46 += v4 * v6
+            g03 += v0 * v3
+            g14 += v1 * v4
+            g25 += v2 * v5
+            g36 += v3 * v6
+            g04 += v0 * v4
+            g15 += v1 * v5
+            g26 += v2 * v6
+            g05 += v0 * v5
+            g16 += v1 * v6
+            g06 += v0 * v6
+        band[0, w + 0] += g00
+        band[0, w + 1] += g11
+        band[0, w + 2] += g22
+        band[0, w + 3] += g33
+        band[0, w + 4] += g44
+        band[0, w + 5] += g55
+        band[0, w + 6] += g66
+        band[1, w + 0] += g01
+        band[1, w + 1] += g12
+        band[1, w + 2] += g23
+        band[1, w + 3] += g34
+        band[1, w + 4] += g45
+        band[1, w + 5] += g56
+        band[2, w + 0] += g02
+        band[2, w + 1] += g13
+        band[2, w + 2] += g24
+        band[2, w + 3] += g35
+        band[2, w + 4] += g46
+        band[3, w + 0] += g03
+        band[3, w + 1] += g14
+        band[3, w + 2] += g25
+        band[3, w + 3] += g36
+        band[4, w + 0] += g04
+        band[4, w + 1] += g15
+        band[4, w + 2] += g26
+        band[5, w + 0] += g05
+        band[5, w + 1] += g16
+        band[6, w + 0] += g06
+        rhs[w + 0] += r0
+        rhs[w + 1] += r1
+        rhs[w + 2] += r2
+        rhs[w + 3] += r3
+        rhs[w + 4] += r4
+        rhs[w + 5] += r5
+        rhs[w + 6] += r6
     return good
 
 
