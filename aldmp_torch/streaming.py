@@ -180,6 +180,17 @@ def batch_features(batch: Any, transformers: Mapping[str, Any]) -> Any:
     return _table(_fit(batch, transformers))
 
 
+def _fit_dtype(transformers: Mapping[str, Any]) -> Any:
+    """The dtype every transformer fits the positions in (``input_dtype()``), or None (the
+    data's) when they differ or one does not say."""
+    dtypes = set()
+    for transformer in transformers.values():
+        if not hasattr(transformer, "input_dtype"):
+            return None
+        dtypes.add(np.dtype(transformer.input_dtype()))
+    return dtypes.pop() if len(dtypes) == 1 else None
+
+
 def unit_features(
     source_args: Mapping[str, Any], unit: Any, specs: Mapping[str, Mapping[str, Any]]
 ) -> Iterator[Any]:
@@ -230,9 +241,7 @@ def _fits(
             close()
 
 
-def _local_tables(
-    source: Any, source_args: Mapping[str, Any], specs: Any, workers: int = 1
-) -> Iterator[Any]:
+def _local_tables(source: Any, transformers: Mapping[str, Any], workers: int = 1) -> Iterator[Any]:
     """The output tables, by a pipeline of threads with bounded queues between them:
 
     - a reader thread builds the batches (pyarrow decodes in its own threads, GIL released);
@@ -247,7 +256,6 @@ def _local_tables(
     """
     from aldmp_torch.datasets.streaming import prefetch
 
-    transformers = build_transformers(specs, len(source.coord_names))
     batches = prefetch(iter(source), depth=2, name="aldmp-reader")
     fitted = prefetch(_fits(batches, transformers, workers), depth=2, name="aldmp-fits")
     try:
@@ -374,10 +382,18 @@ def write_features(
     specs = feature_specs(features, config_dir)
     start = time.perf_counter()
     source = ParquetTrajectorySource(source_path, **source_options)
-    # workers resolve nothing themselves: the same columns in every unit
-    source_args = {**source_options, "path": str(source.path), "coords": source.coord_names}
+    transformers = build_transformers(specs, len(source.coord_names))
+    if "positions_dtype" not in source_options:  # the batches in the fits' dtype: no cast there
+        source.positions_dtype = _fit_dtype(transformers)
+    # workers resolve nothing themselves: the same columns (and dtype) in every unit
+    source_args = {
+        **source_options,
+        "path": str(source.path),
+        "coords": source.coord_names,
+        "positions_dtype": source.positions_dtype,
+    }
     if engine == "local":
-        tables = _local_tables(source, source_args, specs, int(workers))
+        tables = _local_tables(source, transformers, int(workers))
     else:
         tables = _ray_tables(source, source_args, specs, address=address, num_cpus=num_cpus)
     output = Path(output)

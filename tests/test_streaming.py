@@ -120,12 +120,15 @@ def test_problems_are_found_and_the_rest_is_kept(tmp_path):
     assert np.isfinite(table.loc[table.valid].filter(like="aldmp.").to_numpy()).all()
 
 
-def test_written_features_equal_the_in_memory_transform(long_file, tmp_path):
+@pytest.mark.parametrize("features", [["aldmp", "dmp"], ["aldmp"]])
+def test_written_features_equal_the_in_memory_transform(long_file, tmp_path, features):
+    """One feature type that fits in float32 gets float32 batches (the cast done by the
+    reader), two of different dtypes the data's: the features are the in-memory ones."""
     out = tmp_path / "f.parquet"
     summary = write_features(
         long_file,
         out,
-        features=["aldmp", "dmp"],
+        features=features,
         progress=False,
         batch_trajectories=4,
         read_rows=64,
@@ -137,7 +140,7 @@ def test_written_features_equal_the_in_memory_transform(long_file, tmp_path):
     assert list(table.trajectory_id) == list(ts.ids)
     assert list(table.label) == list(ts.labels)
     assert (table.n_samples.to_numpy() == ts.lengths).all() and table.valid.all()
-    specs = feature_specs(["aldmp", "dmp"])
+    specs = feature_specs(features)
     for name, transformer in build_transformers(specs, ts.dim).items():
         expected = transformer.transform(ts)
         columns = [f"{name}.{c}" for c in transformer.get_feature_names_out()]
@@ -181,12 +184,11 @@ def test_bad_parameters():
 
 
 @pytest.mark.slow
-def test_ray_engine_gives_the_local_output(long_file, tmp_path):
+@pytest.mark.parametrize("features", [["aldmp", "dmp"], ["aldmp"]])  # data's dtype, float32
+def test_ray_engine_gives_the_local_output(long_file, tmp_path, features):
     pytest.importorskip("ray.data")
     local, ray_out = tmp_path / "local.parquet", tmp_path / "ray.parquet"
-    options = dict(
-        features=["aldmp", "dmp"], progress=False, batch_trajectories=4, rows_per_unit=300
-    )
+    options = dict(features=features, progress=False, batch_trajectories=4, rows_per_unit=300)
     write_features(long_file, local, **options)
     summary = write_features(long_file, ray_out, engine="ray", num_cpus=2, **options)
     assert summary["n_trajectories"] == 18
@@ -371,6 +373,16 @@ def test_kept_batches_are_never_overwritten_and_released_memory_is_reused(tiny_s
         np.testing.assert_array_equal(positions.numpy(), batch.padded_positions)
 
 
+def test_a_consumer_that_drops_each_batch_gets_the_same_two_buffers_back(long_file):
+    """Only the batch being built and the one the consumer holds need memory: every other
+    batch reuses theirs (fresh memory costs a page fault a page; the pool once found no buffer
+    free because its own loop variable counted as a reference)."""
+    source = ParquetTrajectorySource(long_file, batch_trajectories=2, read_rows=50)
+    addresses = [b.padded_positions.__array_interface__["data"][0] for b in source]
+    assert len(addresses) >= 6
+    assert len(set(addresses)) <= 2
+
+
 def test_prefetch_raises_the_readers_error_and_stops_when_closed():
     def failing():
         yield 1
@@ -442,16 +454,20 @@ def _kernel_cases(tmp_path):
     (tmp_path / "c").mkdir()
     yield _rules_file(tmp_path / "c", contiguous=True)
     rng = np.random.default_rng(5)
-    n = [7, 1, 12, 9, 30, 4]
+    n = [7, 1, 12, 9, 30, 4, 10, 10]
     ids = np.repeat([f"r{i}" for i in range(len(n))], n)
     rows = sum(n)
     t = np.concatenate([np.arange(m) * 0.1 for m in n])
     t[22] = t[21]  # a step of r3 that does not rise
+    t[65] = t[63]  # a step of r6 that falls, across the border of the record batches at row 65
+    b = rng.normal(size=rows)
+    b[60] = np.inf  # r5 (r6 and r7 share batches of 2 and 3 with no other problem)
+    b[[7, 10]] = 1e300  # finite, beyond float32: r1 (too short) and r2 (beside r3's problem)
     cols = {
         "trajectory_id": pa.array(ids),
         "t": pa.array(t.astype(np.float32)),
         "a": pa.array(rng.normal(size=rows).astype(np.float32)),
-        "b": pa.array(rng.normal(size=rows)),
+        "b": pa.array(b),
         "c": pa.array(rng.integers(0, 9, rows)),
         "e": pa.array([None if r == 40 else float(r) for r in range(rows)], type=pa.float32()),
     }
@@ -462,9 +478,9 @@ def _kernel_cases(tmp_path):
 
 def test_the_one_pass_kernel_fills_batches_as_the_numpy_reference(tmp_path):
     for path in _kernel_cases(tmp_path):
-        for batch_size in (2, 4096):
-            fast = ParquetTrajectorySource(path, batch_trajectories=batch_size, read_rows=13)
-            slow = ParquetTrajectorySource(path, batch_trajectories=batch_size, read_rows=13)
+        for batch_size, read_rows in ((2, 13), (4096, 13), (3, 5)):
+            fast = ParquetTrajectorySource(path, batch_trajectories=batch_size, read_rows=read_rows)
+            slow = ParquetTrajectorySource(path, batch_trajectories=batch_size, read_rows=read_rows)
             slow._reference = True
             for f, s in zip(fast, slow, strict=True):
                 assert f.padded_positions.dtype == s.padded_positions.dtype
@@ -473,7 +489,32 @@ def test_the_one_pass_kernel_fills_batches_as_the_numpy_reference(tmp_path):
                 np.testing.assert_array_equal(f.valid, s.valid)
                 assert _problem_keys(f.problems) == _problem_keys(s.problems)
     bad = [p for b in ParquetTrajectorySource(path) for p in b.problems]
-    assert {p.trajectory_id for p in bad} == {"r1", "r3", "r4"}  # short, time, null
+    # short, time, null, infinite, time across a border
+    assert {p.trajectory_id for p in bad} == {"r1", "r3", "r4", "r5", "r6"}
+
+
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+def test_positions_cast_on_the_way_keep_the_datas_problems(tmp_path, dtype):
+    """positions_dtype: the batches' positions are the data's cast (rounded to nearest, inf
+    beyond float32's range), the timestamps and every check and problem those of the data."""
+    for path in _kernel_cases(tmp_path):
+        for batch_size, reference in ((2, False), (3, True), (4096, False)):
+            plain = ParquetTrajectorySource(path, batch_trajectories=batch_size, read_rows=13)
+            cast = ParquetTrajectorySource(
+                path, batch_trajectories=batch_size, read_rows=13, positions_dtype=dtype
+            )
+            cast._reference = reference
+            for p, c in zip(plain, cast, strict=True):
+                assert c.padded_positions.dtype == np.dtype(dtype)
+                with np.errstate(over="ignore"):
+                    expected = p.padded_positions.astype(dtype)
+                np.testing.assert_array_equal(c.padded_positions, expected)
+                np.testing.assert_array_equal(c.padded_timestamps, p.padded_timestamps)
+                np.testing.assert_array_equal(c.valid, p.valid)
+                assert _problem_keys(c.problems) == _problem_keys(p.problems)
+                assert [q.reason for q in c.problems] == [q.reason for q in p.problems]
+    with pytest.raises(ConfigError, match="positions_dtype"):
+        ParquetTrajectorySource(path, positions_dtype="int8")
 
 
 def test_parallel_fits_keep_the_order_and_the_output(long_file, tmp_path):

@@ -4,9 +4,9 @@ The streaming reader (:mod:`~aldmp_torch.datasets.streaming`) writes every coord
 into the padded ``(B, K, d)`` batch. Done column by column with numpy, every column is a strided
 pass over the whole batch (each pass reads and writes every cache line of it); this kernel writes
 up to three columns in one pass, pads each trajectory by repeating its last sample, and returns
-what the checks need (the sum of the values written: finite exactly when every value is; for a
-time column, whether it rises within every trajectory), so that the checks need no further
-pass when the data are good. The numpy code in ``streaming.py`` stays the reference and finds
+what the checks need (whether every value written is finite; for a time column, whether it
+rises within every trajectory), so that the checks need no further pass when the data are
+good. The numpy code in ``streaming.py`` stays the reference and finds
 the trajectories to report when a check fails.
 """
 
@@ -33,20 +33,21 @@ def _put_rows_py(a, b, c, m, j, out, starts, lengths, row0, rising):  # pragma: 
     starts, lengths : int64 arrays, shape (B,)
     row0 : int
     rising : bool
-        Also check that column ``a`` rises within each trajectory (time columns). The
-        comparison with the previous sample reads ``out``, so a trajectory cut by a chunk
-        border is checked across it (chunks are written in order).
+        Also check that column ``a`` rises within each trajectory (time columns). A
+        trajectory cut by a chunk border is checked across it: its first sample in this chunk
+        is compared with its last one in ``out`` (chunks are written in order).
 
     Returns
     -------
-    total : float
-        Sum of the values written (NaN or Inf when any of them is not finite).
+    finite : bool
+        Every value written is finite (``x - x == 0`` exactly for finite ``x``; the test is an
+        AND of comparisons, which the compiler may reorder, unlike a floating-point sum).
     increasing : bool
         ``rising``: every step of column ``a`` within a trajectory increases (False for NaN).
     """
     n = a.shape[0]
     k_max = out.shape[1]
-    total = 0.0
+    finite = True
     increasing = True
     end = row0 + n
     i = np.searchsorted(starts, row0, side="right") - 1
@@ -56,28 +57,41 @@ def _put_rows_py(a, b, c, m, j, out, starts, lengths, row0, rising):  # pragma: 
         length = lengths[i]
         k0 = r - s
         k1 = min(length, end - s)
-        for k in range(k0, k1):
-            q = s + k - row0
-            x = a[q]
-            out[i, k, j] = x
-            total += x
-            if m > 1:
-                y = b[q]
+        q0 = s - row0
+        if m == 3:
+            for k in range(k0, k1):
+                x = a[q0 + k]
+                y = b[q0 + k]
+                z = c[q0 + k]
+                out[i, k, j] = x
                 out[i, k, j + 1] = y
-                total += y
-            if m > 2:
-                z = c[q]
                 out[i, k, j + 2] = z
-                total += z
-            if rising and k > 0 and not out[i, k, j] > out[i, k - 1, j]:
-                increasing = False
+                finite &= (x - x == 0.0) & (y - y == 0.0) & (z - z == 0.0)
+        elif m == 2:
+            for k in range(k0, k1):
+                x = a[q0 + k]
+                y = b[q0 + k]
+                out[i, k, j] = x
+                out[i, k, j + 1] = y
+                finite &= (x - x == 0.0) & (y - y == 0.0)
+        else:
+            for k in range(k0, k1):
+                x = a[q0 + k]
+                out[i, k, j] = x
+                finite &= x - x == 0.0
+        if rising and k1 > k0:
+            prev = out[i, k0 - 1, j] if k0 > 0 else a[q0 + k0]
+            for k in range(max(k0, 1), k1):
+                x = a[q0 + k]
+                increasing &= x > prev  # False for NaN
+                prev = x
         if k1 == length:  # the trajectory is complete: pad it
             for k in range(length, k_max):
                 for t in range(m):
                     out[i, k, j + t] = out[i, length - 1, j + t]
         r = s + k1
         i += 1
-    return total, increasing
+    return finite, increasing
 
 
 _kernel = None
@@ -96,5 +110,5 @@ def put_rows(columns, j, out, starts, lengths, row0, rising=False):
     a = columns[0]
     b = columns[1] if m > 1 else a
     c = columns[2] if m > 2 else a
-    total, increasing = _kernel(a, b, c, m, j, out, starts, lengths, row0, rising)
-    return float(total), bool(increasing)
+    finite, increasing = _kernel(a, b, c, m, j, out, starts, lengths, row0, rising)
+    return bool(finite), bool(increasing)

@@ -306,6 +306,19 @@ def _id_text(codes: np.ndarray, values: Any) -> np.ndarray:
     return np.asarray(taken.to_numpy(zero_copy_only=False), dtype=object)
 
 
+def _positions_dtype(dtype: Any) -> np.dtype | None:
+    """``positions_dtype`` of :class:`ParquetTrajectorySource` as a numpy dtype (or None)."""
+    if dtype is None:
+        return None
+    try:
+        out = np.dtype(dtype)
+    except TypeError:
+        out = None
+    if out not in (np.float32, np.float64):
+        raise ConfigError(f"positions_dtype must be None, 'float32' or 'float64', got {dtype!r}")
+    return out
+
+
 def _float_dtype(table: Any, names: Sequence[str]) -> np.dtype:
     """The dtype of the padded array of columns ``names``, as ``load_long`` gives it: float32
     when every column is float32 (float32 stays float32), else float64 (float64, integers)."""
@@ -404,21 +417,49 @@ def _put_columns(
     starts: np.ndarray,
     lengths: np.ndarray,
     rising: bool = False,
-) -> tuple[float, bool]:
-    """Columns ``names`` (up to 3) into ``out[:, :, j:]``, chunk by chunk, one pass each."""
+) -> tuple[bool, bool]:
+    """Columns ``names`` (up to 3) into ``out[:, :, j:]``, chunk by chunk, one pass each;
+    whether every value was finite and (``rising``) whether the first column rises."""
     chunked = [table.column(name).chunks for name in names]
     sizes = [[len(c) for c in chunks] for chunks in chunked]
     if any(s != sizes[0] for s in sizes[1:]):  # chunked differently: one column at a time
         parts = [_put_columns(table, [n], out, j + i, starts, lengths) for i, n in enumerate(names)]
-        return sum(t for t, _ in parts), True
-    total, increasing, row = 0.0, True, 0
+        return all(f for f, _ in parts), True
+    finite, increasing, row = True, True, 0
     for chunks in zip(*chunked, strict=True):
         n = len(chunks[0])
         if n == 0:
             continue
-        t, up = put_rows([_numbers(c) for c in chunks], j, out, starts, lengths, row, rising)
-        total, increasing, row = total + t, increasing and up, row + n
-    return total, increasing
+        f, up = put_rows([_numbers(c) for c in chunks], j, out, starts, lengths, row, rising)
+        finite, increasing, row = finite and f, increasing and up, row + n
+    return finite, increasing
+
+
+def _fill_checked(
+    table: Any,
+    cols: dict[str, Any],
+    padded: np.ndarray,
+    padded_t: np.ndarray | None,
+    starts: np.ndarray,
+    lengths: np.ndarray,
+) -> bool:
+    """The batch's rows into the padded arrays by the one-pass kernel
+    (:func:`~._gather.put_rows`), three columns a pass, padded on the way; True when every
+    value is finite and the times rise (checked on the columns' own values, before any cast
+    to the dtype of ``padded``)."""
+    starts = np.ascontiguousarray(starts, dtype=np.int64)
+    lengths = np.ascontiguousarray(lengths, dtype=np.int64)
+    coords = list(cols["coords"])
+    finite = True
+    for j in range(0, len(coords), 3):
+        finite = _put_columns(table, coords[j : j + 3], padded, j, starts, lengths)[0] and finite
+    increasing = True
+    if padded_t is not None:
+        t_finite, increasing = _put_columns(
+            table, [cols["time"]], padded_t[:, :, None], 0, starts, lengths, rising=True
+        )
+        finite = finite and t_finite
+    return finite and increasing
 
 
 def _fill(
@@ -429,22 +470,10 @@ def _fill(
     starts: np.ndarray,
     lengths: np.ndarray,
 ) -> set[int]:
-    """:func:`_fill_reference` by the one-pass kernel (:func:`~._gather.put_rows`): three
-    columns a pass, padded on the way; its sums and rising flag prove good data good, and
-    only a batch that fails them goes through :func:`_flag_bad` to find the trajectories."""
-    starts = np.ascontiguousarray(starts, dtype=np.int64)
-    lengths = np.ascontiguousarray(lengths, dtype=np.int64)
-    coords = list(cols["coords"])
-    total = 0.0
-    for j in range(0, len(coords), 3):
-        total += _put_columns(table, coords[j : j + 3], padded, j, starts, lengths)[0]
-    increasing = True
-    if padded_t is not None:
-        t_total, increasing = _put_columns(
-            table, [cols["time"]], padded_t[:, :, None], 0, starts, lengths, rising=True
-        )
-        total += t_total
-    if np.isfinite(total) and increasing:  # a finite sum: every value is finite
+    """:func:`_fill_reference` by the one-pass kernel (:func:`_fill_checked`): its flags prove
+    good data good, and only a batch that fails them goes through :func:`_flag_bad` to find
+    the trajectories."""
+    if _fill_checked(table, cols, padded, padded_t, starts, lengths):
         return set()
     return _flag_bad(padded, padded_t, lengths)
 
@@ -520,16 +549,16 @@ class _Buffers:
         self._slots = slots
 
     def _free(self, i: int) -> bool:
-        # the pool's reference and getrefcount's argument only: no batch, view or tensor
+        # the pool's reference and getrefcount's argument only: no batch, view or tensor (and
+        # no local name of the caller: one would count as a third reference)
         return sys.getrefcount(self._pool[i]) <= 2
 
     def take(self, shape: tuple[int, ...], dtype: np.dtype | type = np.float64) -> np.ndarray:
         size = int(np.prod(shape))
         dtype = np.dtype(dtype)
         for i in range(len(self._pool)):
-            buf = self._pool[i]
-            if buf.dtype == dtype and buf.size >= size and self._free(i):
-                return buf[:size].reshape(shape)
+            if self._pool[i].dtype == dtype and self._pool[i].size >= size and self._free(i):
+                return self._pool[i][:size].reshape(shape)
         fresh = np.empty(size, dtype=dtype)
         if len(self._pool) >= self._slots:
             # drop a free one (too small), else one a consumer keeps (it owns that one now)
@@ -744,6 +773,13 @@ class ParquetTrajectorySource:
         Rows read from the file at a time (the memory bound together with the batch).
     rows_per_unit : int
         Size of the units of :func:`plan_units` (the split of work between workers).
+    positions_dtype : {None, "float32", "float64"}
+        dtype of the batches' positions: None follows the data (as ``load_long``); a dtype
+        casts them on the way (rounding to nearest, as numpy's and torch's casts do), so that a
+        consumer that fits in that dtype gets them without a cast of its own. The checks and
+        the problems see the data's own values (a value finite in float64 is no problem of the
+        data even where float32 cannot hold it). The timestamps keep the data's dtype. Also a
+        settable attribute, read at every batch.
     units : sequence of ReadUnit, optional
         Units already planned (a worker given its share); None plans them from ``path``.
 
@@ -783,6 +819,7 @@ class ParquetTrajectorySource:
         min_samples: int = 2,
         read_rows: int = 1_000_000,
         rows_per_unit: int = 2_000_000,
+        positions_dtype: str | None = None,
         units: Sequence[ReadUnit] | None = None,
     ) -> None:
         if int(batch_trajectories) < 1:
@@ -802,6 +839,7 @@ class ParquetTrajectorySource:
         self.min_samples = int(min_samples)
         self.read_rows = int(read_rows)
         self.rows_per_unit = int(rows_per_unit)
+        self.positions_dtype = positions_dtype
         self.file_problems: list[TrajectoryProblem] = []
         self._buffers = _Buffers()  # the padded arrays' memory, reused when released
         self._reference = False  # True: the numpy reference fills the batches (tests)
@@ -856,6 +894,15 @@ class ParquetTrajectorySource:
         if not coords:
             raise DataError(f"{self.units[0].path}: no numeric coordinate columns")
         return {"time": self.time_column, "label": label, "group": group, "coords": coords}
+
+    @property
+    def positions_dtype(self) -> np.dtype | None:
+        """dtype of the batches' positions (None: the data's; see the class docstring)."""
+        return self._positions_dtype
+
+    @positions_dtype.setter
+    def positions_dtype(self, dtype: str | np.dtype | None) -> None:
+        self._positions_dtype = _positions_dtype(dtype)
 
     @property
     def coord_names(self) -> list[str]:
@@ -1037,13 +1084,25 @@ class ParquetTrajectorySource:
         k = int(lengths.max())
         inner = starts[1:] - 1  # steps between two trajectories (label/subject codes)
         d = len(cols["coords"])
-        padded = self._buffers.take((b, k, d), _float_dtype(table, cols["coords"]))
+        data_dtype = _float_dtype(table, cols["coords"])
+        padded = self._buffers.take((b, k, d), self.positions_dtype or data_dtype)
         padded_t = None
         if cols["time"] is not None:
             padded_t = self._buffers.take((b, k), _float_dtype(table, [cols["time"]]))
         fill = _fill_reference if self._reference else _fill
         flagged: set[int] = set(known)
-        flagged.update(fill(table, cols, padded, padded_t, starts, lengths))
+        # the positions in the data's own dtype, where the checks and problems see the values
+        # (a value finite in float64 may not be in float32); None: not built (cast, all good)
+        exact: np.ndarray | None = padded
+        if padded.dtype != data_dtype:
+            exact = None
+            if self._reference or not _fill_checked(table, cols, padded, padded_t, starts, lengths):
+                exact = np.empty((b, k, d), data_dtype)
+                flagged.update(fill(table, cols, exact, padded_t, starts, lengths))
+                with np.errstate(over="ignore"):  # rounds to nearest (inf beyond), as torch's .to
+                    np.copyto(padded, exact, casting="unsafe")
+        else:
+            flagged.update(fill(table, cols, padded, padded_t, starts, lengths))
         if padded_t is None and self.dt is not None:
             padded_t = np.minimum(np.arange(k)[None, :], lengths[:, None] - 1) * self.dt
 
@@ -1082,6 +1141,10 @@ class ParquetTrajectorySource:
                     0, Problem.REPEATED_ID.at(None, n_blocks=n, blocks=text)
                 )
                 flagged.add(int(i))
+        if flagged and exact is None:  # the problems are worded on the data's own values
+            exact = np.empty((b, k, d), data_dtype)
+            times = None if cols["time"] is None else padded_t  # written again, the same values
+            fill(table, cols, exact, times, starts, lengths)
         for i in sorted(flagged):
             a, e = int(starts[i]), int(starts[i]) + int(lengths[i])
             found = list(known.get(i, []))
@@ -1092,7 +1155,7 @@ class ParquetTrajectorySource:
                     found += [problem] if problem is not None else []
             n_i = e - a
             found += find_sample_problems(
-                padded[i, :n_i],
+                exact[i, :n_i],  # type: ignore[index]
                 None if cols["time"] is None else padded_t[i, :n_i],  # type: ignore[index]
                 min_samples=self.min_samples,
             )

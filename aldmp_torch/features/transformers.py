@@ -256,6 +256,17 @@ class _TrajectoryFeatures(TransformerMixin, BaseEstimator):
         """The dtype the positions are handed to the fit in (``dtype`` unless overridden)."""
         return dtype
 
+    def input_dtype(self) -> np.dtype:
+        """The dtype in which :meth:`extract` hands the positions to the fit.
+
+        Positions in another dtype are cast to it first (rounding to nearest), so a reader that
+        delivers them in it (``ParquetTrajectorySource(positions_dtype=...)``) saves that cast
+        and gives the same features.
+        """
+        if self.dtype not in _DTYPES:
+            raise ConfigError(f"dtype must be one of {tuple(_DTYPES)}, got {self.dtype!r}")
+        return np.dtype(str(self._input_dtype(_DTYPES[self.dtype])).removeprefix("torch."))
+
     def _chunk_size(self, pos: torch.Tensor) -> int:
         return self.chunk_size or default_chunk_size(pos.device)
 
