@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -318,6 +320,31 @@ def test_an_id_in_two_files_is_repeated_in_both(tiny_set, tmp_path):
     assert [p.trajectory_id for p in problems] == [first, first]
     assert all(p.code is Problem.REPEATED_ID and "a.parquet rows 1-" in p.reason for p in problems)
     assert sum(int(b.valid.sum()) for b in batches) == 1
+
+
+@pytest.mark.parametrize(
+    "files,unique",
+    [
+        ([["a", "b"], ["c", "d"]], True),  # sorted, ranges apart: no hashing
+        ([["c", "d"], ["a", "b"]], True),  # files in any order
+        ([["a", "c"], ["b", "d"]], True),  # ranges overlap: counted
+        ([["a", "c"], ["c", "d"]], False),  # one id at the end of one file, start of the next
+        ([["b", "a"], ["c"]], True),  # not sorted: counted
+        ([["a", "b", "a"], ["c"]], False),  # two blocks of one id in one file
+        ([["a", None], ["c"]], False),  # rows without id
+        ([[], ["a"]], True),
+    ],
+)
+def test_every_block_of_rows_has_its_own_id(files, unique):
+    from aldmp_torch.datasets.streaming import _all_runs_unique, _FileLayout
+
+    layouts = [
+        _FileLayout(
+            Path(f"f{i}.parquet"), pa.array(ids, pa.string()), np.arange(len(ids)), np.ones(3)
+        )
+        for i, ids in enumerate(files)
+    ]
+    assert _all_runs_unique(layouts) is unique
 
 
 @pytest.mark.parametrize("rows_per_unit", [1, 300])
