@@ -125,7 +125,9 @@ def _fit(batch: Any, transformers: Mapping[str, Any], check: bool = True) -> _Fi
     for p in batch.problems:
         reasons.setdefault(p.index, []).append(p.reason)
     index = np.flatnonzero(batch.valid)
-    good = batch if index.size == b else batch.select(batch.valid)
+    every = index.size == b
+    good = batch if every else batch.select(batch.valid)
+    rows = slice(None) if every else index  # a slice: 4x faster than the same fancy index
     features = {}
     for name, transformer in transformers.items():
         names = transformer.get_feature_names_out()
@@ -134,11 +136,11 @@ def _fit(batch: Any, transformers: Mapping[str, Any], check: bool = True) -> _Fi
         full = np.full((len(names), b), np.nan, dtype=np.dtype(transformer.dtype))
         if index.size:
             feats, ok, problems = transformer.extract(good)
-            full[:, index] = feats.T
+            full[:, rows] = feats.T
             if (
                 check
                 and full.dtype != feats.dtype
-                and not np.array_equal(full[:, index], feats.T, equal_nan=True)
+                and not np.array_equal(full[:, rows], feats.T, equal_nan=True)
             ):  # a guard: never round a feature silently
                 raise RuntimeError(f"{name}: features not exact in the fit's dtype {full.dtype}")
             valid[index[~ok]] = False
