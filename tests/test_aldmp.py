@@ -544,6 +544,29 @@ def test_float64_clock_times_do_not_change_float32_fits(offset, backend):
     torch.testing.assert_close(p.duration, ref.duration)
 
 
+@pytest.mark.parametrize("t_dtype", [torch.float64, torch.float32])
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("first", [0.0, -0.0, "mixed"])
+def test_relative_times_are_the_subtraction_to_the_bit(t_dtype, dtype, first):
+    """Times that start at +0 skip the subtraction (x - 0.0 is x): the same bits as
+    ``(t - t[:, :1]).to(dtype)``; -0.0 and other starts subtract; always a fresh tensor."""
+    from aldmp_torch.primitives._batch import coerce_inputs
+
+    g = torch.Generator().manual_seed(4)
+    t = torch.cumsum(torch.rand(16, 30, dtype=torch.float64, generator=g), 1).to(t_dtype)
+    t[:, 0] = 0.0 if first == "mixed" else first
+    if first == "mixed":
+        t[3, 0] = 0.5
+    t[2, 5], t[4, 7], t[5, 0] = math.nan, -math.inf, -0.0 if first == -0.0 else t[5, 0]
+    pos = torch.zeros(16, 30, 2, dtype=dtype)
+    t0 = t[:, :1]
+    expected = (t - torch.where(torch.isfinite(t0), t0, torch.zeros_like(t0))).to(dtype)
+    _, got, _ = coerce_inputs(pos, t, None, relative_time=True)
+    assert got.dtype == dtype and got.data_ptr() != t.data_ptr()
+    assert torch.equal(torch.signbit(got), torch.signbit(expected))
+    torch.testing.assert_close(got, expected, rtol=0, atol=0, equal_nan=True)
+
+
 @pytest.mark.parametrize("backend", ["auto", "torch"])
 def test_float32_epoch_times_collapsed_before_the_call_are_reported_with_the_remedy(backend):
     t = (1.7e9 + torch.arange(60, dtype=torch.float64) / 30.0).float()[None]

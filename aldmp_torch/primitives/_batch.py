@@ -103,10 +103,21 @@ def coerce_inputs(
             raise ShapeError(f"timestamps must be real numbers, got {t.dtype}")
         if t.shape != (b, k):
             raise ShapeError(f"timestamps must have shape ({b}, {k}), got {tuple(t.shape)}")
-        if relative_time:
+        if relative_time and (t.dtype == dtype or not _start_at_zero(t)):
             t = relative_timestamps(t)
-        t = t.to(dtype)
+        t = t.to(dtype)  # a copy: relative times, or times that start at +0 cast to dtype
     return positions, t, lengths_t
+
+
+def _start_at_zero(t: Tensor) -> bool:
+    """Every trajectory's first timestamp is +0.0 (floating, no gradient): ``t - t[:, :1]`` is
+    then ``t`` itself to the bit (``x - (+0.0) == x``, -0.0 included), so the subtraction, a
+    pass over (B, K) and a (B, K) temporary, can be left out (-0.0 is not +0: ``-0.0 - -0.0``
+    is +0.0)."""
+    if not t.is_floating_point() or t.requires_grad or t.dim() != 2 or t.shape[1] == 0:
+        return False
+    first = t[:, 0]
+    return bool(((first == 0) & ~torch.signbit(first)).all())
 
 
 def relative_timestamps(t: Tensor) -> Tensor:
