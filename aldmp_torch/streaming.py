@@ -182,6 +182,12 @@ def batch_features(batch: Any, transformers: Mapping[str, Any]) -> Any:
     return _table(_fit(batch, transformers))
 
 
+#: Output rows a row group holds at least (the batches' tables written together): fewer, larger
+#: column chunks; 4 batches of 4,096 took 2.0-2.8 instead of 2.7-3.3 ms of CPU a batch to write
+#: (60 float32 features; measured on this machine).
+_ROW_GROUP_ROWS = 16_384
+
+
 def _fit_dtype(transformers: Mapping[str, Any]) -> Any:
     """The dtype every transformer fits the positions in (``input_dtype()``), or None (the
     data's) when they differ or one does not say."""
@@ -409,17 +415,26 @@ def write_features(
             raise ConfigError(f"torch_threads must be >= 1 or None, got {torch_threads}")
         torch.set_num_threads(int(torch_threads))
     try:
+        pending: list[Any] = []  # batches' tables written together, one row group
         for table in tables:
             if writer is None:
                 # dictionary pages only for text: trying them on the float feature columns cost
                 # 10x the write (36 vs 3.5 ms for 4096 rows of 60 features)
                 text = [f.name for f in table.schema if pa.types.is_string(f.type)]
                 writer = pq.ParquetWriter(output, table.schema, use_dictionary=text)
-            writer.write_table(table)
+            if pending and not table.schema.equals(pending[0].schema):
+                writer.write_table(pa.concat_tables(pending))
+                pending = []
+            pending.append(table)
+            if sum(t.num_rows for t in pending) >= _ROW_GROUP_ROWS:
+                writer.write_table(pa.concat_tables(pending))  # chunks kept: no copy
+                pending = []
             n += table.num_rows
             n_invalid += table.num_rows - int(np.count_nonzero(table.column("valid")))
             bar.update(int(np.sum(table.column("n_samples"))))
             bar.set_postfix(trajectories=n, refresh=False)
+        if pending:
+            writer.write_table(pa.concat_tables(pending))  # type: ignore[union-attr]
     finally:
         torch.set_num_threads(threads_before)
         bar.close()

@@ -553,6 +553,24 @@ def test_parallel_fits_keep_the_order_and_the_output(long_file, tmp_path):
     assert pq.read_table(three).equals(pq.read_table(one))
 
 
+def test_batches_are_written_in_row_groups_of_a_few_with_the_same_rows(
+    long_file, tmp_path, monkeypatch
+):
+    import aldmp_torch.streaming as streaming
+
+    options = dict(features=["aldmp"], progress=False, batch_trajectories=2, read_rows=50)
+    one = tmp_path / "one.parquet"
+    write_features(long_file, one, **options)  # 18 rows: one row group
+    monkeypatch.setattr(streaming, "_ROW_GROUP_ROWS", 5)
+    grouped = tmp_path / "grouped.parquet"
+    write_features(long_file, grouped, **options)
+    meta = pq.ParquetFile(grouped).metadata
+    sizes = [meta.row_group(g).num_rows for g in range(meta.num_row_groups)]
+    assert sizes == [6, 6, 6]  # 3 batches of 2 reach 5 rows
+    assert pq.ParquetFile(one).metadata.num_row_groups == 1
+    assert pq.read_table(grouped).equals(pq.read_table(one))
+
+
 @pytest.mark.parametrize("workers", [1, 2])
 def test_a_failing_fit_stops_the_pipeline_with_its_error(long_file, tmp_path, monkeypatch, workers):
     import threading
