@@ -220,13 +220,14 @@ def _partition(file: Path, root: Path) -> tuple[tuple[str, str], ...]:
     return tuple(tuple(part.split("=", 1)) for part in parts if "=" in part)  # type: ignore[misc]
 
 
-def _open(path: str | Path, id_column: str) -> Any:
-    """A ``pyarrow.parquet.ParquetFile`` that decodes text ids as dictionary codes."""
+def _open(path: str | Path, id_column: str, footer: tuple[Any, Any] | None = None) -> Any:
+    """A ``pyarrow.parquet.ParquetFile`` that decodes text ids as dictionary codes
+    (``footer``: the file's Parquet metadata and Arrow schema, already read)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     try:
-        schema = pq.read_schema(path)
+        metadata, schema = footer or (None, pq.read_schema(path))
         text = [
             n
             for n in schema.names
@@ -234,7 +235,7 @@ def _open(path: str | Path, id_column: str) -> Any:
             or pa.types.is_large_string(schema.field(n).type)
         ]
         # memory-mapped: several times faster than buffered reads of local files (measured)
-        return pq.ParquetFile(path, read_dictionary=text, memory_map=True)
+        return pq.ParquetFile(path, read_dictionary=text, memory_map=True, metadata=metadata)
     except Exception as exc:  # pyarrow raises several types for unreadable files
         raise DataError(f"cannot read Parquet file {path}: {exc}") from exc
 
@@ -869,6 +870,7 @@ class ParquetTrajectorySource:
         self._buffers = _Buffers()  # the padded arrays' memory, reused when released
         self._reference = False  # True: the numpy reference fills the batches (tests)
         self._layouts: dict[str, _FileLayout] = {}  # the id runs of each file, from planning
+        self._footers: dict[str, tuple[Any, Any]] = {}  # each file's metadata and schema
         if units is None:
             planned, self.file_problems, self._layouts = _plan(
                 self.path, self.rows_per_unit, id_column
@@ -960,9 +962,8 @@ class ParquetTrajectorySource:
         from planning, or (a worker given its unit) from the id column of the unit's row
         groups, the one before it and as many after it as its last trajectory needs.
         """
-        import pyarrow.parquet as pq
 
-        meta = pq.ParquetFile(unit.path).metadata
+        meta = self._footer(unit.path)[0]
         bounds = np.concatenate(
             ([0], np.cumsum([meta.row_group(g).num_rows for g in range(meta.num_row_groups)]))
         )
@@ -989,7 +990,7 @@ class ParquetTrajectorySource:
         """``(table, first file row)`` of the value columns (no id) for file rows [lo, hi)."""
         import pyarrow as pa
 
-        file = _open(unit.path, self.id_column)
+        file = _open(unit.path, self.id_column, self._footer(unit.path))
         meta = file.metadata
         columns = [c for c in self._read_columns(file.schema_arrow.names) if c != self.id_column]
         bounds = np.concatenate(
@@ -1080,6 +1081,16 @@ class ParquetTrajectorySource:
                 {i - a: p for i, p in known.items() if a <= i < a + size},
                 _id_text(codes[grouped[s]], id_values),
             )
+
+    def _footer(self, path: str) -> tuple[Any, Any]:
+        """The Parquet metadata and Arrow schema of ``path``, read once (not for every unit:
+        reading them took 1 ms)."""
+        footer = self._footers.get(path)
+        if footer is None:
+            import pyarrow.parquet as pq
+
+            footer = self._footers[path] = (pq.ParquetFile(path).metadata, pq.read_schema(path))
+        return footer
 
     def _column(self, table: Any, name: str | None, unit: ReadUnit) -> Any:
         if name is None:
