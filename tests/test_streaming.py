@@ -475,8 +475,8 @@ def test_float64_data_gives_float64_batches(long_file):
 
 def _kernel_cases(tmp_path):
     """Files for the one-pass kernel: the rules files (NaN, time going back, ragged, short,
-    grouped and contiguous), and 4 coordinates of mixed dtypes with nulls, cut in small row
-    groups (chunk borders inside trajectories)."""
+    grouped and contiguous), and 5 coordinates of mixed dtypes with nulls (passes of 3 and 2
+    columns), cut in small row groups (chunk borders inside trajectories)."""
     yield _rules_file(tmp_path, contiguous=False)
     (tmp_path / "c").mkdir()
     yield _rules_file(tmp_path / "c", contiguous=True)
@@ -497,6 +497,7 @@ def _kernel_cases(tmp_path):
         "b": pa.array(b),
         "c": pa.array(rng.integers(0, 9, rows)),
         "e": pa.array([None if r == 40 else float(r) for r in range(rows)], type=pa.float32()),
+        "f": pa.array(rng.normal(size=rows)),  # with e, a pass of two columns
     }
     path = tmp_path / "mixed.parquet"
     pq.write_table(pa.table(cols), path, row_group_size=11)
