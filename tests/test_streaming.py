@@ -323,6 +323,27 @@ def test_an_id_in_two_files_is_repeated_in_both(tiny_set, tmp_path):
 
 
 @pytest.mark.parametrize(
+    "dictionary", [["a", "b", "c"], ["c", "a", "b"], ["a", "b", "a"], ["b", "a", "b"]]
+)
+def test_codes_are_equal_exactly_where_the_values_are(dictionary):
+    """Dictionary codes of a column: a dictionary that lists a value twice (not sorted, or
+    sorted but repeated) still gives one code a value."""
+    from aldmp_torch.datasets.streaming import _codes
+
+    indices = [0, 1, 2, 0, None, 2, 1]
+    column = pa.DictionaryArray.from_arrays(pa.array(indices, pa.int32()), pa.array(dictionary))
+    codes, values = _codes(column)
+    text = column.to_pylist()
+    for i in range(len(text)):
+        for j in range(len(text)):
+            same = text[i] == text[j] if text[i] is not None and text[j] is not None else None
+            if same is not None:
+                assert (codes[i] == codes[j]) == same
+    assert [codes[i] < 0 for i in range(len(text))] == [t is None for t in text]
+    assert [values[c].as_py() for c in codes if c >= 0] == [t for t in text if t is not None]
+
+
+@pytest.mark.parametrize(
     "files,unique",
     [
         ([["a", "b"], ["c", "d"]], True),  # sorted, ranges apart: no hashing

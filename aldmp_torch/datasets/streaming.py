@@ -274,12 +274,24 @@ def _codes(column: Any) -> tuple[np.ndarray, Any]:
     codes = np.asarray(indices.to_numpy())  # arrow's int32 buffer, not copied
     if codes.dtype.kind != "i":
         codes = codes.astype(np.int64)
-    if pc.count_distinct(dictionary).as_py() != len(dictionary):  # one value listed twice
+    if not _distinct(dictionary):  # one value listed twice
         unique = pc.unique(dictionary)
         remap = np.asarray(pc.index_in(dictionary, value_set=unique).to_numpy(), dtype=np.int64)
         codes = np.where(codes >= 0, remap[np.maximum(codes, 0)], -1)
         dictionary = unique
     return codes, dictionary
+
+
+def _distinct(values: Any) -> bool:
+    """Whether no value of an arrow array (without nulls) is listed twice: values that rise
+    strictly (sorted ids' dictionaries) by one comparison pass, else by a distinct count."""
+    import pyarrow.compute as pc
+
+    if len(values) < 2:
+        return True
+    if values.null_count == 0 and pc.all(pc.less(values[:-1], values[1:])).as_py():
+        return True
+    return pc.count_distinct(values).as_py() == len(values)
 
 
 def _values(codes: np.ndarray, values: Any) -> np.ndarray:
