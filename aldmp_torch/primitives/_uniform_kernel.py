@@ -192,17 +192,17 @@ def uniform_targets(
         pause = 0.0
         margin = 1e-6 * gap
         near_threshold = False
-        for k in range(n - 1):
-            moving = chords[k] > gap
-            if abs(chords[k] - gap) <= margin:
-                near_threshold = True  # float32 and float64 could disagree: let torch decide
+        along = 0.0
+        for k in range(n - 1):  # branch-free: a sum that skips a term adds +0.0 (exact)
+            chord = chords[k]
+            moving = chord > gap
+            # float32 and float64 could disagree near the threshold: let torch decide
+            near_threshold |= abs(chord - gap) <= margin
             keep[k + 1] = moving
-            if moving:
-                n_moving += 1
-                smov[k + 1] = smov[k] + chords[k]
-            else:
-                smov[k + 1] = smov[k]
-                pause += (t[b, k + 1] - t[b, k]) if has_t else dt
+            n_moving += moving
+            along += chord if moving else 0.0
+            smov[k + 1] = along
+            pause += 0.0 if moving else ((t[b, k + 1] - t[b, k]) if has_t else dt)
         if near_threshold or n_moving < min_samples + 1:
             continue
         if near_degenerate(pos, b, n, total, eps, True, goal_scaling, 1.0):
@@ -217,10 +217,10 @@ def uniform_targets(
             prev_bin = math.floor(smov[0] / stepc + 0.5)
             for k in range(1, n):
                 cur_bin = math.floor(smov[k] / stepc + 0.5)
-                thin[k] = keep[k] and cur_bin != prev_bin
+                kept = keep[k] & (cur_bin != prev_bin)
+                thin[k] = kept
                 prev_bin = cur_bin
-                if thin[k]:
-                    n_thin += 1
+                n_thin += kept
             if n_thin >= 3:
                 for k in range(n):
                     keep[k] = thin[k]
@@ -228,11 +228,10 @@ def uniform_targets(
         keep[n - 1] = True
         before = 0
         n_keep = 0
-        for k in range(n):
-            if keep[k]:
-                n_keep += 1
-                if k < n - 1:
-                    before = k
+        for k in range(n - 1):  # branch-free: the last kept sample before the end
+            n_keep += keep[k]
+            before = k if keep[k] else before
+        n_keep += 1  # keep[n - 1]
         if before > 0 and n_keep > 3 and smov[n - 1] - smov[before] < gap:
             keep[before] = False
         # Compaction and the chord-length parameter, rescaled to L.
@@ -248,8 +247,10 @@ def uniform_targets(
                 c += 1 if keep[k] else 0
         steps_and_chords(y, c, dif, h)
         s[0] = 0.0
+        along = 0.0
         for i in range(c - 1):
-            s[i + 1] = s[i] + h[i]
+            along += h[i]
+            s[i + 1] = along
         rescale = length / max(s[c - 1], _TINY)
         for i in range(c - 1):
             h[i] = max(h[i] * rescale, _TINY)
