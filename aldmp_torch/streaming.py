@@ -36,6 +36,7 @@ line ``error: ...`` and exit code 2.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 import time
@@ -375,10 +376,10 @@ def write_features(
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
-    import torch
     from tqdm.auto import tqdm
 
     from aldmp_torch.datasets.streaming import ParquetTrajectorySource
+    from aldmp_torch.primitives import intra_op_threads
 
     if engine not in ("local", "ray"):
         raise ConfigError(f"engine must be 'local' or 'ray', got {engine!r}")
@@ -409,11 +410,10 @@ def write_features(
     n = n_invalid = 0
     writer = None
     bar = tqdm(total=source.n_rows, unit="rows", disable=not progress, desc="features")
-    threads_before = torch.get_num_threads()
-    if torch_threads is not None:
-        if int(torch_threads) < 1:
-            raise ConfigError(f"torch_threads must be >= 1 or None, got {torch_threads}")
-        torch.set_num_threads(int(torch_threads))
+    if torch_threads is not None and int(torch_threads) < 1:
+        raise ConfigError(f"torch_threads must be >= 1 or None, got {torch_threads}")
+    restore = contextlib.ExitStack()  # torch's thread count, restored however the run ends
+    restore.enter_context(intra_op_threads(torch_threads))
     try:
         pending: list[Any] = []  # batches' tables written together, one row group
         for table in tables:
@@ -436,7 +436,7 @@ def write_features(
         if pending:
             writer.write_table(pa.concat_tables(pending))  # type: ignore[union-attr]
     finally:
-        torch.set_num_threads(threads_before)
+        restore.close()
         bar.close()
         if writer is not None:
             writer.close()

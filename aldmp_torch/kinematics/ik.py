@@ -33,8 +33,7 @@ NaN, ``valid`` is False and the problems are returned.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -50,6 +49,7 @@ from aldmp_torch.errors import (
     UnreachableTargetError,
     check_on_error,
 )
+from aldmp_torch.primitives import intra_op_threads
 
 __all__ = ["IKResult", "SerialArm", "default_tolerance", "ik_trajectory", "intra_op_threads"]
 
@@ -85,27 +85,6 @@ class SerialArm(Protocol):
     def position_jacobian(self, q: Any) -> tuple[Tensor, Tensor]: ...
 
     def clamp(self, q: Any) -> Tensor: ...
-
-
-@contextmanager
-def intra_op_threads(n: int | None) -> Iterator[None]:
-    """Run the block with ``n`` torch intra-op threads (None: leave the setting alone).
-
-    The IK works on many tiny tensors; parallelising each operation only adds
-    synchronisation, which on a busy machine makes it up to 100 times slower.
-    """
-    if n is None:
-        yield
-        return
-    before = torch.get_num_threads()
-    if int(n) == before:
-        yield
-        return
-    torch.set_num_threads(int(n))
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
 
 
 def default_tolerance(dtype: torch.dtype) -> float:

@@ -8,6 +8,7 @@ dtype and device of ``positions``.
 
 from ._batch import chord_arc_length
 from ._params import default_chunk_size
+from ._threads import intra_op_threads
 from .aldmp import ALDMPConfig, ALDMPParams, IllConditionedWarning, amplitude_of, fit_aldmp
 from .arclength import arc_length, sample_speed
 from .basis import (
@@ -46,6 +47,7 @@ __all__ = [
     "fit_dmp",
     "forcing_term",
     "gaussian_smooth",
+    "intra_op_threads",
     "kernel_jit",
     "normalized_basis",
     "phase_of_fraction",

@@ -15,6 +15,8 @@ from contextlib import contextmanager
 
 import torch
 
+from ..errors import ConfigError
+
 #: Trajectories per chunk on the numba kernels. They keep no temporaries of the size of the
 #: input, so the chunk only sets the size of their output buffers (B, d, n_resample): at 8192
 #: these stay under glibc's 32 MiB mmap threshold (also in float64) and are reused from the heap
@@ -38,7 +40,23 @@ SMALL_OP_ELEMENTS = 65536
 
 @contextmanager
 def intra_op_threads(n: int | None) -> Iterator[None]:
-    """Run the block with ``n`` torch intra-op threads (None: leave the setting alone)."""
+    """Run the block with ``n`` torch intra-op threads (None: leave the setting alone); the
+    count torch had is restored afterwards.
+
+    The project's one way of setting torch's thread count for a block (the fits, the IK, the
+    torch classifiers and ``aldmp-features`` use it). Under torch's OpenMP backend the count is
+    partly per thread (seen with torch 2.13: a count set in one Python thread is not always
+    the count another thread reads afterwards), so a block is meant for the operations of the
+    thread that runs it; overlapping blocks in several threads may change the count that
+    other threads start with.
+
+    Parameters
+    ----------
+    n : int or None
+        Threads, at least 1.
+    """
+    if n is not None and int(n) < 1:
+        raise ConfigError(f"the thread count must be at least 1, got {n}")
     before = torch.get_num_threads()
     if n is None or int(n) == before:
         yield

@@ -32,6 +32,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from tqdm.auto import tqdm
 
 from aldmp_torch.errors import ConfigError, DataError
+from aldmp_torch.primitives import intra_op_threads
 
 __all__ = [
     "TorchLogisticRegression",
@@ -116,20 +117,11 @@ def torch_threads(n_threads: int | None, device: torch.device) -> Iterator[None]
 
     Tiny models are fastest on one thread: torch's intra-op thread pool costs more than it
     gains at these sizes and becomes very slow when the machine's cores are busy. The previous
-    setting is restored afterwards (the setting is process-wide).
+    setting is restored afterwards (the setting is process-wide:
+    :func:`aldmp_torch.primitives.intra_op_threads`, safe across Python threads).
     """
-    if n_threads is None or device.type != "cpu":
+    with intra_op_threads(None if device.type != "cpu" else n_threads):
         yield
-        return
-    previous = torch.get_num_threads()
-    if previous == n_threads:
-        yield
-        return
-    torch.set_num_threads(n_threads)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(previous)
 
 
 # --------------------------------------------------------------------------------------------
