@@ -17,7 +17,10 @@ and the fits:
   and on the torch code,
 
 and prints trajectories per second, the ratio of each time to the floor and to the bandwidth
-limit, and the target of issue 13 (as a multiple of the floor). Every row is measured with the
+limit, and the target of issue 13 (as a multiple of the floor). The floor moves by up to 3x within
+minutes on this kind of machine (it is mostly page faults), so every row's own timing is also
+preceded by a fresh copy, and ``paired`` is the median over the repeats of the row's time over
+that copy's; the fastest, median and slowest copy of the run are printed below the table. Every row is measured with the
 process's thread count and with one thread, in the same run (``scaling`` = time on one thread /
 time on all of them); the repeats go round the rows, so that a burst of load from elsewhere hits
 every row alike, and the two thread settings of a row run back to back. Machines here are noisy: compare ratios, not absolute times. ``--million``
@@ -36,6 +39,7 @@ from __future__ import annotations
 
 import argparse
 import resource
+import statistics
 import subprocess
 import sys
 import time
@@ -208,17 +212,26 @@ def main(argv=None) -> None:
     threads = torch.get_num_threads()
     settings = [threads] if threads == 1 or args.no_scaling else [threads, 1]
     every = [(name, fn) for name, fn in limits] + [(name, fn) for name, _, fn in cases]
+    floor_fn = limits[1][1]
     best: dict[tuple[str, int], float] = {}
+    paired: dict[str, list[float]] = {name: [] for name, _ in every}
+    floor_times: list[float] = []
     for _ in range(args.repeat):
         for name, fn in every:
             for th in settings:  # back to back, so that both settings see the same load
                 torch.set_num_threads(th)
                 scale = b / max(1, b // 10) if "B/10" in name else 1.0  # per B trajectories
+                if th == threads:  # the floor again just before the row: a paired ratio
+                    t_floor = timed(floor_fn, 1, sync, clock)
+                    floor_times.append(t_floor)
                 t = timed(fn, 1, sync, clock) * scale
                 best[(name, th)] = min(best.get((name, th), float("inf")), t)
+                if th == threads:
+                    paired[name].append(t / t_floor)
     torch.set_num_threads(threads)
     bandwidth, floor = (best[(name, threads)] for name, _ in limits)
-    head = f"{'':48s} {'seconds':>8s} {'traj/s':>10s} {'x floor':>8s} {'target':>6s} {'x bw':>6s}"
+    head = f"{'':48s} {'seconds':>8s} {'traj/s':>10s} {'x floor':>8s} {'paired':>7s} "
+    head += f"{'target':>6s} {'x bw':>6s}"
     if len(settings) > 1:
         head += f" {'1 thread':>8s} {'scaling':>7s}"
     print(head)
@@ -227,13 +240,20 @@ def main(argv=None) -> None:
         t = best[(name, threads)]
         target = targets.get(name)
         line = f"{name:48s} {t:8.3f} {b / t:10,.0f} {t / floor:8.1f} "
+        line += f"{statistics.median(paired[name]):7.1f} "
         line += f"{'' if target is None else target:>6} {t / bandwidth:6.1f}"
         if len(settings) > 1:
             t1 = best[(name, 1)]
             line += f" {t1:8.3f} {t1 / t:7.2f}"
         print(line)
-    legend = "x floor: time / fresh copy of the input; target: issue 13, as x floor; x bw: "
-    legend += "time / copy into a preallocated buffer"
+    lo, mid, hi = min(floor_times), statistics.median(floor_times), max(floor_times)
+    print(
+        f"the floor over the run: {len(floor_times)} fresh copies, fastest {lo:.3f} s, "
+        f"median {mid:.3f} s, slowest {hi:.3f} s"
+    )
+    legend = "x floor: fastest time / fastest fresh copy of the input; paired: median over the "
+    legend += "repeats of time / a fresh copy timed just before it; target: issue 13, as x floor; "
+    legend += "x bw: time / copy into a preallocated buffer"
     if len(settings) > 1:
         legend += f"; scaling: 1-thread time / {threads}-thread time"
     print(f"({legend})")
