@@ -134,10 +134,10 @@ def _run_kernel(pos, t, lens, cfg: ALDMPConfig, dt, fit_speed, data_dtype, threa
         "pause_duration": torch.empty(b, dtype=dtype),
         "valid": torch.ones(b, dtype=torch.bool),
     }
-    if fit_speed:
-        v = torch.empty(b, cfg.n_speed_basis, dtype=torch.float64)
+    if fit_speed:  # the kernel writes the speed weights in their dtype (rounded from float64)
+        v = results["speed_weights"]
     else:
-        v = torch.empty(1, 1, dtype=torch.float64)
+        v = torch.empty(1, 1, dtype=dtype)
         results["speed_weights"].fill_(float("nan"))
     centers = basis_centers(cfg.n_speed_basis, cfg.alpha_x)
     status = torch.empty(b, dtype=torch.int8)
@@ -167,6 +167,4 @@ def _run_kernel(pos, t, lens, cfg: ALDMPConfig, dt, fit_speed, data_dtype, threa
     run_in_threads(
         lambda lo, hi: uniform_targets(*args, lo, hi, *options, *outputs, *speed), b, threads
     )
-    if fit_speed:
-        results["speed_weights"].copy_(v)
     return results, status == STATUS_OK

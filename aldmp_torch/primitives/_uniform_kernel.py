@@ -135,7 +135,8 @@ def uniform_targets(
         Speed basis (eqs. 25-26), float64.
     alpha_x, regularization : float
     v_out : ndarray, shape (B, M)
-        Speed weights of eq. (28), written when ``want_speed``.
+        Speed weights of eq. (28), written when ``want_speed`` (solved in float64, rounded to
+        ``v_out``'s dtype).
     status : ndarray of int8, shape (B,)
     """
     k_pad = pos.shape[1]
