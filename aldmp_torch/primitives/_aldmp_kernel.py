@@ -5,7 +5,9 @@ when it runs (:func:`use_uniform_kernel`) and how its results become :class:`ALD
 from __future__ import annotations
 
 from dataclasses import replace
+from functools import lru_cache
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -113,6 +115,17 @@ def fit_chunk_kernel(
     return ALDMPParams(**results, problems=problems, config=cfg)
 
 
+@lru_cache(maxsize=16)
+def _kernel_projection(cfg: ALDMPConfig, dtype: torch.dtype) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's projection arguments for a config (it depends on nothing else): ``P / x``
+    of :func:`~._aldmp_core.uniform_projection` transposed, (N, J) in ``dtype``, and its
+    sums over the grid (N,) in float64 (eqs. 21-24). Built once per config and dtype, not for every
+    chunk (1 ms each time: 0.3 s of CPU over 300 batches of a streamed data set). The kernel
+    only reads them."""
+    proj = uniform_projection(cfg, torch.float64)[2]  # (J, N): the grid's P / x, eqs. (21)-(24)
+    return proj.T.to(dtype).contiguous().numpy(), proj.sum(0).numpy()
+
+
 def _run_kernel(pos, t, lens, cfg: ALDMPConfig, dt, fit_speed, data_dtype, threads):
     """The kernel over a chunk on ``threads`` threads: the results of :class:`ALDMPParams` by
     name (rows the kernel defers unset) and which rows it fitted."""
@@ -121,9 +134,9 @@ def _run_kernel(pos, t, lens, cfg: ALDMPConfig, dt, fit_speed, data_dtype, threa
 
     b, _, d = pos.shape
     dtype = pos.dtype
-    proj = uniform_projection(cfg, torch.float64)[2]  # (J, N): the grid's P / x, eqs. (21)-(24)
+    proj_t, proj_sum = _kernel_projection(cfg, dtype)
     results = {
-        "weights": torch.empty(b, d, proj.shape[1], dtype=dtype),
+        "weights": torch.empty(b, d, proj_t.shape[0], dtype=dtype),
         "speed_weights": torch.empty(b, cfg.n_speed_basis, dtype=dtype),
         "length": torch.empty(b, dtype=dtype),
         "goal": torch.empty(b, d, dtype=dtype),
@@ -157,8 +170,8 @@ def _run_kernel(pos, t, lens, cfg: ALDMPConfig, dt, fit_speed, data_dtype, threa
         cfg.interpolation == "spline",
         float(cfg.alpha_z),
         float(cfg.beta),
-        proj.T.to(dtype).contiguous().numpy(),
-        proj.sum(0).numpy(),
+        proj_t,
+        proj_sum,
     )
     names = ("weights", "start", "goal", "amplitude", "length", "z0", "duration", "pause_duration")
     outputs = tuple(results[name].numpy() for name in names)
