@@ -58,6 +58,23 @@ def test_source_yields_every_trajectory_once_and_whole(tiny_set, long_file, rows
             assert b.labels[i] == tiny_set.labels[j]
 
 
+def test_iterating_a_source_reads_consecutive_units_of_a_file_as_one(tiny_set, long_file):
+    """Units split the work between workers; iterating the whole source fills each batch
+    across unit borders (only the file's last batch is short), the same trajectories as the
+    units read one by one, in the same order."""
+    batch = 4
+    source = ParquetTrajectorySource(
+        long_file, batch_trajectories=batch, read_rows=50, rows_per_unit=1
+    )
+    assert len(source.units) > 2
+    sizes = [len(b) for b in source]
+    assert sizes == [batch] * (len(tiny_set) // batch) + (
+        [len(tiny_set) % batch] * (len(tiny_set) % batch > 0)
+    )
+    per_unit = [tid for unit in source.units for b in source.iter_unit(unit) for tid in b.ids]
+    assert [tid for b in source for tid in b.ids] == per_unit == list(tiny_set.ids)
+
+
 def test_folder_with_hive_partitions(tiny_set, tmp_path):
     for label in np.unique(tiny_set.labels):
         part = tiny_set.subset(np.flatnonzero(tiny_set.labels == label))

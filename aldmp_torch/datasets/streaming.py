@@ -760,6 +760,30 @@ def _plan(
     return units, problems, {str(f): layout for f, layout in zip(files, layouts, strict=True)}
 
 
+def _merged(units: Sequence[ReadUnit]) -> Iterator[ReadUnit]:
+    """``units`` with each run of consecutive units of one contiguous file (row groups that
+    follow each other) joined into one unit: the same trajectories, in the same order."""
+    current: ReadUnit | None = None
+    for unit in units:
+        if (
+            current is not None
+            and not unit.grouped
+            and not current.grouped
+            and unit.path == current.path
+            and unit.first_group == current.stop_group
+            and (unit.partition, unit.repeated) == (current.partition, current.repeated)
+        ):
+            current = dataclasses.replace(
+                current, stop_group=unit.stop_group, n_rows=current.n_rows + unit.n_rows
+            )
+            continue
+        if current is not None:
+            yield current
+        current = unit
+    if current is not None:
+        yield current
+
+
 def plan_units(
     path: PathLike, rows_per_unit: int = 2_000_000, *, id_column: str = "trajectory_id"
 ) -> list[ReadUnit]:
@@ -957,7 +981,10 @@ class ParquetTrajectorySource:
     # ------------------------------------------------------------------ reading
 
     def __iter__(self) -> Iterator[TrajectoryBatch]:
-        for unit in self.units:
+        """The batches of every unit in order; consecutive units of one contiguous file are
+        read as one (units split the work between workers; read alone, a unit of 10,000
+        trajectories ended in a short batch: 300 batches of 10^6 instead of 248)."""
+        for unit in _merged(self.units):
             yield from self.iter_unit(unit)
 
     def iter_unit(self, unit: ReadUnit) -> Iterator[TrajectoryBatch]:
@@ -1002,19 +1029,33 @@ class ParquetTrajectorySource:
         """``(table, first file row)`` of the value columns (no id) for file rows [lo, hi)."""
         import pyarrow as pa
 
-        file = _open(unit.path, self.id_column, self._footer(unit.path))
-        meta = file.metadata
-        columns = [c for c in self._read_columns(file.schema_arrow.names) if c != self.id_column]
+        meta, schema = self._footer(unit.path)
+        columns = [c for c in self._read_columns(schema.names) if c != self.id_column]
         bounds = np.concatenate(
             ([0], np.cumsum([meta.row_group(g).num_rows for g in range(meta.num_row_groups)]))
         )
         first = int(np.searchsorted(bounds, lo, side="right")) - 1
         stop = int(np.searchsorted(bounds, hi, side="left"))
         row = int(bounds[first])
-        batches = file.iter_batches(
-            self.read_rows, row_groups=list(range(first, stop)), columns=columns
-        )
-        with contextlib.closing(prefetch(batches)) as stream:  # the next one decodes meanwhile
+
+        def batches() -> Iterator[Any]:
+            # a fresh memory map for every span of about rows_per_unit rows: the pages of a
+            # mapped file count in the process's resident memory until it is unmapped (one
+            # map over a whole file of 1.3 GB took the peak RSS of aldmp-features on 10^6
+            # trajectories from 0.87 to 2.2 GB)
+            a = first
+            while a < stop:
+                b = a + 1
+                while b < stop and bounds[b + 1] - bounds[a] <= self.rows_per_unit:
+                    b += 1
+                file = _open(unit.path, self.id_column, self._footer(unit.path))
+                yield from file.iter_batches(
+                    self.read_rows, row_groups=list(range(a, b)), columns=columns
+                )
+                del file
+                a = b
+
+        with contextlib.closing(prefetch(batches())) as stream:  # the next one decodes meanwhile
             for batch in stream:
                 a, b = max(lo - row, 0), min(hi - row, batch.num_rows)
                 if b > a:
