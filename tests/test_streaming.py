@@ -540,10 +540,23 @@ def _kernel_cases(tmp_path):
     path = tmp_path / "mixed.parquet"
     pq.write_table(pa.table(cols), path, row_group_size=11)
     yield path
+    # three float64 coordinates and float64 times (the kernel's paths for d = 3 and d = 1)
+    t = np.concatenate([np.arange(m) * 0.1 for m in n]) + 100.0
+    t[34] = np.nan  # r4
+    t[65] = t[64]  # r6, its step across the border of the record batches at row 65
+    xyz = rng.normal(size=(rows, 3))
+    xyz[60, 2] = -np.inf  # r5
+    xyz[[3, 12], 1] = 1e300  # r0 (else good) and r2: finite, beyond float32
+    cols = {"trajectory_id": pa.array(ids), "t": pa.array(t)}
+    cols.update({name: pa.array(xyz[:, j]) for j, name in enumerate("xyz")})
+    path = tmp_path / "xyz.parquet"
+    pq.write_table(pa.table(cols), path, row_group_size=11)
+    yield path
 
 
 def test_the_one_pass_kernel_fills_batches_as_the_numpy_reference(tmp_path):
-    for path in _kernel_cases(tmp_path):
+    paths = list(_kernel_cases(tmp_path))
+    for path in paths:
         for batch_size, read_rows in ((2, 13), (4096, 13), (3, 5)):
             fast = ParquetTrajectorySource(path, batch_trajectories=batch_size, read_rows=read_rows)
             slow = ParquetTrajectorySource(path, batch_trajectories=batch_size, read_rows=read_rows)
@@ -554,9 +567,13 @@ def test_the_one_pass_kernel_fills_batches_as_the_numpy_reference(tmp_path):
                 np.testing.assert_array_equal(f.padded_timestamps, s.padded_timestamps)
                 np.testing.assert_array_equal(f.valid, s.valid)
                 assert _problem_keys(f.problems) == _problem_keys(s.problems)
-    bad = [p for b in ParquetTrajectorySource(path) for p in b.problems]
+    mixed, xyz = paths[2:]
+    bad = [p for b in ParquetTrajectorySource(mixed) for p in b.problems]
     # short, time, null, infinite, time across a border
     assert {p.trajectory_id for p in bad} == {"r1", "r3", "r4", "r5", "r6"}
+    bad = [p for b in ParquetTrajectorySource(xyz, read_rows=13) for p in b.problems]
+    # short, NaN time, infinite, time across a border (r0 and r2: finite, beyond float32)
+    assert {p.trajectory_id for p in bad} == {"r1", "r4", "r5", "r6"}
 
 
 @pytest.mark.parametrize("dtype", ["float32", "float64"])

@@ -27,9 +27,10 @@ def _put_rows_py(a, b, c, m, j, out, starts, lengths, row0, rising):  # pragma: 
         ``starts[i] .. starts[i] + lengths[i]`` of the table (rows grouped by trajectory).
     m, j : int
         The chunk's columns go to ``out[:, :, j .. j + m]``.
-    out : (B, K, d) array
+    out : (B, K, d) array, C-contiguous
         A trajectory's samples past ``lengths[i]`` repeat its last sample (written once its
-        last row is).
+        last row is). Three columns into ``d = 3`` and one into ``d = 1`` (the times) are
+        written through the flat array (constant strides: vectorised stores).
     starts, lengths : int64 arrays, shape (B,)
     row0 : int
     rising : bool
@@ -47,6 +48,8 @@ def _put_rows_py(a, b, c, m, j, out, starts, lengths, row0, rising):  # pragma: 
     """
     n = a.shape[0]
     k_max = out.shape[1]
+    d = out.shape[2]
+    flat = out.reshape(out.size)  # out is C-contiguous (put_rows checks)
     finite = True
     increasing = True
     end = row0 + n
@@ -61,7 +64,36 @@ def _put_rows_py(a, b, c, m, j, out, starts, lengths, row0, rising):  # pragma: 
         row = out[i]  # (K, d): 2-D indexing and 1-D slices of the chunk (15 % faster)
         xs = a[q0 + k0 : q0 + k1]
         count = k1 - k0
-        if m == 3:
+        if m == 3 and d == 3:
+            # the whole row of samples: a constant stride of 3 (interleaved stores, which
+            # the compiler vectorises; 2.4 -> 1.8 ms for 4096 x 200 float64 -> float32)
+            ys = b[q0 + k0 : q0 + k1]
+            zs = c[q0 + k0 : q0 + k1]
+            base = (i * k_max + k0) * 3
+            dst = flat[base : base + 3 * count]
+            for k in range(count):
+                x = xs[k]
+                y = ys[k]
+                z = zs[k]
+                dst[3 * k] = x
+                dst[3 * k + 1] = y
+                dst[3 * k + 2] = z
+                finite &= (x - x == 0.0) & (y - y == 0.0) & (z - z == 0.0)
+        elif m == 1 and d == 1:
+            # one column (the times): contiguous stores and the rising test as independent
+            # comparisons of neighbours (vectorised: 2.6 -> 0.8 ms for 4096 x 200)
+            base = i * k_max + k0
+            dst = flat[base : base + count]
+            for k in range(count):
+                x = xs[k]
+                dst[k] = x
+                finite &= x - x == 0.0
+            if rising:
+                for k in range(1, count):
+                    increasing &= xs[k] > xs[k - 1]  # False for NaN
+                if count > 0 and k0 > 0:
+                    increasing &= xs[0] > flat[base - 1]
+        elif m == 3:
             ys = b[q0 + k0 : q0 + k1]
             zs = c[q0 + k0 : q0 + k1]
             for k in range(count):
@@ -85,7 +117,7 @@ def _put_rows_py(a, b, c, m, j, out, starts, lengths, row0, rising):  # pragma: 
                 x = xs[k]
                 row[k0 + k, j] = x
                 finite &= x - x == 0.0
-        if rising and count > 0:
+        if rising and count > 0 and d > 1:
             prev = row[k0 - 1, j] if k0 > 0 else xs[0]
             for k in range(1 if k0 == 0 else 0, count):
                 x = xs[k]
@@ -108,6 +140,8 @@ def put_rows(columns, j, out, starts, lengths, row0, rising=False):
     loads from numba's cache) on first use, by the project's one way of compiling kernels
     (:func:`aldmp_torch.primitives.kernel_jit`: GIL released, disk cache where writable)."""
     global _kernel
+    if not out.flags.c_contiguous:
+        raise ValueError("put_rows writes into a C-contiguous (B, K, d) array")
     if _kernel is None:
         from aldmp_torch.primitives import kernel_jit
 
