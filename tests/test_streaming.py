@@ -547,7 +547,12 @@ def _kernel_cases(tmp_path):
     xyz = rng.normal(size=(rows, 3))
     xyz[60, 2] = -np.inf  # r5
     xyz[[3, 12], 1] = 1e300  # r0 (else good) and r2: finite, beyond float32
-    cols = {"trajectory_id": pa.array(ids), "t": pa.array(t)}
+    # integer labels, constant within trajectories but r3's (inside a record batch) and r7's
+    # (at the border of the record batches at row 78)
+    label = np.repeat(np.arange(len(n)) % 3, n)
+    label[25] = 7
+    label[78:] = 5
+    cols = {"trajectory_id": pa.array(ids), "t": pa.array(t), "label": pa.array(label)}
     cols.update({name: pa.array(xyz[:, j]) for j, name in enumerate("xyz")})
     path = tmp_path / "xyz.parquet"
     pq.write_table(pa.table(cols), path, row_group_size=11)
@@ -572,8 +577,10 @@ def test_the_one_pass_kernel_fills_batches_as_the_numpy_reference(tmp_path):
     # short, time, null, infinite, time across a border
     assert {p.trajectory_id for p in bad} == {"r1", "r3", "r4", "r5", "r6"}
     bad = [p for b in ParquetTrajectorySource(xyz, read_rows=13) for p in b.problems]
-    # short, NaN time, infinite, time across a border (r0 and r2: finite, beyond float32)
-    assert {p.trajectory_id for p in bad} == {"r1", "r4", "r5", "r6"}
+    # short, label, NaN time, infinite, time and label across a border (r0 and r2: finite,
+    # beyond float32)
+    assert {p.trajectory_id for p in bad} == {"r1", "r3", "r4", "r5", "r6", "r7"}
+    assert {p.row for p in bad if p.code is Problem.VALUE_CHANGES} == {26, 79}
 
 
 @pytest.mark.parametrize("dtype", ["float32", "float64"])
@@ -649,3 +656,25 @@ def test_a_failing_fit_stops_the_pipeline_with_its_error(long_file, tmp_path, mo
         )
     assert threading.active_count() == before  # reader, fit and writer threads all ended
     assert len(calls) <= 3 + workers + 2  # it stopped: no batch fitted long after the error
+
+
+def test_changes_within_trajectories_chunk_by_chunk_as_on_the_merged_column():
+    """The integer label/subject check of a batch without merging its chunks: the rows where
+    a value changes within a trajectory and each trajectory's first value, as the merged
+    codes give them (the trajectory starts, where values may differ, are no changes)."""
+    from aldmp_torch.datasets.streaming import _changes_and_firsts
+
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        lengths = rng.integers(1, 6, rng.integers(1, 9))
+        starts = np.concatenate(([0], np.cumsum(lengths)[:-1])).astype(np.int64)
+        codes = np.repeat(rng.integers(0, 3, lengths.size), lengths)
+        codes[rng.random(codes.size) < 0.1] = 9  # a few changes
+        cuts = np.sort(rng.choice(np.arange(1, codes.size), rng.integers(0, 4)))
+        cuts = np.unique(cuts) if codes.size > 1 else np.zeros(0, int)
+        chunks = np.split(codes, cuts)
+        changed = codes[1:] != codes[:-1]
+        changed[starts[1:] - 1] = False
+        found, firsts = _changes_and_firsts(chunks, starts)
+        np.testing.assert_array_equal(found, np.flatnonzero(changed) + 1)
+        np.testing.assert_array_equal(firsts, codes[starts])

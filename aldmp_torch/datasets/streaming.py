@@ -294,6 +294,49 @@ def _distinct(values: Any) -> bool:
     return pc.count_distinct(values).as_py() == len(values)
 
 
+def _integer_chunks(column: Any) -> list[np.ndarray] | None:
+    """The non-empty chunks of an integer or boolean column without nulls as int64 numpy
+    arrays (views of arrow's buffers for int64), the codes :func:`_codes` would give; None
+    for any other column."""
+    import pyarrow as pa
+
+    if column.null_count or not (
+        pa.types.is_integer(column.type) or pa.types.is_boolean(column.type)
+    ):
+        return None
+    chunks = column.chunks if isinstance(column, pa.ChunkedArray) else [column]
+    return [
+        np.asarray(c.to_numpy(zero_copy_only=False)).astype(np.int64, copy=False)
+        for c in chunks
+        if len(c)
+    ]
+
+
+def _changes_and_firsts(chunks: Sequence[np.ndarray], starts: np.ndarray) -> tuple[Any, Any]:
+    """Rows whose value differs from the row before within a trajectory, and each
+    trajectory's first value, of a column given as consecutive chunks (``starts``: the
+    trajectories' first rows, rising from 0). What ``_build`` computes from the merged codes
+    of :func:`_codes`, without merging the chunks (a copy of the column every batch)."""
+    changes, row, last = [], 0, None
+    bounds = np.zeros(len(chunks) + 1, dtype=np.int64)
+    for c, values in enumerate(chunks):
+        if last is not None and values[0] != last:
+            changes.append(np.array([row]))
+        changes.append(np.flatnonzero(values[1:] != values[:-1]) + (row + 1))
+        last, row = values[-1], row + values.shape[0]
+        bounds[c + 1] = row
+    found = np.concatenate(changes) if changes else np.zeros(0, np.int64)
+    if found.size:  # the first row of a trajectory is no change within it
+        at = np.minimum(np.searchsorted(starts, found), starts.size - 1)
+        found = found[starts[at] != found]
+    which = np.searchsorted(bounds, starts, side="right") - 1
+    firsts = np.empty(starts.shape[0], dtype=np.int64)
+    for c, values in enumerate(chunks):
+        mine = which == c
+        firsts[mine] = values[starts[mine] - bounds[c]]
+    return found, firsts
+
+
 def _values(codes: np.ndarray, values: Any) -> np.ndarray:
     """The values of ``codes`` (from :func:`_codes`) as a numpy array (None where null)."""
     import pyarrow as pa
@@ -1196,7 +1239,7 @@ class ParquetTrajectorySource:
             padded_t = np.minimum(np.arange(k)[None, :], lengths[:, None] - 1) * self.dt
 
         flag_rows: list[np.ndarray] = []
-        per_trajectory: dict[str, tuple[np.ndarray, Any] | None] = {}
+        per_trajectory: dict[str, Any] = {}  # (codes, dictionary), a column, or None
         values_of: dict[str, np.ndarray | None] = {}
         for what, name in (("label", cols["label"]), ("subject", cols["group"])):
             column = self._column(table, name, unit)
@@ -1206,6 +1249,13 @@ class ParquetTrajectorySource:
             if isinstance(column, str):  # a hive partition value
                 values_of[what] = np.full(b, column, dtype=object)
                 per_trajectory[what] = None
+                continue
+            chunks = None if self._reference else _integer_chunks(column)
+            if chunks is not None:  # integers without nulls: chunk by chunk, never merged
+                changes, values_of[what] = _changes_and_firsts(chunks, starts)
+                if changes.size:
+                    flag_rows.append(changes)
+                per_trajectory[what] = column  # its codes only if a trajectory is flagged
                 continue
             codes, dictionary = _codes(column)
             changed = codes[1:] != codes[:-1]
@@ -1239,6 +1289,8 @@ class ParquetTrajectorySource:
             found = list(known.get(i, []))
             for what in ("label", "subject"):
                 entry = per_trajectory[what]
+                if entry is not None and not isinstance(entry, tuple):
+                    entry = per_trajectory[what] = _codes(entry)
                 if entry is not None:
                     _, problem = per_trajectory_value(_values(entry[0][a:e], entry[1]), what)
                     found += [problem] if problem is not None else []
