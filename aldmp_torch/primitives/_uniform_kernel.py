@@ -311,6 +311,9 @@ _BIAS_F32 = np.int32(127)
 _SHIFT_F32 = np.int32(23)
 #: Width of the window of basis functions the banded speed fit evaluates at each sample.
 _BAND = 7
+#: Lanes of the sums' vectorised loop: each window's run is rounded up to a multiple of it
+#: (:func:`_window_sums`), so the scratch arrays hold this many entries past their data.
+_PAD = 4
 
 
 @kernel_jit(fastmath={"contract"}, inline="always")
@@ -445,9 +448,9 @@ def speed_scratch(m, k):
         np.empty((w, m + _BAND)),  # band: the normal matrix, then its Cholesky factor
         np.empty(m + _BAND),  # rhs: right-hand side, then the solution
         np.empty((m, k)),  # basis: per basis function (runs)
-        np.empty(_BAND * k),  # vals: the windows' basis terms, a function at a time
-        np.empty(_BAND * k, dtype=np.float32),  # vals32: the same for float32 data
-        np.empty((4, k)),  # work: logits, phases, targets, sums
+        np.empty(_BAND * k + _PAD),  # vals: the windows' basis terms, a function at a time
+        np.empty(_BAND * k + _PAD, dtype=np.float32),  # vals32: the same for float32 data
+        np.empty((4, k + _PAD)),  # work: logits, phases, targets, sums
         np.empty(_BAND * k, dtype=np.int64),  # bits: exponent bits of the exponentials
         np.empty((2, m), dtype=np.int64),  # span: the runs (windows: offsets in vals)
         np.empty(max(k, m) + 1, dtype=np.int64),  # start: the runs of the windows
@@ -618,11 +621,17 @@ def _band_normal_equations(
             band[o, i] = 0.0
     for i in range(m):
         rhs[i] = 0.0
+    for k in range(n, n + _PAD - 1):  # what the last lanes of a run read past the data
+        target[k] = 0.0
     if single:
         exp_flat32(vals32, bits.view(np.int32), q)
+        for k in range(q, q + _PAD - 1):
+            vals32[k] = 0.0
         good = _window_sums(vals32, off, start, nw, target, band, rhs)
     else:
         exp_flat(vals, bits, q, False)
+        for k in range(q, q + _PAD - 1):
+            vals[k] = 0.0
         good = _window_sums(vals, off, start, nw, target, band, rhs)
     if good != n:  # a sum of basis terms below 0.13
         return -2
@@ -659,8 +668,9 @@ def _window_sums(vals, off, start, nw, y, band, rhs):
     """The sums of :func:`_band_normal_equations`: for each window ``w`` of its ``nw``, over
     its run ``start[w] .. start[w + 1] - 1`` (basis function ``w + a`` at sample ``k`` in
     ``vals[off[w + a] + k]``, targets ``y[k]``), added to ``band`` and ``rhs``: dot products
-    over the run, summed in any order (a loop LLVM vectorises along the samples). Returns the
-    number of samples whose sum of basis terms is above 0.13."""
+    over the run, summed in any order (a loop LLVM vectorises along the samples, over the run
+    rounded up to whole vectors: ``vals`` and ``y`` need ``_PAD - 1`` finite entries past their
+    data). Returns the number of samples whose sum of basis terms is above 0.13."""
     good = 0
     for w in range(nw):
         lo, hi = start[w], start[w + 1]
@@ -672,13 +682,18 @@ def _window_sums(vals, off, start, nw, y, band, rhs):
         g05 = g16 = 0.0
         g06 = 0.0
         r0 = r1 = r2 = r3 = r4 = r5 = r6 = 0.0
+        # The run rounded up to a multiple of _PAD (LLVM's vector width here): a loop with no
+        # scalar remainder. The samples past the run read the next terms of the storage (finite:
+        # other basis terms or the zeros past them, targets zeroed past n) and weigh 0.
+        size = hi - lo
+        up = lo + ((size + _PAD - 1) & -_PAD)
         # Views, indexed from 0 up: no wraparound of negative indices to keep LLVM from vectorising.
-        x0, x1 = vals[off[w] + lo : off[w] + hi], vals[off[w + 1] + lo : off[w + 1] + hi]
-        x2, x3 = vals[off[w + 2] + lo : off[w + 2] + hi], vals[off[w + 3] + lo : off[w + 3] + hi]
-        x4, x5 = vals[off[w + 4] + lo : off[w + 4] + hi], vals[off[w + 5] + lo : off[w + 5] + hi]
-        x6 = vals[off[w + 6] + lo : off[w + 6] + hi]
-        yk = y[lo:hi]
-        for k in range(hi - lo):
+        x0, x1 = vals[off[w] + lo : off[w] + up], vals[off[w + 1] + lo : off[w + 1] + up]
+        x2, x3 = vals[off[w + 2] + lo : off[w + 2] + up], vals[off[w + 3] + lo : off[w + 3] + up]
+        x4, x5 = vals[off[w + 4] + lo : off[w + 4] + up], vals[off[w + 5] + lo : off[w + 5] + up]
+        x6 = vals[off[w + 6] + lo : off[w + 6] + up]
+        yk = y[lo:up]
+        for k in range(up - lo):
             v0 = np.float64(x0[k])  # float32 storage: the arithmetic stays float64
             v1 = np.float64(x1[k])
             v2 = np.float64(x2[k])
@@ -687,8 +702,9 @@ def _window_sums(vals, off, start, nw, y, band, rhs):
             v5 = np.float64(x5[k])
             v6 = np.float64(x6[k])
             total = v0 + v1 + v2 + v3 + v4 + v5 + v6
-            good += total > 0.13  # above exp(-2) (NaN is not)
-            inv = 1.0 / total  # the normalised basis of eqs. (22), (27)
+            inside = k < size
+            good += inside & (total > 0.13)  # above exp(-2) (NaN is not)
+            inv = (1.0 / total) if inside else 0.0  # the normalised basis of eqs. (22), (27)
             v0 *= inv
             v1 *= inv
             v2 *= inv
