@@ -678,3 +678,19 @@ def test_changes_within_trajectories_chunk_by_chunk_as_on_the_merged_column():
         found, firsts = _changes_and_firsts(chunks, starts)
         np.testing.assert_array_equal(found, np.flatnonzero(changed) + 1)
         np.testing.assert_array_equal(firsts, codes[starts])
+
+
+@pytest.mark.parametrize("dtype", [np.int32, np.int64])
+def test_run_starts_as_numpy(dtype):
+    """Planning's runs of equal ids by the one-pass kernel, as numpy's reference finds them."""
+    from aldmp_torch.datasets._gather import run_starts
+
+    rng = np.random.default_rng(4)
+    for n in (1, 2, 3, 17, 1000):
+        for p in (0.0, 0.05, 0.5, 1.0):
+            codes = np.cumsum(rng.random(n) < p).astype(dtype) % 7 - 1  # -1: null codes too
+            expected = np.concatenate(([0], np.flatnonzero(codes[1:] != codes[:-1]) + 1))
+            got = run_starts(codes)
+            assert got.dtype == np.int64
+            np.testing.assert_array_equal(got, expected)
+    assert run_starts(np.zeros(0, dtype)).size == 0

@@ -8,13 +8,17 @@ what the checks need (whether every value written is finite; for a time column, 
 rises within every trajectory), so that the checks need no further pass when the data are
 good. The numpy code in ``streaming.py`` stays the reference and finds
 the trajectories to report when a check fails.
+
+:func:`run_starts` finds the runs of equal ids of an id column (planning's pass over every
+file), in one pass without the temporaries of numpy's ``flatnonzero(codes[1:] != codes[:-1])``,
+its reference.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["put_rows"]
+__all__ = ["put_rows", "run_starts"]
 
 
 def _put_rows_py(a, b, c, m, j, out, starts, lengths, row0, rising):  # pragma: no cover - jitted
@@ -152,3 +156,37 @@ def put_rows(columns, j, out, starts, lengths, row0, rising=False):
     c = columns[2] if m > 2 else a
     finite, increasing = _kernel(a, b, c, m, j, out, starts, lengths, row0, rising)
     return bool(finite), bool(increasing)
+
+
+def _run_starts_py(codes):  # pragma: no cover - jitted
+    """First rows of the runs of equal values of a non-empty 1-D integer array: 0 and every
+    ``r`` with ``codes[r] != codes[r - 1]`` (int64, rising). Two passes: a count (branch-free,
+    vectorised), then the rows."""
+    n = codes.shape[0]
+    count = 1
+    for r in range(1, n):
+        count += codes[r] != codes[r - 1]
+    out = np.empty(count, dtype=np.int64)
+    out[0] = 0
+    q = 1
+    for r in range(1, n):
+        if codes[r] != codes[r - 1]:
+            out[q] = r
+            q += 1
+    return out
+
+
+_runs_kernel = None
+
+
+def run_starts(codes):
+    """:func:`_run_starts_py` (compiled on first use as :func:`put_rows`); an empty array has
+    no runs."""
+    global _runs_kernel
+    if codes.shape[0] == 0:
+        return np.zeros(0, dtype=np.int64)
+    if _runs_kernel is None:
+        from aldmp_torch.primitives import kernel_jit
+
+        _runs_kernel = kernel_jit(_run_starts_py)
+    return _runs_kernel(np.ascontiguousarray(codes))

@@ -69,6 +69,7 @@ import numpy as np
 import torch
 
 from aldmp_torch.datasets._gather import put_rows
+from aldmp_torch.datasets._gather import run_starts as runs_of
 from aldmp_torch.datasets._report import apply_policy
 from aldmp_torch.datasets._samples import find_sample_problems
 from aldmp_torch.datasets.long_format import (
@@ -667,7 +668,7 @@ def _layout(path: Path, id_column: str, groups: range | None = None) -> _FileLay
             if n == 0:
                 continue
             codes, values = _codes(chunk)
-            first = np.concatenate(([0], np.flatnonzero(codes[1:] != codes[:-1]) + 1))
+            first = runs_of(codes)  # the runs: flatnonzero(codes[1:] != codes[:-1]) + 1
             if values is None:
                 run = pa.array(codes[first])
             else:
