@@ -154,8 +154,6 @@ def uniform_targets(
     smov = np.empty(k_pad)
     keep = np.empty(k_pad, dtype=np.bool_)
     thin = np.empty(k_pad, dtype=np.bool_)
-    y_all = np.empty((k_pad, d))
-    dif_all = np.empty((k_pad, d))
     y = np.empty((k_pad, d))
     dif = np.empty((k_pad, d))
     h = np.empty(k_pad)
@@ -183,7 +181,8 @@ def uniform_targets(
             if not increasing:
                 continue
         # Pauses (stationary segments) and the arc length along the moving path.
-        total = copy_with_chords(pos, b, n, y_all, dif_all, chords, input_max)
+        # y: all n samples, compacted in place below; dif: scratch until the compacted steps
+        total = copy_with_chords(pos, b, n, y, dif, chords, input_max)
         if not math.isfinite(total):  # a NaN/Inf position (or an overflow): torch decides
             continue
         gap = threshold * total / (n - 1)
@@ -235,16 +234,17 @@ def uniform_targets(
         n_keep += 1  # keep[n - 1]
         if before > 0 and n_keep > 3 and smov[n - 1] - smov[before] < gap:
             keep[before] = False
-        # Compaction and the chord-length parameter, rescaled to L.
+        # Compaction in place (row c <= k is written after row k was read; the first and the
+        # last sample are kept) and the chord-length parameter, rescaled to L.
         c = 0
         if d == 3:  # branch-free: a sample not kept is overwritten by the next one
             for k in range(n):
-                y[c, 0], y[c, 1], y[c, 2] = y_all[k, 0], y_all[k, 1], y_all[k, 2]
+                y[c, 0], y[c, 1], y[c, 2] = y[k, 0], y[k, 1], y[k, 2]
                 c += 1 if keep[k] else 0
         else:
             for k in range(n):
                 for j in range(d):
-                    y[c, j] = y_all[k, j]
+                    y[c, j] = y[k, j]
                 c += 1 if keep[k] else 0
         steps_and_chords(y, c, dif, h)
         s[0] = 0.0
@@ -268,7 +268,7 @@ def uniform_targets(
         )
         project_rows(f_loc, proj_t, acc)
         for j in range(d):
-            y0, g = y_all[0, j], y_all[n - 1, j]
+            y0, g = y[0, j], y[c - 1, j]
             amp = (g - y0) if scaling == 2 else (length if scaling == 1 else 1.0)
             for i in range(n_basis):
                 w_out[b, j, i] = (acc[j, i] - ab * g * proj_sum[i]) / amp
