@@ -439,13 +439,16 @@ def _hermite_grid_3d(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, ou
     """:func:`hermite_grid` for d = 3: one pass over the points, each finding its segment by
     walking the knots (about one step a point) and writing its three values from registers.
     For d = 3 this beat the vectorised passes (about 20 %: their gathers cost more than the
-    walk's mispredicted branches)."""
+    walk's mispredicted branches). The segment index is unsigned: its loads skip numba's
+    wraparound of negative indices (about 5 % of the pass)."""
     n_grid = grid.shape[0]
-    i = 0
+    one = np.uint64(1)
+    top = np.uint64(max(c - 2, 0))  # the last segment
+    i = np.uint64(0)
     for q in range(n_grid):
         target = origin + scale * grid[q]
-        while i + 1 <= c - 2 and knots[i + 1] <= target:
-            i += 1
+        while i + one <= top and knots[i + one] <= target:
+            i += one
         hs = h[i]
         tau = min(max((target - knots[i]) / hs, 0.0), 1.0)
         t2 = tau * tau
@@ -457,9 +460,9 @@ def _hermite_grid_3d(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, ou
         c_d = w0 * h01 + (w1 * dh01 + w2 * r * d2h01) * r
         c_m0 = w0 * h10 * hs + scale * (w1 * dh10 + w2 * r * d2h10)
         c_m1 = w0 * h11 * hs + scale * (w1 * dh11 + w2 * r * d2h11)
-        out[0, q] = w0 * y[i, 0] + c_d * dif[i, 0] + c_m0 * m[i, 0] + c_m1 * m[i + 1, 0]
-        out[1, q] = w0 * y[i, 1] + c_d * dif[i, 1] + c_m0 * m[i, 1] + c_m1 * m[i + 1, 1]
-        out[2, q] = w0 * y[i, 2] + c_d * dif[i, 2] + c_m0 * m[i, 2] + c_m1 * m[i + 1, 2]
+        out[0, q] = w0 * y[i, 0] + c_d * dif[i, 0] + c_m0 * m[i, 0] + c_m1 * m[i + one, 0]
+        out[1, q] = w0 * y[i, 1] + c_d * dif[i, 1] + c_m0 * m[i, 1] + c_m1 * m[i + one, 1]
+        out[2, q] = w0 * y[i, 2] + c_d * dif[i, 2] + c_m0 * m[i, 2] + c_m1 * m[i + one, 2]
 
 
 @kernel_jit(fastmath={"contract", "reassoc"})
