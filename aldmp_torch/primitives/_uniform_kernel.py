@@ -263,22 +263,9 @@ def uniform_targets(
             c2_tangents(h, dif, c, first, last, m, cp)
         else:
             bessel_tangents(h, dif, c, first, last, m)
-        hermite_grid(
-            y, dif, h, s, m, c, grid, 0.0, length, ab, alpha_z, 1.0, f_loc, grid_seg, grid_coef
-        )
-        project_rows(f_loc, proj_t, acc)
-        for j in range(d):
-            y0, g = y[0, j], y[c - 1, j]
-            amp = (g - y0) if scaling == 2 else (length if scaling == 1 else 1.0)
-            for i in range(n_basis):
-                w_out[b, j, i] = (acc[j, i] - ab * g * proj_sum[i]) / amp
-            start_out[b, j] = y0
-            goal_out[b, j] = g
-            amp_out[b, j] = amp
-            z0_out[b, j] = length * first[j]
-        length_out[b] = length
-        duration_out[b] = (t[b, n - 1] - t[b, 0]) if has_t else (n - 1) * dt
-        pause_out[b] = pause
+        # The speed fit (it needs only the arc lengths) between the tangents and the grid, which
+        # do not depend on it: the out-of-order core overlaps the latency-bound ends of the
+        # tangents' sweep and of the speed fit's solve with the work that follows each.
         if want_speed and not speed_weights(
             smov,
             t,
@@ -295,6 +282,22 @@ def uniform_targets(
             v_out,
         ):
             continue  # no finite solution of eq. (28) here: torch decides
+        hermite_grid(
+            y, dif, h, s, m, c, grid, 0.0, length, ab, alpha_z, 1.0, f_loc, grid_seg, grid_coef
+        )
+        project_rows(f_loc, proj_t, acc)
+        for j in range(d):
+            y0, g = y[0, j], y[c - 1, j]
+            amp = (g - y0) if scaling == 2 else (length if scaling == 1 else 1.0)
+            for i in range(n_basis):
+                w_out[b, j, i] = (acc[j, i] - ab * g * proj_sum[i]) / amp
+            start_out[b, j] = y0
+            goal_out[b, j] = g
+            amp_out[b, j] = amp
+            z0_out[b, j] = length * first[j]
+        length_out[b] = length
+        duration_out[b] = (t[b, n - 1] - t[b, 0]) if has_t else (n - 1) * dt
+        pause_out[b] = pause
         status[b] = STATUS_OK
 
 
