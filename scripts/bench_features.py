@@ -20,7 +20,9 @@ and prints trajectories per second, the ratio of each time to the floor and to t
 limit, and the target of issue 13 (as a multiple of the floor). The floor moves by up to 3x within
 minutes on this kind of machine (it is mostly page faults), so every row's own timing is also
 preceded by a fresh copy, and ``paired`` is the median over the repeats of the row's time over
-that copy's; the fastest, median and slowest copy of the run are printed below the table. Every row is measured with the
+that copy's; the fastest, median and slowest copy of the run (and their page faults) are printed
+below the table. Every timed call starts after glibc's ``malloc_trim(0)``, so that "fresh" means
+fresh whatever ran before (otherwise a clone could land in memory freed by the previous row). Every row is measured with the
 process's thread count and with one thread, in the same run (``scaling`` = time on one thread /
 time on all of them); the repeats go round the rows, so that a burst of load from elsewhere hits
 every row alike, and the two thread settings of a row run back to back. Machines here are noisy: compare ratios, not absolute times. ``--million``
@@ -85,9 +87,36 @@ def warmups(x, n: int) -> dict:
     }
 
 
+def _malloc_trim():
+    """glibc's ``malloc_trim(0)`` (a no-op elsewhere): the heap's free memory goes back to the
+    system, so that the next large allocation is fresh and pays its page faults.
+
+    Without it the floor depended on what ran before it: after some rows a clone of 120 MB
+    found room in the heap's free memory and took 0.012 s with no page fault instead of
+    0.033-0.056 s with 29,297 (session 7, ``ru_minflt`` around each clone).
+    """
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return lambda: None
+    return lambda: libc.malloc_trim(0)
+
+
+trim_heap = _malloc_trim()
+
+
+def minor_faults() -> int:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+
+
 def timed(fn, repeat: int, sync, clock=time.perf_counter) -> float:
+    """Fastest of ``repeat`` calls, each after :data:`trim_heap` (every call starts from the same
+    state of the heap: its fresh allocations pay their page faults, as the floor's do)."""
     best = float("inf")
     for _ in range(repeat):
+        trim_heap()
         sync()
         t0 = clock()
         fn()
@@ -216,13 +245,16 @@ def main(argv=None) -> None:
     best: dict[tuple[str, int], float] = {}
     paired: dict[str, list[float]] = {name: [] for name, _ in every}
     floor_times: list[float] = []
+    floor_faults: list[int] = []
     for _ in range(args.repeat):
         for name, fn in every:
             for th in settings:  # back to back, so that both settings see the same load
                 torch.set_num_threads(th)
                 scale = b / max(1, b // 10) if "B/10" in name else 1.0  # per B trajectories
                 if th == threads:  # the floor again just before the row: a paired ratio
+                    faults = minor_faults()
                     t_floor = timed(floor_fn, 1, sync, clock)
+                    floor_faults.append(minor_faults() - faults)
                     floor_times.append(t_floor)
                 t = timed(fn, 1, sync, clock) * scale
                 best[(name, th)] = min(best.get((name, th), float("inf")), t)
@@ -249,7 +281,9 @@ def main(argv=None) -> None:
     lo, mid, hi = min(floor_times), statistics.median(floor_times), max(floor_times)
     print(
         f"the floor over the run: {len(floor_times)} fresh copies, fastest {lo:.3f} s, "
-        f"median {mid:.3f} s, slowest {hi:.3f} s"
+        f"median {mid:.3f} s, slowest {hi:.3f} s; page faults per copy "
+        f"{min(floor_faults):,}-{max(floor_faults):,} ({x.numel() * x.element_size() // 4096:,} "
+        "pages of 4 KiB in the input)"
     )
     legend = "x floor: fastest time / fastest fresh copy of the input; paired: median over the "
     legend += "repeats of time / a fresh copy timed just before it; target: issue 13, as x floor; "
