@@ -21,8 +21,9 @@ limit, and the target of issue 13 (as a multiple of the floor). The floor moves 
 minutes on this kind of machine (it is mostly page faults), so every row's own timing is also
 preceded by a fresh copy, and ``paired`` is the median over the repeats of the row's time over
 that copy's; the fastest, median and slowest copy of the run (and their page faults) are printed
-below the table. Every timed call starts after glibc's ``malloc_trim(0)``, so that "fresh" means
-fresh whatever ran before (otherwise a clone could land in memory freed by the previous row). Every row is measured with the
+below the table. Every floor copy starts after glibc's ``malloc_trim(0)``, so that "fresh" means
+fresh whatever ran before (otherwise a clone could land in memory freed by the previous row); the
+rows are timed as before, in whatever state the heap is. Every row is measured with the
 process's thread count and with one thread, in the same run (``scaling`` = time on one thread /
 time on all of them); the repeats go round the rows, so that a burst of load from elsewhere hits
 every row alike, and the two thread settings of a row run back to back. Machines here are noisy: compare ratios, not absolute times. ``--million``
@@ -111,12 +112,12 @@ def minor_faults() -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
 
 
-def timed(fn, repeat: int, sync, clock=time.perf_counter) -> float:
-    """Fastest of ``repeat`` calls, each after :data:`trim_heap` (every call starts from the same
-    state of the heap: its fresh allocations pay their page faults, as the floor's do)."""
+def timed(fn, repeat: int, sync, clock=time.perf_counter, before=None) -> float:
+    """Fastest of ``repeat`` calls of ``fn``, each after ``before()`` (untimed) if given."""
     best = float("inf")
     for _ in range(repeat):
-        trim_heap()
+        if before is not None:
+            before()
         sync()
         t0 = clock()
         fn()
@@ -253,10 +254,11 @@ def main(argv=None) -> None:
                 scale = b / max(1, b // 10) if "B/10" in name else 1.0  # per B trajectories
                 if th == threads:  # the floor again just before the row: a paired ratio
                     faults = minor_faults()
-                    t_floor = timed(floor_fn, 1, sync, clock)
+                    t_floor = timed(floor_fn, 1, sync, clock, trim_heap)
                     floor_faults.append(minor_faults() - faults)
                     floor_times.append(t_floor)
-                t = timed(fn, 1, sync, clock) * scale
+                trim = trim_heap if fn is floor_fn else None  # the floor: always fresh pages
+                t = timed(fn, 1, sync, clock, trim) * scale
                 best[(name, th)] = min(best.get((name, th), float("inf")), t)
                 if th == threads:
                     paired[name].append(t / t_floor)
