@@ -1186,7 +1186,8 @@ class ParquetTrajectorySource:
         if footer is None:
             import pyarrow.parquet as pq
 
-            footer = self._footers[path] = (pq.ParquetFile(path).metadata, pq.read_schema(path))
+            file = pq.ParquetFile(path)  # one read of the footer gives both
+            footer = self._footers[path] = (file.metadata, file.schema_arrow)
         return footer
 
     def _column(self, table: Any, name: str | None, unit: ReadUnit) -> Any:

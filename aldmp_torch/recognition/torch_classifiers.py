@@ -117,8 +117,8 @@ def torch_threads(n_threads: int | None, device: torch.device) -> Iterator[None]
 
     Tiny models are fastest on one thread: torch's intra-op thread pool costs more than it
     gains at these sizes and becomes very slow when the machine's cores are busy. The previous
-    setting is restored afterwards (the setting is process-wide:
-    :func:`aldmp_torch.primitives.intra_op_threads`, safe across Python threads).
+    setting is restored afterwards (by :func:`aldmp_torch.primitives.intra_op_threads`; the
+    count is meant for the calling Python thread's operations, see there).
     """
     with intra_op_threads(None if device.type != "cpu" else n_threads):
         yield
