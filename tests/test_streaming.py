@@ -12,7 +12,12 @@ import torch
 
 from aldmp_torch.datasets.generic import load_long
 from aldmp_torch.datasets.simulated import make_recognition_set
-from aldmp_torch.datasets.streaming import ParquetTrajectorySource, plan_units, prefetch
+from aldmp_torch.datasets.streaming import (
+    ParquetTrajectorySource,
+    plan_units,
+    prefetch,
+    read_memory_pool,
+)
 from aldmp_torch.errors import ConfigError, DataError
 from aldmp_torch.problems import Problem
 from aldmp_torch.streaming import build_transformers, feature_specs, main, write_features
@@ -694,3 +699,20 @@ def test_run_starts_as_numpy(dtype):
             assert got.dtype == np.int64
             np.testing.assert_array_equal(got, expected)
     assert run_starts(np.zeros(0, dtype)).size == 0
+
+
+def test_the_reader_decodes_into_its_pool(long_file, monkeypatch):
+    """The value columns decode into read_memory_pool (jemalloc where pyarrow has it), which
+    holds the rows not yet yielded while a batch is out; ARROW_DEFAULT_MEMORY_POOL (the
+    user's choice) gives pyarrow's default pool."""
+    pool = read_memory_pool()
+    if "jemalloc" in pa.supported_memory_backends():
+        assert pool.backend_name == "jemalloc"
+    source = ParquetTrajectorySource(long_file, batch_trajectories=2, read_rows=10**6)
+    stream = iter(source)
+    held = pool.bytes_allocated()
+    first = next(stream)
+    assert len(first) == 2 and pool.bytes_allocated() > held  # the rest of the rows read
+    stream.close()
+    monkeypatch.setenv("ARROW_DEFAULT_MEMORY_POOL", "system")
+    assert read_memory_pool.__wrapped__().backend_name == pa.default_memory_pool().backend_name

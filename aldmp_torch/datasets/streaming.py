@@ -45,6 +45,8 @@ are not contiguous, or that has rows without an id, is read whole (memory of tha
 rows grouped by id: sort such data for bounded memory. The writer's other choices
 (compression snappy/none/lz4, dictionary pages for the float columns or not) made no
 difference to the reading rate beyond this machine's noise (measured); pyarrow's defaults do.
+The columns decode into :func:`read_memory_pool` (jemalloc where pyarrow has it), which reuses
+the buffers of one batch for the next instead of faulting in fresh memory.
 
 A bad trajectory is kept in its batch with ``valid=False`` and its problems, so that the caller
 decides (raise, skip, mark); :func:`apply_policy` (re-exported from the loaders) is
@@ -56,6 +58,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import os
 import queue
 import sys
@@ -88,6 +91,7 @@ __all__ = [
     "ParquetTrajectorySource",
     "plan_units",
     "prefetch",
+    "read_memory_pool",
     "apply_policy",
 ]
 
@@ -221,22 +225,79 @@ def _partition(file: Path, root: Path) -> tuple[tuple[str, str], ...]:
     return tuple(tuple(part.split("=", 1)) for part in parts if "=" in part)  # type: ignore[misc]
 
 
-def _open(path: str | Path, id_column: str, footer: tuple[Any, Any] | None = None) -> Any:
-    """A ``pyarrow.parquet.ParquetFile`` that decodes text ids as dictionary codes
-    (``footer``: the file's Parquet metadata and Arrow schema, already read)."""
-    import pyarrow as pa
+def _read_footer(path: str | Path) -> tuple[Any, Any]:
+    """The Parquet metadata and Arrow schema of a file (one read of its footer)."""
     import pyarrow.parquet as pq
 
     try:
-        metadata, schema = footer or (None, pq.read_schema(path))
-        text = [
-            n
-            for n in schema.names
-            if pa.types.is_string(schema.field(n).type)
-            or pa.types.is_large_string(schema.field(n).type)
-        ]
-        # memory-mapped: several times faster than buffered reads of local files (measured)
-        return pq.ParquetFile(path, read_dictionary=text, memory_map=True, metadata=metadata)
+        file = pq.ParquetFile(path)
+        return file.metadata, file.schema_arrow
+    except Exception as exc:  # pyarrow raises several types for unreadable files
+        raise DataError(f"cannot read Parquet file {path}: {exc}") from exc
+
+
+@functools.lru_cache(maxsize=1)
+def read_memory_pool() -> Any:
+    """The arrow memory pool the reader decodes into.
+
+    jemalloc where this pyarrow has it, else pyarrow's default pool; pyarrow's default when
+    the user chose one with ``ARROW_DEFAULT_MEMORY_POOL``. The reader decodes a few hundred MB
+    a second into buffers that live for one batch. With pyarrow's default pool (mimalloc) on
+    this machine, its arenas are advised for transparent huge pages and fresh 2 MB pages kept
+    faulting in: 170-290 huge-page faults and 2.6-4.7 s of system CPU per 250,000 trajectories
+    of 200 x 3 (the page zeroing of a virtual machine), against 40-60 faults and 0.3 s with
+    jemalloc, which reuses the freed buffers in 4 KB pages (``scripts/bench_streaming.py``;
+    ``/proc/vmstat`` ``thp_fault_alloc`` counted around each run).
+    """
+    import pyarrow as pa
+
+    if (
+        not os.environ.get("ARROW_DEFAULT_MEMORY_POOL")
+        and "jemalloc" in getattr(pa, "supported_memory_backends", lambda: [])()
+    ):
+        try:
+            return pa.jemalloc_memory_pool()
+        except NotImplementedError:  # a build without it
+            pass
+    return pa.default_memory_pool()
+
+
+def _scan(
+    path: str | Path,
+    row_groups: Sequence[int],
+    columns: Sequence[str],
+    batch_rows: int,
+    schema: Any,
+) -> Iterator[Any]:
+    """Record batches of ``columns`` of row groups ``row_groups`` of a file, in row order.
+
+    Text columns come as dictionary codes, the file is memory-mapped (several times faster
+    than buffered reads of local files, measured) and the buffers come from
+    :func:`read_memory_pool` (a dataset fragment: pyarrow's reader that takes a pool).
+    """
+    import pyarrow as pa
+    import pyarrow.dataset as ds
+    import pyarrow.fs as pafs
+
+    text = [
+        n
+        for n in columns
+        if pa.types.is_string(schema.field(n).type)
+        or pa.types.is_large_string(schema.field(n).type)
+    ]
+    try:
+        fmt = ds.ParquetFileFormat(read_options=ds.ParquetReadOptions(dictionary_columns=text))
+        fragment = fmt.make_fragment(
+            str(path), filesystem=pafs.LocalFileSystem(use_mmap=True), row_groups=list(row_groups)
+        )
+        batches = fragment.to_batches(
+            columns=list(columns),
+            batch_size=batch_rows,
+            batch_readahead=1,  # the caller prefetches one more: memory stays a few batches
+            fragment_readahead=1,
+            memory_pool=read_memory_pool(),
+        )
+        yield from batches
     except Exception as exc:  # pyarrow raises several types for unreadable files
         raise DataError(f"cannot read Parquet file {path}: {exc}") from exc
 
@@ -654,16 +715,15 @@ def _layout(path: Path, id_column: str, groups: range | None = None) -> _FileLay
     import pyarrow as pa
     import pyarrow.compute as pc
 
-    file = _open(path, id_column)
-    if id_column not in file.schema_arrow.names:
-        raise DataError(f"{path}: " + missing_columns_reason([id_column], file.schema_arrow.names))
-    meta = file.metadata
+    meta, schema = _read_footer(path)
+    if id_column not in schema.names:
+        raise DataError(f"{path}: " + missing_columns_reason([id_column], schema.names))
     groups = range(meta.num_row_groups) if groups is None else groups
     offset = sum(meta.row_group(g).num_rows for g in range(groups.start))
     ids, starts, lengths = [], [], []
-    for g in groups:
-        column = file.read_row_group(g, columns=[id_column]).column(0)
-        for chunk in column.chunks:
+    if len(groups):
+        for batch in _scan(path, groups, [id_column], 1 << 22, schema):
+            chunk = batch.column(0)
             n = len(chunk)
             if n == 0:
                 continue
@@ -1092,11 +1152,7 @@ class ParquetTrajectorySource:
                 b = a + 1
                 while b < stop and bounds[b + 1] - bounds[a] <= self.rows_per_unit:
                     b += 1
-                file = _open(unit.path, self.id_column, self._footer(unit.path))
-                yield from file.iter_batches(
-                    self.read_rows, row_groups=list(range(a, b)), columns=columns
-                )
-                del file
+                yield from _scan(unit.path, range(a, b), columns, self.read_rows, schema)
                 a = b
 
         with contextlib.closing(prefetch(batches())) as stream:  # the next one decodes meanwhile
@@ -1138,9 +1194,16 @@ class ParquetTrajectorySource:
     def _iter_grouped(self, unit: ReadUnit) -> Iterator[TrajectoryBatch]:
         """A file whose ids are not contiguous: read whole, rows grouped by id in file order,
         trajectories in order of their first row (as ``load_long``)."""
-        file = _open(unit.path, self.id_column)
-        table = file.read(columns=self._read_columns(file.schema_arrow.names))
         import pyarrow as pa
+
+        meta, schema = self._footer(unit.path)
+        columns = self._read_columns(schema.names)
+        batches = list(
+            _scan(unit.path, range(meta.num_row_groups), columns, self.read_rows, schema)
+        )
+        if not batches:
+            return
+        table = pa.Table.from_batches(batches)
 
         codes, id_values = _codes(table.column(self.id_column))
         rows = np.flatnonzero(codes >= 0)  # rows without id belong to no trajectory
@@ -1184,10 +1247,7 @@ class ParquetTrajectorySource:
         reading them took 1 ms)."""
         footer = self._footers.get(path)
         if footer is None:
-            import pyarrow.parquet as pq
-
-            file = pq.ParquetFile(path)  # one read of the footer gives both
-            footer = self._footers[path] = (file.metadata, file.schema_arrow)
+            footer = self._footers[path] = _read_footer(path)
         return footer
 
     def _column(self, table: Any, name: str | None, unit: ReadUnit) -> Any:
