@@ -145,7 +145,7 @@ def test_c2_tangents_solve_the_spline_system_in_every_dimension_count(c):
 
 @pytest.mark.parametrize("c", [2, 3, 4, 9, 150])
 def test_hermite_grid_for_three_dimensions_equals_the_generic_path(c):
-    """The d = 3 evaluation (one pass, segments by walking the knots) against the generic one
+    """The d = 3 evaluation (segments by walking the knots, then a vectorised pass) against the generic one
     (segments by counting, vectorised passes), run on the same data with a fourth, zero
     dimension; grid points beyond both ends included."""
     rng = np.random.default_rng(c)
@@ -155,7 +155,7 @@ def test_hermite_grid_for_three_dimensions_equals_the_generic_path(c):
     length = knots[c - 1]
     pad = lambda a: np.concatenate([a, np.zeros((a.shape[0], 1))], axis=1)  # noqa: E731
     out3, out4 = np.empty((3, 100)), np.empty((4, 100))
-    seg, coef = np.empty(100, dtype=np.int64), np.empty((4, 100))
+    seg, coef = _spline_kernel.grid_scratch(100)
     args = (grid, 0.1, length, 625.0, 25.0, 1.0)
     _spline_kernel.hermite_grid(y, dif, h, knots, m, c, *args, out3, seg, coef)
     _spline_kernel.hermite_grid(pad(y), pad(dif), h, knots, pad(m), c, *args, out4, seg, coef)

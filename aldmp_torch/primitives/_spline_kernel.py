@@ -345,30 +345,21 @@ def bessel_tangents(h, dif, c, first, last, m):
             m[r, j] = wl * dif[r - 1, j] + wr * dif[r, j]
 
 
+#: Rows of the float64 scratch of :func:`hermite_grid` (:func:`grid_scratch`).
+_GRID_ROWS = 15
+
+
 @kernel_jit
-def hermite_eval(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, out, b):
-    """:func:`hermite_grid` into ``out[b]`` (``out`` (B, d, J)), with its own scratch."""
-    n_grid = grid.shape[0]
-    if y.shape[1] == 3:
-        _hermite_grid_3d(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, out[b])
-        return
-    hermite_grid(
-        y,
-        dif,
-        h,
-        knots,
-        m,
-        c,
-        grid,
-        origin,
-        scale,
-        w0,
-        w1,
-        w2,
-        out[b],
-        np.empty(n_grid, dtype=np.int64),
-        np.empty((4, n_grid)),
-    )
+def grid_scratch(n_grid):
+    """The scratch arrays of :func:`hermite_grid` for ``n_grid`` points: ``seg`` (J,) int64 and
+    ``coef`` (15, J) float64 (allocate once, reuse for every trajectory)."""
+    return np.empty(n_grid, dtype=np.int64), np.empty((_GRID_ROWS, n_grid))
+
+
+@kernel_jit
+def hermite_eval(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, out, b, seg, coef):
+    """:func:`hermite_grid` into ``out[b]`` (``out`` (B, d, J)); ``seg``, ``coef`` as there."""
+    hermite_grid(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, out[b], seg, coef)
 
 
 @kernel_jit(fastmath={"contract"})
@@ -381,7 +372,7 @@ def hermite_grid(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, out, s
     ``y_i``, ``y_{i+1} - y_i`` and the two tangents, so each grid point takes four scalar
     coefficients. Points beyond the ends evaluate the end segments at their end (as the torch
     code's clamp). Writes ``out[:, q]`` (``out`` (d, J)) for the ``J`` points of ``grid``
-    (ascending); ``seg`` (J,) int64 and ``coef`` (4, J) are scratch.
+    (ascending); ``seg`` (J,) int64 and ``coef`` (15, J) are scratch (:func:`grid_scratch`).
 
     The segment of a point is the number of inner knots at or below it (``searchsorted(...,
     right=True) - 1`` clamped to the segments): each inner knot is counted at the first point at
@@ -391,7 +382,7 @@ def hermite_grid(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, out, s
     """
     d = y.shape[1]
     if d == 3:
-        _hermite_grid_3d(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, out)
+        _hermite_grid_3d(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, out, coef)
         return
     n_grid = grid.shape[0]
     target = coef[3]
@@ -435,22 +426,35 @@ def hermite_grid(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, out, s
 
 
 @kernel_jit(fastmath={"contract"})
-def _hermite_grid_3d(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, out):
-    """:func:`hermite_grid` for d = 3: one pass over the points, each finding its segment by
-    walking the knots (about one step a point) and writing its three values from registers.
-    For d = 3 this beat the vectorised passes (about 20 %: their gathers cost more than the
-    walk's mispredicted branches). The segment index is unsigned: its loads skip numba's
-    wraparound of negative indices (about 5 % of the pass)."""
+def _hermite_grid_3d(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, out, g):
+    """:func:`hermite_grid` for d = 3 in two passes over the points: the first finds each
+    point's segment by walking the knots (about one step a point) and copies what the point
+    reads (its segment's knot and step, the values, steps and both tangents) into the rows of
+    ``g`` (15, J); the second evaluates the same formulas, now from contiguous rows, so that
+    LLVM vectorises it (the scalar evaluation was bound by its arithmetic; about 30 % faster).
+    For d = 3 the walk beat the segment counts of the generic path (its gathers cost more than
+    the walk's mispredicted branches). The segment index is unsigned: its loads skip numba's
+    wraparound of negative indices."""
     n_grid = grid.shape[0]
     one = np.uint64(1)
     top = np.uint64(max(c - 2, 0))  # the last segment
     i = np.uint64(0)
+    g_t, g_k, g_h = g[0], g[1], g[2]
+    y0, y1, y2, d0, d1, d2 = g[3], g[4], g[5], g[6], g[7], g[8]
+    a0, a1, a2, b0, b1, b2 = g[9], g[10], g[11], g[12], g[13], g[14]
     for q in range(n_grid):
         target = origin + scale * grid[q]
         while i + one <= top and knots[i + one] <= target:
             i += one
-        hs = h[i]
-        tau = min(max((target - knots[i]) / hs, 0.0), 1.0)
+        g_t[q], g_k[q], g_h[q] = target, knots[i], h[i]
+        y0[q], y1[q], y2[q] = y[i, 0], y[i, 1], y[i, 2]
+        d0[q], d1[q], d2[q] = dif[i, 0], dif[i, 1], dif[i, 2]
+        a0[q], a1[q], a2[q] = m[i, 0], m[i, 1], m[i, 2]
+        b0[q], b1[q], b2[q] = m[i + one, 0], m[i + one, 1], m[i + one, 2]
+    o0, o1, o2 = out[0], out[1], out[2]
+    for q in range(n_grid):
+        hs = g_h[q]
+        tau = min(max((g_t[q] - g_k[q]) / hs, 0.0), 1.0)
         t2 = tau * tau
         t3 = t2 * tau
         h01, h10, h11 = -2 * t3 + 3 * t2, t3 - 2 * t2 + tau, t3 - t2
@@ -460,9 +464,9 @@ def _hermite_grid_3d(y, dif, h, knots, m, c, grid, origin, scale, w0, w1, w2, ou
         c_d = w0 * h01 + (w1 * dh01 + w2 * r * d2h01) * r
         c_m0 = w0 * h10 * hs + scale * (w1 * dh10 + w2 * r * d2h10)
         c_m1 = w0 * h11 * hs + scale * (w1 * dh11 + w2 * r * d2h11)
-        out[0, q] = w0 * y[i, 0] + c_d * dif[i, 0] + c_m0 * m[i, 0] + c_m1 * m[i + one, 0]
-        out[1, q] = w0 * y[i, 1] + c_d * dif[i, 1] + c_m0 * m[i, 1] + c_m1 * m[i + one, 1]
-        out[2, q] = w0 * y[i, 2] + c_d * dif[i, 2] + c_m0 * m[i, 2] + c_m1 * m[i + one, 2]
+        o0[q] = w0 * y0[q] + c_d * d0[q] + c_m0 * a0[q] + c_m1 * b0[q]
+        o1[q] = w0 * y1[q] + c_d * d1[q] + c_m0 * a1[q] + c_m1 * b1[q]
+        o2[q] = w0 * y2[q] + c_d * d2[q] + c_m0 * a2[q] + c_m1 * b2[q]
 
 
 @kernel_jit(fastmath={"contract", "reassoc"})

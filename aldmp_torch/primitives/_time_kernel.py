@@ -29,6 +29,7 @@ from ._spline_kernel import (
     c2_tangents,
     copy_with_chords,
     end_slopes,
+    grid_scratch,
     hermite_eval,
     kernel_jit,
     near_degenerate,
@@ -116,6 +117,7 @@ def time_targets(
     grid = np.empty(n_out)
     for q in range(n_out):
         grid[q] = q / (n_out - 1)
+    seg, coef = grid_scratch(n_out)
     if what == VALUES:
         w0, w1, w2 = 1.0, 0.0, 0.0
     else:  # T^2 y'' + a_z T y' + a_z b_z y
@@ -151,7 +153,7 @@ def time_targets(
         bessel_tangents(h, dif, n, first, last, m)
         t0 = tt[0]
         span = tt[n - 1] - t0
-        hermite_eval(y, dif, h, tt, m, n, grid, t0, span, w0, w1, w2, out, b)
+        hermite_eval(y, dif, h, tt, m, n, grid, t0, span, w0, w1, w2, out, b, seg, coef)
         arc_out[b] = total
         status[b] = STATUS_OK
 
@@ -309,6 +311,7 @@ def dmp_targets(
     cp = np.empty(k_pad)
     first = np.empty(d)
     last = np.empty(d)
+    seg, coef = grid_scratch(grid.shape[0])
     for b in range(lo, hi):
         n = lengths[b]
         status[b] = STATUS_DEFER
@@ -372,7 +375,7 @@ def dmp_targets(
             c2_tangents(h, dif, n, first, last, m, cp)
         else:
             bessel_tangents(h, dif, n, first, last, m)
-        hermite_eval(y, dif, h, tt, m, n, grid, 0.0, 1.0, ab, alpha_z, 1.0, f_out, b)
+        hermite_eval(y, dif, h, tt, m, n, grid, 0.0, 1.0, ab, alpha_z, 1.0, f_out, b, seg, coef)
         for j in range(d):
             z0_out[b, j] = first[j]
         length_out[b] = total

@@ -34,6 +34,7 @@ from ._spline_kernel import (
     c2_tangents,
     copy_with_chords,
     end_slopes,
+    grid_scratch,
     hermite_grid,
     kernel_jit,
     near_degenerate,
@@ -146,8 +147,7 @@ def uniform_targets(
     goal_scaling = scaling == 2
     ab = alpha_z * beta
     f_loc = np.empty((d, n_out), dtype=proj_t.dtype)
-    grid_seg = np.empty(n_out, dtype=np.int64)
-    grid_coef = np.empty((4, n_out))
+    grid_seg, grid_coef = grid_scratch(n_out)
     acc = np.empty((d, n_basis), dtype=proj_t.dtype)
     chords = np.empty(k_pad)
     input_max = np.finfo(pos.dtype).max  # squares beyond it: the torch code decides
