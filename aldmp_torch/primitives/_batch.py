@@ -166,19 +166,36 @@ def validation_codes(
     mask = torch.arange(k, device=positions.device).unsqueeze(0) < lengths.unsqueeze(1)
     few = lengths < min_samples
     codes = torch.where(few, int(Problem.TOO_FEW_SAMPLES), torch.zeros_like(lengths))
-    # x - x is 0 exactly where x is finite (NaN at NaN and +-inf): isfinite of the same result
-    # in two passes over (B, K, d) instead of four.
-    finite = ((positions - positions) == 0).all(-1)
-    if check_time:
-        finite = finite & torch.isfinite(t)
-    nonfinite = ~finite & mask
-    codes = torch.where(nonfinite.any(1) & ~few, int(Problem.NON_FINITE), codes)
+    eager = not (torch.jit.is_tracing() or torch.compiler.is_compiling())
+    if eager and _all_finite(positions) and (not check_time or _all_finite(t)):
+        # The common case, found by one min/max pass: nothing is non-finite, padding included.
+        nonfinite = torch.zeros_like(mask)
+    else:
+        # x - x is 0 exactly where x is finite (NaN at NaN and +-inf): isfinite of the same
+        # result in two passes over (B, K, d) instead of four.
+        finite = ((positions - positions) == 0).all(-1)
+        if check_time:
+            finite = finite & torch.isfinite(t)
+        nonfinite = ~finite & mask
+        codes = torch.where(nonfinite.any(1) & ~few, int(Problem.NON_FINITE), codes)
+    if eager and not check_time:  # generated timestamps increase by construction
+        return codes, nonfinite, torch.zeros_like(mask[:, 1:])
     steps = torch.nan_to_num(t[:, 1:] - t[:, :-1], nan=1.0)
     non_increasing = (steps <= 0) & mask[:, 1:] & (codes == 0).unsqueeze(1)
     if not check_time:
         non_increasing = torch.zeros_like(non_increasing)
     codes = torch.where(non_increasing.any(1), int(Problem.NOT_INCREASING), codes)
     return codes, nonfinite, non_increasing
+
+
+def _all_finite(x: Tensor) -> bool:
+    """Whether every element of floating ``x`` is finite: its minimum and maximum are (NaN
+    propagates through both, +-inf reaches one of them); about ten times faster than
+    ``isfinite(x).all()`` on CPUs."""
+    if x.numel() == 0 or not x.is_floating_point():
+        return x.numel() == 0 or not x.is_floating_point()
+    lo, hi = torch.aminmax(x.detach())
+    return bool(torch.isfinite(lo) & torch.isfinite(hi))
 
 
 def neutralise(pos: Tensor, t: Tensor, lengths: Tensor, bad: Tensor):

@@ -34,6 +34,7 @@ __all__ = [
     "EAGER",
     "TRACEABLE",
     "thomas_solve",
+    "thomas_sweep_",
     "tridiagonal_solve",
     "spd_solve",
     "ridge_solve",
@@ -61,37 +62,64 @@ def thomas_solve(lower: Tensor, diag: Tensor, upper: Tensor, rhs: Tensor) -> Ten
     -------
     Tensor, shape (B, d, n)
 
-    The sweep runs over the n unknowns in a time-major layout so that every step touches
-    contiguous memory; the scalar recursion (independent of d) is done first.
+    The sweep runs over the n unknowns in a time-major, batch-last layout, (n, B) and
+    (n, d, B): every step is one contiguous row, and the per-row coefficients broadcast over
+    the d right-hand sides along the outer dimension, so the inner loops run over the batch
+    (with the batch innermost-but-one, (n, B, d), they ran over d = 3 elements at a time, about
+    twice as slow). The scalar recursion (independent of d) is done first; the rows are taken
+    as views once (``unbind``), not indexed anew at every step.
     """
     n = diag.shape[1]
     if n == 0:
         return rhs.clone()
     lo, di, up = lower.T.contiguous(), diag.T.contiguous(), upper.T.contiguous()  # (n, B)
-    b, d = rhs.shape[0], rhs.shape[1]
-    # (n, B, d) as the transpose of the (B d, n) matrix: torch copies 2-D transposes in blocks,
-    # about twice as fast as the strided 3-D permutation.
-    r = rhs.reshape(b * d, n).T.contiguous().view(n, b, d)
     if torch.is_grad_enabled() and any(x.requires_grad for x in (lower, diag, upper, rhs)):
+        b, d = rhs.shape[0], rhs.shape[1]
+        r = rhs.reshape(b * d, n).T.contiguous().view(n, b, d)
         return _thomas_differentiable(lo, di, up, r).permute(1, 2, 0)
+    r = rhs.permute(2, 1, 0).contiguous()  # (n, d, B)
+    return thomas_sweep_(lo, di, up, r).permute(2, 1, 0)
+
+
+def thomas_sweep_(lo: Tensor, di: Tensor, up: Tensor, r: Tensor) -> Tensor:
+    """The sweep of :func:`thomas_solve` in place on time-major systems (no autograd).
+
+    Parameters
+    ----------
+    lo, di, up : Tensor, shape (n, B), contiguous
+        Sub-, main and super-diagonal, row ``i`` of every system in ``lo[i]`` etc.
+    r : Tensor, shape (n, d, B)
+        The right-hand sides, each ``r[i]`` contiguous; overwritten by the solution.
+
+    Returns
+    -------
+    Tensor
+        ``r``.
+    """
+    n = di.shape[0]
+    if n == 0:
+        return r
     inv = torch.empty_like(di)
     cp = torch.empty_like(di)
-    inv[0] = 1.0 / di[0]
-    cp[0] = up[0] * inv[0]
     tmp = torch.empty_like(di[0])
+    lo_, di_, up_, inv_, cp_ = (x.unbind(0) for x in (lo, di, up, inv, cp))
+    mul, sub, addcmul = torch.mul, torch.sub, torch.addcmul
+    torch.reciprocal(di_[0], out=inv_[0])
+    mul(up_[0], inv_[0], out=cp_[0])
     for i in range(1, n):
-        torch.mul(lo[i], cp[i - 1], out=tmp)
-        torch.sub(di[i], tmp, out=inv[i])
-        inv[i].reciprocal_()
-        torch.mul(up[i], inv[i], out=cp[i])
-    lo3, inv3, cp3 = lo.unsqueeze(-1), inv.unsqueeze(-1), cp.unsqueeze(-1)
-    r[0].mul_(inv3[0])
+        mul(lo_[i], cp_[i - 1], out=tmp)
+        sub(di_[i], tmp, out=inv_[i])
+        inv_[i].reciprocal_()
+        mul(up_[i], inv_[i], out=cp_[i])
+    lo3, inv3, cp3 = (x.unsqueeze(1).unbind(0) for x in (lo, inv, cp))  # (1, B) rows
+    r_ = r.unbind(0)
+    r_[0].mul_(inv3[0])
     for i in range(1, n):
-        torch.addcmul(r[i], lo3[i], r[i - 1], value=-1.0, out=r[i])
-        r[i].mul_(inv3[i])
+        addcmul(r_[i], lo3[i], r_[i - 1], value=-1.0, out=r_[i])
+        r_[i].mul_(inv3[i])
     for i in range(n - 2, -1, -1):
-        torch.addcmul(r[i], cp3[i], r[i + 1], value=-1.0, out=r[i])
-    return r.permute(1, 2, 0)
+        addcmul(r_[i], cp3[i], r_[i + 1], value=-1.0, out=r_[i])
+    return r
 
 
 def _thomas_differentiable(lo: Tensor, di: Tensor, up: Tensor, r: Tensor) -> Tensor:

@@ -7,7 +7,7 @@ from collections.abc import Callable
 import torch
 from torch import Tensor
 
-from ._linalg import thomas_solve
+from ._linalg import thomas_solve, thomas_sweep_
 
 
 def end_slopes(diffs: Tensor, h: Tensor, lengths: Tensor) -> tuple[Tensor, Tensor]:
@@ -105,14 +105,24 @@ def spline_tangents(
     row = (n_last - 2).clamp_min(0).view(-1, 1, 1).expand(-1, d, 1)
     coupling = hl.gather(1, (n_last - 2).clamp_min(0))
     rhs.scatter_add_(2, row, -(coupling.unsqueeze(1) * last.unsqueeze(2)))
+    idx = (lengths - 1).view(-1, 1, 1).expand(-1, d, 1)
+    if eager and k <= 3:
+        return bessel_tangents(diffs, h, lengths)
+    if eager and solve is thomas_solve and not (torch.is_grad_enabled() and rhs.requires_grad):
+        # The sweep in place on the rows 1 .. K-2 of the result, laid out (K, d, B) as the
+        # sweep wants it: no copy of its solution into a concatenation (the same values).
+        m_t = rhs.new_empty(k, d, b)
+        m_t[1:-1].copy_(rhs.permute(2, 1, 0))
+        thomas_sweep_(lower.T.contiguous(), diag.T.contiguous(), upper.T.contiguous(), m_t[1:-1])
+        m_t[0].copy_(first.T)
+        m_t[-1].copy_(last.T)
+        m = m_t.permute(2, 1, 0)
+        return m.scatter_(2, idx, last.unsqueeze(2))
     m_inner = solve(lower, diag, upper, rhs)
     m = torch.cat([first.unsqueeze(2), m_inner, last.unsqueeze(2)], dim=2)
-    idx = (lengths - 1).view(-1, 1, 1).expand(-1, d, 1)
-    if not (torch.jit.is_tracing() or torch.compiler.is_compiling()):
+    if eager:
         # m is the fresh result of the cat: written in place rather than copied.
-        return (
-            bessel_tangents(diffs, h, lengths) if k <= 3 else m.scatter_(2, idx, last.unsqueeze(2))
-        )
+        return m.scatter_(2, idx, last.unsqueeze(2))
     spline = m.scatter(2, idx, last.unsqueeze(2))
     # In a trace, K <= 3 (the padded length) is a tensor, so that the graph keeps it symbolic.
     k_t = torch.ones_like(h[0]).sum() + 1
