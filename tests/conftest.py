@@ -391,3 +391,47 @@ def _one_feature_export_per_configuration():
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(standalone, "export_features_onnx", export_once)
         yield
+
+
+# --- MLflow stores --------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="session")
+def _store_template(tmp_path_factory):
+    """One SQLite MLflow store with its tables, made once a session: MLflow creates a new
+    store's tables by running every schema migration (1.2-2.3 s a store on this machine,
+    against 0.05 s to copy the file and open it)."""
+    from mlflow.tracking import MlflowClient
+
+    path = tmp_path_factory.mktemp("store_template") / "mlflow.db"
+    MlflowClient(tracking_uri=f"sqlite:///{path}").search_experiments()
+    return path
+
+
+@pytest.fixture(scope="session")
+def new_store(_store_template) -> Callable:
+    """``new_store(path)``: a new, empty SQLite MLflow store at ``path`` (a ``.db`` file, or a
+    folder for ``folder/mlflow.db``), as a ``sqlite:///`` URI: a copy of the session's template,
+    what MLflow itself creates there (the schema and the Default experiment, no runs). MLflow
+    puts the Default experiment's artifacts in ``./mlruns/0`` of the working folder at the
+    store's creation, so the copy's Default experiment is pointed there too. Tests of the
+    creation of a store (the default store of ``aldmp-run``, two runs creating one) let MLflow
+    create it."""
+    import shutil
+    import sqlite3
+    from pathlib import Path
+
+    def make(path) -> str:
+        path = Path(path)
+        if path.suffix != ".db":
+            path = path / "mlflow.db"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(_store_template, path)
+        with sqlite3.connect(path) as db:
+            db.execute(
+                "UPDATE experiments SET artifact_location = ? WHERE experiment_id = 0",
+                (str(Path.cwd() / "mlruns" / "0"),),
+            )
+        return f"sqlite:///{path}"
+
+    return make

@@ -58,9 +58,9 @@ def _finished_run(store: str) -> str:
 
 
 @pytest.fixture(scope="module")
-def killed_run(tmp_path_factory) -> tuple[str, str, str]:
+def killed_run(tmp_path_factory, new_store) -> tuple[str, str, str]:
     """A store with one finished run and one run whose process was killed with SIGKILL."""
-    store = f"sqlite:///{tmp_path_factory.mktemp('killed')}/mlflow.db"
+    store = new_store(tmp_path_factory.mktemp("killed"))
     finished = _finished_run(store)
     proc = subprocess.Popen(
         [sys.executable, "-c", _KILLED_RUN, store],
@@ -207,8 +207,10 @@ def test_run_stopped_with_sigterm_is_ended_killed(killed_run):
     assert run.data.tags["aldmp.error"] == "terminated by SIGTERM"
 
 
-def test_running_run_of_a_live_process_is_not_abandoned_unless_older_than(tmp_path, capsys):
-    store = f"sqlite:///{tmp_path}/mlflow.db"
+def test_running_run_of_a_live_process_is_not_abandoned_unless_older_than(
+    tmp_path, capsys, new_store
+):
+    store = new_store(tmp_path)
     logger = trk.start_run({"uri": store}, "battery", run_name="alive")  # this process: alive
     assert trk.find_abandoned_runs(store) == []
     (found,) = trk.find_abandoned_runs(store, older_than_hours=0.0)

@@ -296,10 +296,10 @@ def test_quiet_keeps_the_console_to_warnings_and_the_results(capsys, monkeypatch
 
 
 @pytest.mark.slow
-def test_quiet_tracked_run_with_model_logging_prints_no_mlflow_info(tmp_path):
+def test_quiet_tracked_run_with_model_logging_prints_no_mlflow_info(tmp_path, new_store):
     # MLflow logs through a stderr handler of its own, at INFO unless told otherwise
     job = [a for a in _tiny_job(tmp_path, "quiet=true") if a != "tracking=none"]
-    proc = _run_cli_app("run", [*job, f"tracking.uri=sqlite:///{tmp_path}/mlflow.db"])
+    proc = _run_cli_app("run", [*job, f"tracking.uri={new_store(tmp_path)}"])
     assert proc.returncode == 0, proc.stderr
     assert "MLflow run:" in proc.stdout and "models: aldmp-" in proc.stdout
     assert "INFO" not in proc.stderr, proc.stderr

@@ -130,9 +130,9 @@ def test_write_report(tmp_path):
         rc.write_report(results, tmp_path / "x", metric="macro_f1")
 
 
-def test_compare_command_on_a_temporary_store(tmp_path, capsys, monkeypatch):
+def test_compare_command_on_a_temporary_store(tmp_path, capsys, monkeypatch, new_store):
     """A real tiny experiment into a temporary SQLite store, then `aldmp-compare` over it."""
-    store = f"sqlite:///{tmp_path}/mlflow.db"
+    store = new_store(tmp_path)
     cfg = {
         "task": "recognition",
         "name": "cmp_test",

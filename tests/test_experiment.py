@@ -256,9 +256,9 @@ def test_subject_protocol_needs_groups():
         ex.run(cfg, NullLogger())
 
 
-def test_end_to_end_run_is_tracked(tmp_path, capsys):
+def test_end_to_end_run_is_tracked(tmp_path, capsys, new_store):
     """run_task on tiny data with a temporary SQLite store: check what MLflow holds."""
-    store = f"sqlite:///{tmp_path}/mlflow.db"
+    store = new_store(tmp_path)
     cfg = tiny_cfg(tracking={"enabled": True, "uri": store}, print_table=True, seed=7)
     cli.run_task(cfg, context={"overrides": ["dataset=tiny"], "output_dir": str(tmp_path)})
     out = capsys.readouterr().out
@@ -331,9 +331,9 @@ def test_data_error_is_refused_before_a_run_is_created(tmp_path):
 
 
 @pytest.mark.slow
-def test_multirun_has_a_parent_with_the_jobs_as_children(tmp_path):
+def test_multirun_has_a_parent_with_the_jobs_as_children(tmp_path, new_store):
     """`aldmp-run -m` in a subprocess: 2 jobs -> one parent run, two children, one sweep id."""
-    store = f"sqlite:///{tmp_path}/mlflow.db"
+    store = new_store(tmp_path)
     start = time.time()
     proc = subprocess.run(
         [
@@ -376,9 +376,9 @@ def test_multirun_has_a_parent_with_the_jobs_as_children(tmp_path):
     assert time.time() - start < 600
 
 
-def test_run_with_target_classifiers_and_model_logging(tmp_path):
+def test_run_with_target_classifiers_and_model_logging(tmp_path, new_store):
     """SGDClassifier and LinearSVC by _target_ go through the experiment and are logged."""
-    store = f"sqlite:///{tmp_path}/mlflow.db"
+    store = new_store(tmp_path)
     classifiers = {
         "sgd": {
             "_target_": "sklearn.linear_model.SGDClassifier",
@@ -468,7 +468,9 @@ def test_grid_search_folds_are_grouped_in_subject_protocols():
 
 
 @pytest.mark.slow
-def test_recognizers_on_raw_trajectories_are_logged_and_predict_as_in_memory(tmp_path, capsys):
+def test_recognizers_on_raw_trajectories_are_logged_and_predict_as_in_memory(
+    tmp_path, capsys, new_store
+):
     # issue 12: peers (the recommended ensemble, arc-length views, DTW, MiniRocket) were not
     # logged (tag aldmp.model_not_logged.<name>); now they are MLflow models for aldmp-predict
     from aldmp_torch.datasets import load_long
@@ -476,7 +478,7 @@ def test_recognizers_on_raw_trajectories_are_logged_and_predict_as_in_memory(tmp
     from aldmp_torch.export.predict import main as predict_main
     from aldmp_torch.recognition.recognizer_model import RecognizerModel
 
-    store = f"sqlite:///{tmp_path}/mlflow.db"
+    store = new_store(tmp_path)
     peers = {
         "recommended": {
             "_target_": "aldmp_torch.recognition.recommended_classifier",

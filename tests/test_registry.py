@@ -41,10 +41,10 @@ def _log(model, experiment: str, uri: str | None = None) -> dict:
 
 
 @pytest.fixture(scope="module")
-def store(tmp_path_factory):
+def store(tmp_path_factory, new_store):
     """A fresh SQLite store as $MLFLOW_TRACKING_URI and two models logged in two runs."""
     folder = tmp_path_factory.mktemp("mlflow")
-    uri = f"sqlite:///{folder}/mlflow.db"
+    uri = new_store(folder)
     train = tiny_set()
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("MLFLOW_TRACKING_URI", uri)
@@ -216,19 +216,21 @@ def test_tracking_server_alias_flow(tmp_path, test_set):
         np.testing.assert_array_equal(loaded.predict(test_set), model.predict(test_set))
 
 
-def test_register_with_an_explicit_store_other_than_the_global_one(tmp_path, monkeypatch, test_set):
+def test_register_with_an_explicit_store_other_than_the_global_one(
+    tmp_path, monkeypatch, test_set, new_store
+):
     """--tracking-uri must be enough: MLflow resolves models:/ sources through its global URI,
     which here points at another (empty) store."""
     import mlflow
 
-    uri = f"sqlite:///{tmp_path / 'explicit.db'}"
+    uri = new_store(tmp_path / "explicit.db")
     monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
     monkeypatch.chdir(tmp_path)
     model = TrajectoryClassifier(DMPFeatures(n_basis=5), make_classifier("linear_svm")).fit(
         test_set
     )
     info = _log(model, "explicit", uri)
-    mlflow.set_tracking_uri(f"sqlite:///{tmp_path / 'other.db'}")
+    mlflow.set_tracking_uri(new_store(tmp_path / "other.db"))
     try:
         out = register_model(info["run_id"], "explicit-model", alias="champion", tracking_uri=uri)
         loaded = load_registered("explicit-model", "champion", tracking_uri=uri)

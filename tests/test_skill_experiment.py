@@ -224,13 +224,13 @@ def test_experiment_configs_compose_and_validate(experiment):
         assert ds["roag"]["loader"]["_target_"].endswith("load_roag")
 
 
-def test_run_through_the_pipeline_on_a_temporary_tracking_store(tmp_path):
+def test_run_through_the_pipeline_on_a_temporary_tracking_store(tmp_path, new_store):
     from hydra import compose, initialize_config_dir
 
     from aldmp_torch.cli import run_task
     from aldmp_torch.tracking import load_runs
 
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    uri = new_store(tmp_path)
     overrides = [
         "experiment=skill_sim",
         "dataset.loader.n=20",

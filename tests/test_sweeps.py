@@ -72,8 +72,8 @@ def _sweep_config(store: str, sweep_dir: Path):
     )
 
 
-def test_parent_id_and_absolute_uri_reach_the_jobs_explicitly(tmp_path, monkeypatch):
-    store = f"sqlite:///{tmp_path}/mlflow.db"
+def test_parent_id_and_absolute_uri_reach_the_jobs_explicitly(tmp_path, monkeypatch, new_store):
+    store = new_store(tmp_path)
     config = _sweep_config(store, tmp_path / "sweep")
     callback = trk.MlflowMultirunCallback()
     callback.on_multirun_start(config)

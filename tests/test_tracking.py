@@ -19,10 +19,9 @@ from aldmp_torch.runlog import RunLogger
 
 
 @pytest.fixture(scope="module")
-def store(tmp_path_factory) -> str:
-    """One SQLite store for the module (creating the schema takes a few seconds)."""
-    path = tmp_path_factory.mktemp("mlflow") / "mlflow.db"
-    return f"sqlite:///{path}"
+def store(tmp_path_factory, new_store) -> str:
+    """One SQLite store for the module."""
+    return new_store(tmp_path_factory.mktemp("mlflow"))
 
 
 @pytest.fixture(autouse=True)
@@ -235,3 +234,18 @@ def test_load_runs_filter_string(store):
         store, experiments=["filter_test"], filter_string="params.`dataset.name` = 'lasa'"
     )
     assert runs["params.dataset.name"].tolist() == ["lasa"]
+
+
+def test_a_copied_store_is_the_store_mlflow_creates(new_store, tmp_path, monkeypatch):
+    """The tests' new_store (a copy of one migrated store) holds what MLflow writes into a
+    store it creates in the same working folder: the Default experiment, its artifacts in
+    ./mlruns/0 of that folder."""
+    monkeypatch.chdir(tmp_path)
+
+    def experiments(uri):
+        found = trk.make_client(uri).search_experiments()
+        return [(e.experiment_id, e.name, e.artifact_location, e.lifecycle_stage) for e in found]
+
+    fresh = experiments(f"sqlite:///{tmp_path}/fresh.db")
+    assert fresh == experiments(new_store(tmp_path / "copy.db"))
+    assert fresh[0][2] == str(tmp_path / "mlruns" / "0")
