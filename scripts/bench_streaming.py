@@ -6,8 +6,9 @@ RSS = ``VmHWM`` of ``/proc/self/status`` at the end of that process):
 
 - ``raw pyarrow``: the same files decoded by pyarrow alone, row group by row group, the columns
   the loader reads (text as dictionary codes, as the loader reads them), to Arrow, no numpy: the ceiling of the
-  loader on this machine at this moment; and ``pyarrow.parquet.read_table(file)`` (every column,
-  defaults), what a plain read costs;
+  loader on this machine at this moment (the default memory pool); ``pyarrow.parquet.read_table(file)``
+  (every column, defaults), what a plain read costs; and the loader's own reader alone (the same
+  columns through a dataset fragment into ``read_memory_pool()``, jemalloc where pyarrow has it);
 - ``loader``: :class:`~aldmp_torch.datasets.streaming.ParquetTrajectorySource` alone
   (trajectories/s of whole, validated, padded batches, including its planning pass over the
   id column);
@@ -104,13 +105,24 @@ if job["kind"] == "raw":
     from pathlib import Path
     import pyarrow.parquet as pq
     files = sorted(Path(job["data"]).glob("*.parquet"))
+    if job["columns"] == "pool":  # imported before the timing, as the other figures' imports
+        import pyarrow.dataset as ds, pyarrow.fs as pafs
+        from aldmp_torch.datasets.streaming import read_memory_pool
     t = time.perf_counter(); cpu0 = time.process_time(); rows = 0
     for f in files:
         if job["columns"] == "all":
             rows += pq.read_table(f).num_rows
             continue
-        pf = pq.ParquetFile(f, read_dictionary=["trajectory_id"])
         cols = ["trajectory_id", "t", *[f"x{j}" for j in range(job["dim"])], "label"]
+        if job["columns"] == "pool":  # the loader's reader: a fragment into its memory pool
+            fmt = ds.ParquetFileFormat(
+                read_options=ds.ParquetReadOptions(dictionary_columns=["trajectory_id"]))
+            frag = fmt.make_fragment(str(f), filesystem=pafs.LocalFileSystem(use_mmap=True))
+            for b in frag.to_batches(columns=cols, batch_size=1 << 20, batch_readahead=1,
+                                     fragment_readahead=1, memory_pool=read_memory_pool()):
+                rows += b.num_rows
+            continue
+        pf = pq.ParquetFile(f, read_dictionary=["trajectory_id"])
         for g in range(pf.num_row_groups):
             rows += pf.read_row_group(g, columns=cols).num_rows
     out["seconds"] = time.perf_counter() - t; out["n"] = rows // job["length"]
@@ -235,6 +247,7 @@ def main() -> None:
     jobs = {
         "raw": {**common, "kind": "raw", "columns": "loader"},
         "raw_all": {**common, "kind": "raw", "columns": "all"},
+        "raw_pool": {**common, "kind": "raw", "columns": "pool"},
         "loader": {**common, "kind": "loader"},
         "kernel": {
             **common,
@@ -267,6 +280,7 @@ def main() -> None:
     rows = [
         ("raw pyarrow, the loader's columns (to Arrow)", raw),
         ("raw pyarrow.parquet.read_table (all columns)", best["raw_all"]),
+        ("raw, the loader's reader (fragment, its memory pool)", best["raw_pool"]),
         ("loader (Parquet -> validated, padded batches)", loader),
         (f"in-memory kernel ({args.kernel_n} in one array)", kernel),
         ("stream local (aldmp-features)", local),
