@@ -23,9 +23,12 @@ from hypothesis import strategies as st
 
 from aldmp_torch.errors import ConfigError, InvalidTrajectoryError
 from aldmp_torch.primitives import ALDMPConfig, ALDMPParams, fit_aldmp
-from aldmp_torch.primitives._params import default_chunk_size
 from aldmp_torch.primitives._uniform_kernel import HAVE_NUMBA
-from aldmp_torch.primitives.aldmp import UNIFORM_KERNEL_CHUNK_SIZE, aldmp_chunk_size
+from aldmp_torch.primitives.aldmp import (
+    TORCH_CPU_CHUNK_SIZE,
+    UNIFORM_KERNEL_CHUNK_SIZE,
+    aldmp_chunk_size,
+)
 
 pytestmark = [
     pytest.mark.skipif(not HAVE_NUMBA, reason="numba is not installed"),
@@ -219,8 +222,9 @@ def test_torch_runs_on_one_thread_beside_the_kernel_threads(monkeypatch):
 def test_auto_backend_and_its_limits(demo_2d):
     pos, t = demo_2d.batch()
     assert aldmp_chunk_size(pos) == UNIFORM_KERNEL_CHUNK_SIZE
-    assert aldmp_chunk_size(pos, backend="torch") == default_chunk_size(pos.device)
-    assert aldmp_chunk_size(pos, ALDMPConfig(method="adaptive")) == default_chunk_size(pos.device)
+    assert pos.device.type == "cpu"  # the torch code's chunk on CPUs (GPUs: default_chunk_size)
+    assert aldmp_chunk_size(pos, backend="torch") == TORCH_CPU_CHUNK_SIZE
+    assert aldmp_chunk_size(pos, ALDMPConfig(method="adaptive")) == TORCH_CPU_CHUNK_SIZE
     # Gradients need the torch code: "auto" takes it, "numba" says why it cannot run.
     pos = pos.clone().requires_grad_(True)
     fit_aldmp(pos, t).weights.sum().backward()

@@ -365,8 +365,8 @@ class ALDMPFeatures(_TrajectoryFeatures):
     device : str
         Torch device of the computation ("cpu", "cuda", ...).
     chunk_size : int or None
-        Trajectories per batch (bounds memory; default 8192 on CPU, 65536 with the fused CPU
-        kernel).
+        Trajectories per batch (bounds memory; default 2048 for the torch code on CPU, 65536
+        with the fused CPU kernel; :func:`~aldmp_torch.primitives.aldmp.aldmp_chunk_size`).
     backend : {"auto", "torch", "numba"}
         Implementation of the uniform method (see :func:`~aldmp_torch.primitives.fit_aldmp`):
         ``"auto"`` runs the fused numba kernel on CPUs and torch elsewhere.

@@ -30,6 +30,15 @@ KERNEL_CHUNK_SIZE = 8192
 #: (which would copy every result into a fresh allocation once more).
 UNIFORM_KERNEL_CHUNK_SIZE = 65536
 
+#: Trajectories per chunk of the torch AL-DMP fit on CPUs (``backend="torch"``). Its temporaries
+#: are some 20 tensors of the shape of the chunk, (B, d, K) and (B, K): at 2048 trajectories of
+#: 200 x 3 float32 samples the largest is 4.9 MB, reused from the heap chunk after chunk and
+#: close to the caches, where at 8192 they were mapped afresh (about 60,000 page faults per
+#: 50,000 trajectories). The fit's serial part (the spline's Thomas sweep, ~1,400 small
+#: operations per chunk) costs more at smaller chunks. 1 thread, process CPU time, 50,000
+#: trajectories: 2048 took 0.77 of 8192's time and 4096 0.83.
+TORCH_CPU_CHUNK_SIZE = 2048
+
 #: The most trajectories in one block of :func:`run_in_threads` (a few ms of kernel work), so
 #: that the threads finish a large chunk together.
 MAX_BLOCK = 1024

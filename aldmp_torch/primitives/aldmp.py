@@ -89,7 +89,12 @@ from ._scaling import (
     scaling_reports,
     warn_ill_conditioned,
 )
-from ._threads import KERNEL_CHUNK_SIZE, UNIFORM_KERNEL_CHUNK_SIZE, torch_on_one_thread
+from ._threads import (
+    KERNEL_CHUNK_SIZE,
+    TORCH_CPU_CHUNK_SIZE,
+    UNIFORM_KERNEL_CHUNK_SIZE,
+    torch_on_one_thread,
+)
 
 __all__ = [
     "ALDMPConfig",
@@ -103,6 +108,7 @@ __all__ = [
     "GOAL_CONDITIONING_LIMIT",
     "KERNEL_CHUNK_SIZE",
     "UNIFORM_KERNEL_CHUNK_SIZE",
+    "TORCH_CPU_CHUNK_SIZE",
     "scaling_problems",
     "warn_ill_conditioned",
 ]
@@ -141,9 +147,10 @@ def fit_aldmp(
         Also fit the speed profile ``v`` (eqs. 27-28; a batched least-squares solve per
         trajectory, the costliest part of the fit). When False, ``speed_weights`` is NaN.
     chunk_size : int, optional
-        Trajectories processed at once (default 8192 on CPU, where large temporaries are slow
-        to allocate, 65536 on the fused kernel of the uniform method, which has none, and
-        131072 on GPUs); results do not depend on it.
+        Trajectories processed at once (default 2048 for the torch code on CPU, where large
+        temporaries are slow to allocate and fall out of the caches, 65536 on the fused kernel
+        of the uniform method, which has none, and 131072 on GPUs); results do not depend on
+        it.
     backend : {"auto", "torch", "numba"}
         How the uniform method runs. ``"torch"``: batched tensor operations (any device,
         differentiable). ``"numba"``: a fused CPU kernel that does the per-trajectory part of the
@@ -196,6 +203,8 @@ def aldmp_chunk_size(positions, config: ALDMPConfig | None = None, backend: str 
         backend, positions, (config or ALDMPConfig()).check()
     ):
         return UNIFORM_KERNEL_CHUNK_SIZE
+    if positions.device.type == "cpu":
+        return TORCH_CPU_CHUNK_SIZE
     return default_chunk_size(positions.device)
 
 
