@@ -384,7 +384,7 @@ def _changes_and_firsts(chunks: Sequence[np.ndarray], starts: np.ndarray) -> tup
     for c, values in enumerate(chunks):
         if last is not None and values[0] != last:
             changes.append(np.array([row]))
-        changes.append(np.flatnonzero(values[1:] != values[:-1]) + (row + 1))
+        changes.append(runs_of(values)[1:] + row)  # the rows r with values[r] != values[r - 1]
         last, row = values[-1], row + values.shape[0]
         bounds[c + 1] = row
     found = np.concatenate(changes) if changes else np.zeros(0, np.int64)
