@@ -313,20 +313,32 @@ def uniform_weights(
     idx = torch.minimum(idx.clamp_min(0), hi)  # segment [idx, idx + 1] holds each target
     h0 = hseg.gather(1, idx)
     h0_64 = h0.to(f64)
-    tau = ((targets - s.gather(1, idx)) / h0_64).clamp(0.0, 1.0).to(dtype)
-    # Hermite form: y = y0 + h01 D0 + h10 h0 m0 + h11 h0 m1 and its derivatives in s.
+    tau = ((targets - s.gather(1, idx)) / h0_64).clamp_(0.0, 1.0).to(dtype)
+    # Hermite form: y = y0 + h01 D0 + h10 h0 m0 + h11 h0 m1 and its derivatives in s, and
+    # f = L^2 y'' + a_z L y' + a_z b_z y - a_z b_z g   (eq. 23 before the division) as scalar
+    # weights of y0, D0, m0 and m1. The products that recur (3 t^2, 6 t, r0 = L / h0) are formed
+    # once and the sums accumulate in place: the same operations, in the same order, as
+    # h01 = -2 t^3 + 3 t^2, h10 = t^3 - 2 t^2 + t, h11 = t^3 - t^2, their derivatives
+    # dh01 = -6 t^2 + 6 t, dh10 = 3 t^2 - 4 t + 1, dh11 = 3 t^2 - 2 t, d2h01 = -12 t + 6,
+    # d2h10 = 6 t - 4, d2h11 = 6 t - 2, and c_d = r0 r0 d2h01 + a_z r0 dh01 + a_z b_z h01,
+    # c_m = L (r0 d2h + a_z dh) + a_z b_z h h0.
+    az, ab = cfg.alpha_z, cfg.alpha_z * cfg.beta
+    Lc = L_in.unsqueeze(1)
+    r0 = Lc / h0
     t2 = tau * tau
     t3 = t2 * tau
-    h01, h10, h11 = -2 * t3 + 3 * t2, t3 - 2 * t2 + tau, t3 - t2
-    dh01, dh10, dh11 = -6 * t2 + 6 * tau, 3 * t2 - 4 * tau + 1, 3 * t2 - 2 * tau
-    d2h01, d2h10, d2h11 = -12 * tau + 6, 6 * tau - 4, 6 * tau - 2
-    Lc = L_in.unsqueeze(1)
-    az, ab = cfg.alpha_z, cfg.alpha_z * cfg.beta
-    # f = L^2 y'' + a_z L y' + a_z b_z y - a_z b_z g   (eq. 23 before the division)
-    r0 = Lc / h0
-    c_d = r0 * r0 * d2h01 + az * r0 * dh01 + ab * h01
-    c_m0 = Lc * (r0 * d2h10 + az * dh10) + ab * h10 * h0
-    c_m1 = Lc * (r0 * d2h11 + az * dh11) + ab * h11 * h0
+    t2x3, tx6 = 3 * t2, 6 * tau
+    h01 = (-2 * t3).add_(t2x3)
+    h10 = (t3 - 2 * t2).add_(tau)
+    h11 = t3.sub_(t2)
+    dh01 = (-6 * t2).add_(tx6)
+    dh10 = (t2x3 - 4 * tau).add_(1)
+    dh11 = t2x3.sub_(2 * tau)
+    d2h01 = (-12 * tau).add_(6)
+    d2h10, d2h11 = tx6 - 4, tx6.sub_(2)
+    c_d = (r0 * r0).mul_(d2h01).add_((az * r0).mul_(dh01)).add_(h01.mul_(ab))
+    c_m0 = (r0 * d2h10).add_(dh10.mul_(az)).mul_(Lc).add_(h10.mul_(ab).mul_(h0))
+    c_m1 = d2h11.mul_(r0).add_(dh11.mul_(az)).mul_(Lc).add_(h11.mul_(ab).mul_(h0))
     # Accumulated in place into fresh gathers (the same products and sums, fewer temporaries).
     gi = idx.unsqueeze(1).expand(b, d, n_out)
     f = pt.gather(2, gi).mul_(ab)
