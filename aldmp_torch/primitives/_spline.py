@@ -74,6 +74,7 @@ def spline_tangents(
     Returns
     -------
     Tensor, shape (B, d, K)
+        With the eager Thomas sweep, a view of a (K, d, B) buffer (not contiguous).
     """
     b, d, km1 = diffs.shape
     k = km1 + 1
