@@ -244,10 +244,11 @@ def read_memory_pool() -> Any:
     the user chose one with ``ARROW_DEFAULT_MEMORY_POOL``. The reader decodes a few hundred MB
     a second into buffers that live for one batch. With pyarrow's default pool (mimalloc) on
     this machine, its arenas are advised for transparent huge pages and fresh 2 MB pages kept
-    faulting in: 170-290 huge-page faults and 2.6-4.7 s of system CPU per 250,000 trajectories
-    of 200 x 3 (the page zeroing of a virtual machine), against 40-60 faults and 0.3 s with
-    jemalloc, which reuses the freed buffers in 4 KB pages (``scripts/bench_streaming.py``;
-    ``/proc/vmstat`` ``thp_fault_alloc`` counted around each run).
+    faulting in: 210-290 huge-page faults and 2.5-4.7 s of system CPU for ``write_features`` on
+    250,000 trajectories of 200 x 3 (one file of ``scripts/bench_streaming.py``'s data; the page
+    zeroing of a virtual machine), against about 60 faults and 0.3 s with jemalloc, which reuses
+    the freed buffers in 4 KB pages (``/proc/vmstat`` ``thp_fault_alloc`` counted around each
+    run; ``reports/streaming.md``, session 8).
     """
     import pyarrow as pa
 
