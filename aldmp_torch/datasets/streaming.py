@@ -698,6 +698,7 @@ class _FileLayout:
     run_ids: Any  # pyarrow string array: the id of each run (null: rows without id)
     run_starts: np.ndarray  # first row (0-based) of each run
     run_lengths: np.ndarray
+    footer: tuple[Any, Any] | None = None  # the file's Parquet metadata and Arrow schema
 
     @property
     def grouped(self) -> bool:
@@ -708,15 +709,21 @@ class _FileLayout:
         return pc.count_distinct(self.run_ids).as_py() != len(self.run_ids)
 
 
-def _layout(path: Path, id_column: str, groups: range | None = None) -> _FileLayout:
+def _layout(
+    path: Path,
+    id_column: str,
+    groups: range | None = None,
+    footer: tuple[Any, Any] | None = None,
+) -> _FileLayout:
     """Read the id column of a file (or of row groups ``groups``) once: the runs of equal ids.
 
-    Vectorised over the rows; ``run_starts`` are rows of the file.
+    Vectorised over the rows; ``run_starts`` are rows of the file. ``footer``: the file's
+    metadata and schema if already read.
     """
     import pyarrow as pa
     import pyarrow.compute as pc
 
-    meta, schema = _read_footer(path)
+    footer = meta, schema = footer or _read_footer(path)
     if id_column not in schema.names:
         raise DataError(f"{path}: " + missing_columns_reason([id_column], schema.names))
     groups = range(meta.num_row_groups) if groups is None else groups
@@ -739,7 +746,9 @@ def _layout(path: Path, id_column: str, groups: range | None = None) -> _FileLay
             lengths.append(np.diff(np.append(first, n)))
             offset += n
     if not ids:
-        return _FileLayout(path, pa.array([], pa.string()), np.zeros(0, np.int64), np.zeros(0))
+        return _FileLayout(
+            path, pa.array([], pa.string()), np.zeros(0, np.int64), np.zeros(0), footer
+        )
     run_ids = pa.concat_arrays(ids)
     run_starts = np.concatenate(starts).astype(np.int64)
     run_lengths = np.concatenate(lengths).astype(np.int64)
@@ -754,7 +763,7 @@ def _layout(path: Path, id_column: str, groups: range | None = None) -> _FileLay
         head = np.flatnonzero(keep)
         run_lengths = np.add.reduceat(run_lengths, head)
         run_starts, run_ids = run_starts[head], run_ids.filter(pa.array(keep))
-    return _FileLayout(path, run_ids, run_starts, run_lengths)
+    return _FileLayout(path, run_ids, run_starts, run_lengths, footer)
 
 
 def _shared_ids(layouts: Sequence[_FileLayout]) -> dict[str, dict[str, tuple[int, str]]]:
@@ -819,8 +828,6 @@ def _all_runs_unique(layouts: Sequence[_FileLayout]) -> bool:
 def _plan(
     path: PathLike, rows_per_unit: int, id_column: str
 ) -> tuple[list[ReadUnit], list[TrajectoryProblem], dict[str, _FileLayout]]:
-    import pyarrow.parquet as pq
-
     root = Path(path).expanduser()
     files = _list_parquet(root)
     if len(files) > 1:  # pyarrow decodes without the GIL: the files' id columns in parallel
@@ -837,7 +844,7 @@ def _plan(
     units: list[ReadUnit] = []
     problems: list[TrajectoryProblem] = []
     for f, layout in zip(files, layouts, strict=True):
-        meta = pq.ParquetFile(f).metadata
+        meta = (layout.footer or _read_footer(f))[0]
         part = _partition(f, root)
         repeated = tuple(sorted((k, *v) for k, v in shared.get(str(f), {}).items()))
         null_runs = np.flatnonzero(layout.run_ids.is_null().to_numpy(zero_copy_only=False))
@@ -1017,6 +1024,7 @@ class ParquetTrajectorySource:
                 self.path, self.rows_per_unit, id_column
             )
             self.units = planned
+            self._footers = {p: x.footer for p, x in self._layouts.items() if x.footer}
         else:
             self.units = list(units)
         self.n_rows = sum(u.n_rows for u in self.units)
@@ -1026,11 +1034,10 @@ class ParquetTrajectorySource:
 
     def _resolve_columns(self) -> dict[str, Any]:
         import pyarrow as pa
-        import pyarrow.parquet as pq
 
         if not self.units or self.n_rows == 0:
             raise DataError(f"{self.path}: the data set has no rows")
-        schema = pq.read_schema(self.units[0].path)
+        schema = self._footer(self.units[0].path)[1]
         names = list(schema.names)
         part_names = [k for k, _ in self.units[0].partition]
 
@@ -1116,7 +1123,9 @@ class ParquetTrajectorySource:
         if layout is None:
             first, stop = max(0, unit.first_group - 1), unit.stop_group
             while True:
-                layout = _layout(Path(unit.path), self.id_column, range(first, stop))
+                layout = _layout(
+                    Path(unit.path), self.id_column, range(first, stop), self._footer(unit.path)
+                )
                 ends = (
                     layout.run_starts[-1] + layout.run_lengths[-1] if layout.run_lengths.size else 0
                 )
