@@ -193,7 +193,7 @@ def _all_finite(x: Tensor) -> bool:
     propagates through both, +-inf reaches one of them); about ten times faster than
     ``isfinite(x).all()`` on CPUs."""
     if x.numel() == 0 or not x.is_floating_point():
-        return x.numel() == 0 or not x.is_floating_point()
+        return True  # nothing, or integers: no value is non-finite
     lo, hi = torch.aminmax(x.detach())
     return bool(torch.isfinite(lo) & torch.isfinite(hi))
 
