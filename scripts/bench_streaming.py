@@ -26,7 +26,11 @@ RSS = ``VmHWM`` of ``/proc/self/status`` at the end of that process):
 
 ``--repeat R`` runs the raw, loader, kernel and stream figures R times each, interleaved, and
 reports the fastest run of each (on a shared machine the fastest run is the one least disturbed
-by others; the ratios are taken between figures of the same run).
+by others; the ratios are taken between figures of the same run). Each figure also has the
+system CPU of its timed part and the transparent huge pages faulted in meanwhile (machine-wide,
+``/proc/vmstat``): on this virtual machine fresh huge pages cost milliseconds each, which is why
+the reader decodes into ``read_memory_pool()``; ``ARROW_DEFAULT_MEMORY_POOL=mimalloc`` before the
+command measures the loader and the stream with pyarrow's default pool instead.
 
 Usage::
 
@@ -34,6 +38,7 @@ Usage::
     nice -n 10 python scripts/bench_streaming.py --n 200000 --ab OLD_TREE .  # A/B two checkouts
     nice -n 10 python scripts/bench_streaming.py --n 200000 --repeat 3  # loaded machine
     nice -n 10 python scripts/bench_streaming.py --n 20000 --ray-n 20000  # quick, with Ray
+    ARROW_DEFAULT_MEMORY_POOL=mimalloc python scripts/bench_streaming.py --n 1000000 --ab .
 """
 
 from __future__ import annotations
@@ -93,9 +98,22 @@ def make_data(folder: Path, n: int, length: int, dim: int, chunk: int = 20_000) 
 
 
 _CHILD = r"""
-import json, sys, time
+import json, resource, sys, time
 import numpy as np
 job = json.loads(sys.argv[1])
+def thp_faults():  # huge pages faulted in, machine-wide (/proc/vmstat; None where absent)
+    try:
+        for line in open("/proc/vmstat"):
+            if line.startswith("thp_fault_alloc "):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return None
+marks = {}
+def mark():  # the start of the timed part: system CPU and huge-page faults from here on
+    marks["sys"] = resource.getrusage(resource.RUSAGE_SELF).ru_stime
+    marks["thp"] = thp_faults()
+    return time.process_time()
 def hwm_mb():
     for line in open("/proc/self/status"):
         if line.startswith("VmHWM:"):
@@ -108,7 +126,7 @@ if job["kind"] == "raw":
     if job["columns"] == "pool":  # imported before the timing, as the other figures' imports
         import pyarrow.dataset as ds, pyarrow.fs as pafs
         from aldmp_torch.datasets.streaming import read_memory_pool
-    t = time.perf_counter(); cpu0 = time.process_time(); rows = 0
+    t = time.perf_counter(); cpu0 = mark(); rows = 0
     for f in files:
         if job["columns"] == "all":
             rows += pq.read_table(f).num_rows
@@ -129,7 +147,7 @@ if job["kind"] == "raw":
 elif job["kind"] == "loader":
     from aldmp_torch.datasets.streaming import ParquetTrajectorySource
     import pyarrow.compute, pyarrow.parquet  # one-off imports (seconds on a loaded machine)
-    t = time.perf_counter(); cpu0 = time.process_time(); n = 0
+    t = time.perf_counter(); cpu0 = mark(); n = 0
     for batch in ParquetTrajectorySource(job["data"], batch_trajectories=job["batch"]):
         n += len(batch)
     out["seconds"] = time.perf_counter() - t; out["n"] = n
@@ -167,7 +185,7 @@ elif job["kind"] == "experiment":
            "split": {"protocol": "ratio", "ratios": [0.5], "seeds": [0]},
            "warp": {"tests": {"warped": {"_target_": "aldmp_torch.datasets.warps.warp_set",
                                          "warp": "paper"}}}}
-    t = time.perf_counter(); cpu0 = time.process_time(); final = ex.run(cfg, NullLogger())
+    t = time.perf_counter(); cpu0 = mark(); final = ex.run(cfg, NullLogger())
     out["seconds"] = time.perf_counter() - t; out["n"] = job["n"]
     out["accuracy"] = final["accuracy/aldmp/lin/r0.5/mean"]
 else:
@@ -176,7 +194,7 @@ else:
         from aldmp_torch.streaming import build_transformers, feature_specs
         tr = build_transformers(feature_specs(["aldmp"]), job["dim"])["aldmp"]
         tr.extract(np.cumsum(np.ones((4, 50, job["dim"])), axis=1))
-    cpu0 = time.process_time()
+    cpu0 = mark()
     s = write_features(job["data"], job["out"], engine=job["engine"], num_cpus=job.get("cpus"),
                        progress=False, batch_trajectories=job["batch"])
     out["seconds"] = s["seconds"]; out["n"] = s["n_trajectories"]
@@ -184,6 +202,10 @@ out["rate"] = out["n"] / out["seconds"]
 if "cpu_s" not in out:  # CPU time of the timed part, every thread of the process
     out["cpu_s"] = time.process_time() - cpu0
 out["peak_rss_mb"] = hwm_mb()
+if marks:  # system CPU (page faults, I/O) and huge pages faulted in during the timed part
+    out["sys_s"] = resource.getrusage(resource.RUSAGE_SELF).ru_stime - marks["sys"]
+    end = thp_faults()
+    out["thp_faults"] = None if end is None or marks["thp"] is None else end - marks["thp"]
 out["package"] = getattr(sys.modules.get("aldmp_torch"), "__file__", None)  # which checkout
 print("RESULT " + json.dumps(out))
 """
@@ -264,7 +286,8 @@ def main() -> None:
                 print(
                     f"  round {r + 1} {tree}: load {os.getloadavg()[0]:.1f}, in-memory kernel "
                     f"{k['rate']:.0f}/s, aldmp-features {s['rate']:.0f}/s ({s['seconds']:.1f} s, "
-                    f"{s['cpu_s']:.1f} s CPU, {s['peak_rss_mb']:.0f} MB), "
+                    f"{s['cpu_s']:.1f} s CPU of which {s.get('sys_s', float('nan')):.1f} s "
+                    f"system, {s.get('thp_faults')} huge-page faults, {s['peak_rss_mb']:.0f} MB), "
                     f"ratio {s['rate'] / k['rate']:.2f} [{Path(s['package']).parents[1]}]",
                     flush=True,
                 )
@@ -342,13 +365,20 @@ def main() -> None:
         f"{load_end[0]:.1f} at the end (above ~0.5 the wall-clock figures are disturbed)"
     )
     print(
-        f"{'what':58s} {'trajectories/s':>15s} {'seconds':>9s} {'CPU s':>7s} {'peak RSS MB':>12s}"
+        f"{'what':58s} {'trajectories/s':>15s} {'seconds':>9s} {'CPU s':>7s} {'sys s':>6s} "
+        f"{'THP':>5s} {'peak RSS MB':>12s}"
     )
     for name, r in rows:
-        cpu = r.get("cpu_s", float("nan"))
+        cpu, sys_s = r.get("cpu_s", float("nan")), r.get("sys_s", float("nan"))
+        thp = "-" if r.get("thp_faults") is None else str(r["thp_faults"])
         print(
-            f"{name:58s} {r['rate']:15.0f} {r['seconds']:9.1f} {cpu:7.1f} {r['peak_rss_mb']:12.0f}"
+            f"{name:58s} {r['rate']:15.0f} {r['seconds']:9.1f} {cpu:7.1f} {sys_s:6.1f} {thp:>5s} "
+            f"{r['peak_rss_mb']:12.0f}"
         )
+    print(
+        "(sys s: the CPU time of the timed part spent in the kernel, page faults included; THP: "
+        "transparent huge pages faulted in meanwhile, machine-wide, /proc/vmstat)"
+    )
     print(f"loader / raw pyarrow (same columns): {loader['rate'] / raw['rate']:.2f}")
     ratio = local["rate"] / kernel["rate"]
     print(
