@@ -512,6 +512,7 @@ class MlflowRunLogger:
             The ``mlflow.data.context`` tag: ``"training"``, ``"evaluation"``, ...
         """
         from mlflow.entities import Dataset, DatasetInput, InputTag
+        from mlflow.exceptions import MlflowException
 
         dataset = Dataset(
             name=str(name)[:500],
@@ -520,8 +521,15 @@ class MlflowRunLogger:
             source=json.dumps({"fingerprint": digest, **dict(source or {})}, default=str),
             profile=json.dumps(dict(profile or {}), default=str),
         )
-        tags = [InputTag("mlflow.data.context", context)]
-        self.client.log_inputs(self.run_id, datasets=[DatasetInput(dataset, tags)])
+        inputs = [DatasetInput(dataset, [InputTag("mlflow.data.context", context)])]
+        try:
+            self.client.log_inputs(self.run_id, datasets=inputs)
+        except MlflowException:
+            # MLflow's SQL store looks the data set up and then inserts it, not atomically: when
+            # parallel jobs of a sweep log the same data set at once, all but one insert fail on
+            # the store's unique constraint. The winner's row is committed by then, so a second
+            # call finds it and links it to this run; any other failure repeats and is raised.
+            self.client.log_inputs(self.run_id, datasets=inputs)
         if context == "training":
             self.training_dataset = (dataset.name, dataset.digest)
 

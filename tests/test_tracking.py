@@ -236,6 +236,48 @@ def test_load_runs_filter_string(store):
     assert runs["params.dataset.name"].tolist() == ["lasa"]
 
 
+class _RacingClient:
+    """A real MlflowClient whose first ``log_inputs`` loses the race a parallel sweep job can
+    lose: another run logs the same data set first and the store refuses the duplicate row."""
+
+    def __init__(self, client, other_run_id: str, failures: int = 1) -> None:
+        self._client, self._other, self.failures, self.calls = client, other_run_id, failures, 0
+
+    def __getattr__(self, name):
+        return getattr(self._client, name)
+
+    def log_inputs(self, run_id, datasets):
+        from mlflow.exceptions import MlflowException
+
+        self.calls += 1
+        if self.calls <= self.failures:
+            self._client.log_inputs(self._other, datasets=datasets)
+            raise MlflowException("UNIQUE constraint failed: datasets.experiment_id, ...")
+        return self._client.log_inputs(run_id, datasets=datasets)
+
+
+@pytest.mark.parametrize("failures", [1, 2])
+def test_log_dataset_survives_a_parallel_job_logging_the_same_data_set(store, failures):
+    from mlflow.exceptions import MlflowException
+
+    client = trk.make_client(store)
+    experiment_id = trk.get_or_create_experiment(client, f"dataset_race_{failures}")
+    runs = [client.create_run(experiment_id).info.run_id for _ in range(2)]
+    racing = _RacingClient(client, runs[1], failures)
+    logger = trk.MlflowRunLogger(racing, runs[0])
+    log = lambda: logger.log_dataset("tiny", "ab" * 20, source={"n": 1}, profile={"n": 2})  # noqa: E731
+    if failures == 2:  # a failure that repeats is not a race: it is raised
+        with pytest.raises(MlflowException, match="UNIQUE"):
+            log()
+        return
+    log()
+    assert racing.calls == 2
+    (mine,), (theirs,) = (client.get_run(r).inputs.dataset_inputs for r in runs)
+    assert mine.dataset.name == "tiny" and mine.dataset.digest == ("ab" * 20)[:36]
+    assert mine.tags[0].value == "training" and logger.training_dataset == ("tiny", "ab" * 18)
+    assert (theirs.dataset.name, theirs.dataset.digest) == (mine.dataset.name, mine.dataset.digest)
+
+
 def test_a_copied_store_is_the_store_mlflow_creates(new_store, tmp_path, monkeypatch):
     """The tests' new_store (a copy of one migrated store) holds what MLflow writes into a
     store it creates in the same working folder: the Default experiment, its artifacts in
