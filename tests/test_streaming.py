@@ -409,6 +409,32 @@ def test_workers_given_one_unit_each_read_every_trajectory_once(tiny_set, long_f
     assert ids == list(tiny_set.ids)
 
 
+@pytest.mark.parametrize("group_rows,span", [(51, 3), (17, 3), (5, 10), (5, 7)])
+def test_row_groups_are_read_in_file_order(tiny_set, tmp_path, group_rows, span):
+    """pyarrow's ``make_fragment`` reads its ``row_groups`` in the order of a Python set (6, 7,
+    8 as 8, 6, 7): spans of row groups that cross such a border must still come in file order,
+    for planning, a worker's unit and the reads of the samples (spans of ``span`` groups)."""
+    from aldmp_torch.datasets.streaming import _scan
+
+    path = tmp_path / "set.parquet"
+    tiny_set.to_parquet(path)
+    pq.write_table(pq.read_table(path), path, row_group_size=group_rows)
+    file = pq.ParquetFile(path)
+    want = file.read(columns=["t"]).column(0).to_numpy()
+    for a in range(0, file.metadata.num_row_groups, span):
+        groups = range(a, min(a + span, file.metadata.num_row_groups))
+        got = [b.column(0).to_numpy() for b in _scan(path, groups, ["t"], 7, file.schema_arrow)]
+        lo = a * group_rows
+        np.testing.assert_array_equal(np.concatenate(got), want[lo : lo + len(np.concatenate(got))])
+    source = ParquetTrajectorySource(path, batch_trajectories=4, rows_per_unit=span * group_rows)
+    batches, ids = _collect(source)
+    assert ids == list(tiny_set.ids)
+    for b in batches:
+        for i, tid in enumerate(b.ids):
+            j = tiny_set.index_of(tid)
+            np.testing.assert_array_equal(b.padded_positions[i], tiny_set.positions[j])
+
+
 def test_torch_threads_are_set_for_the_run_and_restored(long_file, tmp_path):
     import torch
 

@@ -275,6 +275,12 @@ def _scan(
     Text columns come as dictionary codes, the file is memory-mapped (several times faster
     than buffered reads of local files, measured) and the buffers come from
     :func:`read_memory_pool` (a dataset fragment: pyarrow's reader that takes a pool).
+
+    Row order is checked, not assumed: pyarrow's ``make_fragment`` takes its ``row_groups``
+    through a Python ``set`` and reads them in the set's order (pyarrow 26: groups 6, 7, 8 come
+    as 8, 6, 7), which would pair one row group's ids with another's samples. Where the
+    fragment's order is not the order asked for, each row group is read by a fragment of its
+    own, in order.
     """
     import pyarrow as pa
     import pyarrow.dataset as ds
@@ -286,19 +292,24 @@ def _scan(
         if pa.types.is_string(schema.field(n).type)
         or pa.types.is_large_string(schema.field(n).type)
     ]
+    groups = [int(g) for g in row_groups]
     try:
         fmt = ds.ParquetFileFormat(read_options=ds.ParquetReadOptions(dictionary_columns=text))
-        fragment = fmt.make_fragment(
-            str(path), filesystem=pafs.LocalFileSystem(use_mmap=True), row_groups=list(row_groups)
-        )
-        batches = fragment.to_batches(
-            columns=list(columns),
-            batch_size=batch_rows,
-            batch_readahead=1,  # the caller prefetches one more: memory stays a few batches
-            fragment_readahead=1,
-            memory_pool=read_memory_pool(),
-        )
-        yield from batches
+        filesystem = pafs.LocalFileSystem(use_mmap=True)
+        fragment = fmt.make_fragment(str(path), filesystem=filesystem, row_groups=groups)
+        fragments = [fragment]
+        if len(groups) > 1 and [g.id for g in fragment.row_groups] != groups:
+            fragments = [
+                fmt.make_fragment(str(path), filesystem=filesystem, row_groups=[g]) for g in groups
+            ]
+        for part in fragments:
+            yield from part.to_batches(
+                columns=list(columns),
+                batch_size=batch_rows,
+                batch_readahead=1,  # the caller prefetches one more: memory stays a few batches
+                fragment_readahead=1,
+                memory_pool=read_memory_pool(),
+            )
     except Exception as exc:  # pyarrow raises several types for unreadable files
         raise DataError(f"cannot read Parquet file {path}: {exc}") from exc
 
