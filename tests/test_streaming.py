@@ -409,6 +409,49 @@ def test_workers_given_one_unit_each_read_every_trajectory_once(tiny_set, long_f
     assert ids == list(tiny_set.ids)
 
 
+@pytest.mark.parametrize("group_rows", [51, 17, 5])
+def test_a_worker_reads_the_ids_of_its_own_row_groups_only(
+    tiny_set, tmp_path, monkeypatch, group_rows
+):
+    """Trajectories of 51 rows in row groups of 51 (each ends at a border, as in files written
+    a whole number of trajectories a row group), 17 (each spans three) or 5 rows: a worker
+    given one unit reads the id column of its row groups, the one before and the one after
+    (more only while its last trajectory goes on), not the rest of the file; and it yields the
+    same trajectories as the planned source."""
+    import aldmp_torch.datasets.streaming as streaming
+
+    assert set(tiny_set.lengths) == {51}
+    path = tmp_path / "set.parquet"
+    tiny_set.to_parquet(path)
+    pq.write_table(pq.read_table(path), path, row_group_size=group_rows)
+    n_groups = pq.ParquetFile(path).metadata.num_row_groups
+    reads: list[list[int]] = []
+    scan = streaming._scan
+
+    def counting_scan(path, row_groups, columns, *args, **kwargs):
+        if list(columns) == ["trajectory_id"]:
+            reads.append(list(row_groups))
+        return scan(path, row_groups, columns, *args, **kwargs)
+
+    units = plan_units(path, rows_per_unit=1)  # one row group a unit
+    assert len(units) == n_groups
+    monkeypatch.setattr(streaming, "_scan", counting_scan)
+    ids = []
+    for unit in units:
+        reads.clear()
+        source = ParquetTrajectorySource(path, units=[unit], batch_trajectories=4)
+        for batch in source.iter_unit(unit):
+            ids += list(batch.ids)
+            for i, tid in enumerate(batch.ids):
+                j = tiny_set.index_of(tid)
+                np.testing.assert_array_equal(batch.padded_positions[i], tiny_set.positions[j])
+        read = sorted({g for groups in reads for g in groups})
+        # a trajectory spans at most ceil(51 / group_rows) + 1 row groups: what a unit may need
+        reach = -(-51 // group_rows) + 1
+        assert read[0] >= unit.first_group - 1 and read[-1] <= unit.stop_group + 2 * reach, read
+    assert ids == list(tiny_set.ids)
+
+
 @pytest.mark.parametrize("group_rows,span", [(51, 3), (17, 3), (5, 10), (5, 7)])
 def test_row_groups_are_read_in_file_order(tiny_set, tmp_path, group_rows, span):
     """pyarrow's ``make_fragment`` reads its ``row_groups`` in the order of a Python set (6, 7,

@@ -1122,27 +1122,35 @@ class ParquetTrajectorySource:
 
         A trajectory belongs to the unit whose row groups hold its first row. The runs come
         from planning, or (a worker given its unit) from the id column of the unit's row
-        groups, the one before it and as many after it as its last trajectory needs.
+        groups, the one before it (does its first run go on from there?) and the one after it
+        (does its last trajectory end at the border?); more only while the last trajectory
+        goes on past what was read (the span read then doubles).
         """
 
         meta = self._footer(unit.path)[0]
+        n_groups = meta.num_row_groups
         bounds = np.concatenate(
-            ([0], np.cumsum([meta.row_group(g).num_rows for g in range(meta.num_row_groups)]))
+            ([0], np.cumsum([meta.row_group(g).num_rows for g in range(n_groups)]))
         )
         lo, hi = int(bounds[unit.first_group]), int(bounds[unit.stop_group])
         layout = self._layouts.get(unit.path)
         if layout is None:
-            first, stop = max(0, unit.first_group - 1), unit.stop_group
+            first = max(0, unit.first_group - 1)
+            stop = min(n_groups, unit.stop_group + 1)
             while True:
                 layout = _layout(
                     Path(unit.path), self.id_column, range(first, stop), self._footer(unit.path)
                 )
-                ends = (
-                    layout.run_starts[-1] + layout.run_lengths[-1] if layout.run_lengths.size else 0
-                )
-                if stop >= meta.num_row_groups or ends < bounds[stop]:
+                # The unit's last trajectory is whole when a run follows it in what was read, or
+                # what was read ends the file. (A trajectory that ends exactly at the unit's
+                # border, as in files written a whole number of trajectories a row group, is
+                # followed by the next group's first run: one extra row group is enough.)
+                owned_last = int(np.searchsorted(layout.run_starts, hi, side="left")) - 1
+                if stop >= n_groups or owned_last < layout.run_starts.size - 1:
                     break
-                stop += 1  # the last trajectory may go on in the next row group
+                if owned_last < 0 or layout.run_starts[owned_last] < lo:
+                    break  # the unit starts no trajectory
+                stop = min(n_groups, stop + (stop - first))
         owned = (layout.run_starts >= lo) & (layout.run_starts < hi)
         index = np.flatnonzero(owned)
         if index.size == 0:
