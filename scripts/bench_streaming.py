@@ -22,7 +22,8 @@ RSS = ``VmHWM`` of ``/proc/self/status`` at the end of that process):
   (``load_long``): time and peak RSS;
 - ``stream ray`` (``--ray-n`` > 0): the same on the first ``--ray-n`` trajectories with
   ``--engine ray`` on a local instance of ``--ray-cpus`` CPUs, and the local engine on the same
-  subset, for Ray's overhead.
+  subset, for Ray's overhead; its memory is the peak PSS of the whole process tree (the driver,
+  Ray's workers, daemons and actors, sampled every 0.2 s), listed by process.
 
 ``--repeat R`` runs the raw, loader, kernel and stream figures R times each, interleaved, and
 reports the fastest run of each (on a shared machine the fastest run is the one least disturbed
@@ -211,24 +212,89 @@ print("RESULT " + json.dumps(out))
 """
 
 
+def _process_tree(root: int) -> list[int]:
+    """``root`` and every process below it (from the parent ids in ``/proc/*/stat``)."""
+    children: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    parent = int(f.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                continue
+            children.setdefault(parent, []).append(int(entry))
+    out, todo = [], [root]
+    while todo:
+        pid = todo.pop()
+        out.append(pid)
+        todo += children.get(pid, [])
+    return out
+
+
+def _pss_mb(pid: int) -> tuple[float, str]:
+    """Proportional set size (MB; shared pages split between the processes that map them) and
+    command line of a process; 0 for one that is gone."""
+    try:
+        with open(f"/proc/{pid}/smaps_rollup") as f:
+            pss = next((int(x.split()[1]) for x in f if x.startswith("Pss:")), 0)
+        with open(f"/proc/{pid}/cmdline") as f:
+            cmd = f.read().replace("\0", " ").strip()
+    except OSError:
+        return 0.0, ""
+    return pss / 1024, cmd
+
+
+class _TreeMemory:
+    """Samples the summed PSS of a process and everything it starts (Ray's local instance:
+    raylet, GCS, workers, actors) every 0.2 s; keeps the peak and its processes."""
+
+    def __init__(self, pid: int) -> None:
+        import threading
+
+        self.pid, self.peak, self.at_peak, self._stop = pid, 0.0, [], threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(0.2):
+            procs = [_pss_mb(p) for p in _process_tree(self.pid)]
+            total = sum(m for m, _ in procs)
+            if total > self.peak:
+                self.peak, self.at_peak = total, sorted(procs, reverse=True)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
 def child(job: dict, tree: str | None = None) -> dict:
     """Run one job in a fresh process (``tree``: import ``aldmp_torch`` from that checkout; the
-    child runs in it, since ``python -c`` puts its working folder before ``PYTHONPATH``)."""
+    child runs in it, since ``python -c`` puts its working folder before ``PYTHONPATH``).
+    ``job["tree_memory"]``: also the peak PSS of the child's whole process tree (``tree_pss_mb``,
+    with the processes at that peak in ``tree_at_peak``)."""
     env, cwd = None, None
     if tree is not None:
         cwd = str(Path(tree).resolve())
         env = {**os.environ, "PYTHONPATH": cwd}
-    run = subprocess.run(
+    proc = subprocess.Popen(
         [sys.executable, "-c", _CHILD, json.dumps(job)],
-        capture_output=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         text=True,
         env=env,
         cwd=cwd,
     )
-    lines = [x for x in run.stdout.splitlines() if x.startswith("RESULT ")]
-    if run.returncode != 0 or not lines:
-        raise SystemExit(f"{job['kind']} failed:\n{run.stderr[-3000:]}")
-    return json.loads(lines[-1][len("RESULT ") :])
+    memory = _TreeMemory(proc.pid) if job.get("tree_memory") else None
+    stdout, stderr = proc.communicate()
+    if memory is not None:
+        memory.stop()
+    lines = [x for x in stdout.splitlines() if x.startswith("RESULT ")]
+    if proc.returncode != 0 or not lines:
+        raise SystemExit(f"{job['kind']} failed:\n{stderr[-3000:]}")
+    result = json.loads(lines[-1][len("RESULT ") :])
+    if memory is not None:
+        result["tree_pss_mb"], result["tree_at_peak"] = memory.peak, memory.at_peak
+    return result
 
 
 def main() -> None:
@@ -328,6 +394,7 @@ def main() -> None:
             what = "dataset=parquet_stream" if streamed else "in memory (load_long)"
             rows.append((f"aldmp-run, {what}, {args.experiment_n}", result))
             print(f"  aldmp-run {what}: accuracy {result['accuracy']:.4f}")
+    ray_memory = None
     if args.ray_n:
         sub = make_data(
             work / f"data_{args.ray_n}x{args.length}x{args.dim}", args.ray_n, args.length, args.dim
@@ -348,6 +415,7 @@ def main() -> None:
                 "engine": "ray",
                 "cpus": args.ray_cpus,
                 "out": str(work / "sub_ray.parquet"),
+                "tree_memory": True,
             }
         )
         rows.append((f"stream local, {args.ray_n}", sub_local))
@@ -358,6 +426,7 @@ def main() -> None:
             pq.read_table(work / "sub_ray.parquet")
         )
         print(f"ray output identical to local: {same}")
+        ray_memory = (ray["tree_pss_mb"], ray["tree_at_peak"])
     load_end = os.getloadavg()
     print(f"\n{args.n} trajectories of {args.length} x {args.dim}, batch {args.batch}")
     print(
@@ -379,6 +448,19 @@ def main() -> None:
         "(sys s: the CPU time of the timed part spent in the kernel, page faults included; THP: "
         "transparent huge pages faulted in meanwhile, machine-wide, /proc/vmstat)"
     )
+    if ray_memory is not None:
+        total, procs = ray_memory
+        print(
+            f"stream ray: peak RSS above is the driver's; the whole process tree (driver, Ray's "
+            f"workers, its daemons and actors) peaked at {total:.0f} MB PSS (shared pages split "
+            "between the processes), of which:"
+        )
+        for mb, cmd in procs:
+            if mb >= 1:
+                cmd = " ".join(cmd.split())
+                if "RESULT" in cmd:  # the benchmark's child: python -c <its script>
+                    cmd = "the driver (write_features, engine ray)"
+                print(f"  {mb:7.0f} MB  {cmd[:90]}")
     print(f"loader / raw pyarrow (same columns): {loader['rate'] / raw['rate']:.2f}")
     ratio = local["rate"] / kernel["rate"]
     print(
