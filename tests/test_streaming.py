@@ -207,14 +207,28 @@ def test_bad_parameters():
         ParquetTrajectorySource("/no/such/folder")
 
 
+@pytest.fixture(scope="module")
+def border_file(tiny_set, tmp_path_factory):
+    """The tiny set (trajectories of 51 rows) in row groups of 17 rows: every trajectory spans
+    three and ends at a border, and spans of row groups cross the borders of pyarrow's
+    set-ordered ``row_groups`` (see ``test_row_groups_are_read_in_file_order``)."""
+    path = tmp_path_factory.mktemp("border") / "set.parquet"
+    tiny_set.to_parquet(path)
+    pq.write_table(pq.read_table(path), path, row_group_size=17)
+    return path
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("features", [["aldmp", "dmp"], ["aldmp"]])  # data's dtype, float32
-def test_ray_engine_gives_the_local_output(long_file, tmp_path, features):
+@pytest.mark.parametrize(
+    "features,layout", [(["aldmp", "dmp"], "long_file"), (["aldmp"], "border_file")]
+)  # the data's dtype, float32
+def test_ray_engine_gives_the_local_output(request, tmp_path, features, layout):
     pytest.importorskip("ray.data")
+    path = request.getfixturevalue(layout)
     local, ray_out = tmp_path / "local.parquet", tmp_path / "ray.parquet"
     options = dict(features=features, progress=False, batch_trajectories=4, rows_per_unit=300)
-    write_features(long_file, local, **options)
-    summary = write_features(long_file, ray_out, engine="ray", num_cpus=2, **options)
+    write_features(path, local, **options)
+    summary = write_features(path, ray_out, engine="ray", num_cpus=2, **options)
     assert summary["n_trajectories"] == 18
     assert pq.read_table(ray_out).equals(pq.read_table(local))
     import ray
