@@ -424,9 +424,16 @@ UNIFORM_MIN_ROWS_PER_SAMPLE = 1.0
 #: if it were uniform. A change of u by 1e-15 moves the weights by about 2e-11 of
 #: ``a_z b_z |g| / amp`` at n = 200 (measured against the reference).
 UNIFORM_TOL = 8 * 2.0**-52
-#: Bytes of the fast path's float64 copy of the positions, (block, d, K): the kernel runs block
-#: by block, so that the copy stays under glibc's mmap threshold and is reused.
-UNIFORM_BLOCK_BYTES = 24 << 20
+#: Bytes of the fast path's float64 copy of the positions, (block, d, K): the kernel writes a
+#: block on the calling thread and the block's matrix products (torch's threads) read it back
+#: while it is in cache. 50,000 x 200 x 3 float32 on 2 cores (``scripts/bench_features.py``'s
+#: "DMP weights"): with blocks of 24 MB and the kernel on 2 threads, 0.127-0.140 s on 2 threads
+#: against 0.111-0.126 s on 1; with blocks of 1 MB, 0.093-0.114 s on 2 threads against
+#: 0.104-0.122 s on 1 (ad hoc runs), the same weights to the bit. The kernel stays on one thread:
+#: with 2.5-5 MB blocks and the kernel on 2 threads between torch's products the fit took
+#: 0.21-0.37 s (calls of 0.3 ms of work took 1-4 ms; probably the kernel's threads waiting for
+#: cores that torch's OpenMP threads still spun on after a product, not proven).
+UNIFORM_BLOCK_BYTES = 1 << 20
 
 
 def _fast_lengths(positions: Tensor, lengths, cfg: DMPConfig) -> Tensor | None:
@@ -450,7 +457,8 @@ def _fast_lengths(positions: Tensor, lengths, cfg: DMPConfig) -> Tensor | None:
 
 
 def _dmp_kernel_targets(pos, t, lengths, cfg: DMPConfig, dt: float, fast_lengths=None):
-    """Run ``dmp_targets`` over a chunk (contiguous ``pos``, ``t``), on the intra-op threads.
+    """Run ``dmp_targets`` over a chunk (contiguous ``pos``, ``t``): on the kernel threads, or
+    with a fast path block by block on the calling thread (:data:`UNIFORM_BLOCK_BYTES`).
 
     Returns ``f`` (B, d, J), ``L``, ``tau`` (B,), ``z0`` (B, d), ``status`` (B,) and, where
     ``fast_lengths`` lets any, ``raw`` (B, d, N + 1), float64: for the trajectories of status
@@ -493,6 +501,7 @@ def _dmp_kernel_targets(pos, t, lengths, cfg: DMPConfig, dt: float, fast_lengths
         run_in_threads(
             lambda i, j, lo=lo: dmp_targets(*args, lo + i, lo + j, *options, *fast, lo, *outputs),
             hi - lo,
+            None if raw is None else 1,  # with the fast path, one thread (UNIFORM_BLOCK_BYTES)
         )
         if raw is None:
             continue
