@@ -326,21 +326,25 @@ def test_dmp_fast_path_of_uniform_samples_equals_the_torch_reference(
     assert ((status == STATUS_UNIFORM) | ~v).all()
 
 
+@pytest.mark.parametrize("clock", [None, "arange"])
 @pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
-def test_dmp_fast_path_does_not_depend_on_its_blocks(dtype, monkeypatch):
-    """The fast path runs block by block (``UNIFORM_BLOCK_BYTES``): ragged lengths (some too
-    few to take it), spoilt rows and blocks that cut through them give the results of one block
-    for the whole batch, to the bit."""
+def test_dmp_fast_path_does_not_depend_on_its_blocks(dtype, clock, monkeypatch):
+    """The fast path runs block by block (``UNIFORM_BLOCK_BYTES``, with timestamps
+    ``TIMED_BLOCK_BYTES``): ragged lengths (some too few to take it), spoilt rows and blocks
+    that cut through them give the results of one block for the whole batch, to the bit."""
     from aldmp_torch.primitives import dmp
 
     rng = np.random.default_rng(11)
     lengths = rng.choice([9, 40, 60, 61], size=900, p=[0.02, 0.5, 0.4, 0.08])
     pos = _uniform_batch(rng, lengths, 3, dtype, True)
+    t = None if clock is None else (0.01 * torch.arange(61.0)).expand(len(lengths), 61)
     cfg = DMPConfig(n_basis=9)
-    monkeypatch.setattr(dmp, "UNIFORM_BLOCK_BYTES", 1 << 40)  # one block
-    whole = fit_dmp(pos, None, torch.tensor(lengths), cfg, dt=0.01, on_error="skip")
-    monkeypatch.setattr(dmp, "UNIFORM_BLOCK_BYTES", 1)  # blocks of 256 trajectories
-    blocks = fit_dmp(pos, None, torch.tensor(lengths), cfg, dt=0.01, on_error="skip")
+    for name in ("UNIFORM_BLOCK_BYTES", "TIMED_BLOCK_BYTES"):
+        monkeypatch.setattr(dmp, name, 1 << 40)  # one block
+    whole = fit_dmp(pos, t, torch.tensor(lengths), cfg, dt=0.01, on_error="skip")
+    for name in ("UNIFORM_BLOCK_BYTES", "TIMED_BLOCK_BYTES"):
+        monkeypatch.setattr(dmp, name, 1)  # blocks of 256 trajectories
+    blocks = fit_dmp(pos, t, torch.tensor(lengths), cfg, dt=0.01, on_error="skip")
     assert 0 < int(whole.valid.sum()) < len(lengths)
     for name in _fields(DMPParams):  # to the bit (NaN rows: the invalid ones, in both)
         torch.testing.assert_close(
