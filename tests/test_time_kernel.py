@@ -326,16 +326,21 @@ def test_dmp_fast_path_of_uniform_samples_equals_the_torch_reference(
     assert ((status == STATUS_UNIFORM) | ~v).all()
 
 
-@pytest.mark.parametrize("clock", [None, "arange"])
+@pytest.mark.parametrize("clock,rare", [(None, False), (None, True), ("arange", False)])
 @pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
-def test_dmp_fast_path_does_not_depend_on_its_blocks(dtype, clock, monkeypatch):
-    """The fast path runs block by block (``UNIFORM_BLOCK_BYTES``, with timestamps
-    ``TIMED_BLOCK_BYTES``): ragged lengths (some too few to take it), spoilt rows and blocks
-    that cut through them give the results of one block for the whole batch, to the bit."""
+def test_dmp_fast_path_does_not_depend_on_its_blocks(dtype, clock, rare, monkeypatch):
+    """The fast path runs block by block (``UNIFORM_BLOCK_BYTES`` on one thread when every
+    length takes it and there are no timestamps, else ``TIMED_BLOCK_BYTES``): ragged lengths
+    (``rare``: one with too few trajectories for the fast path), spoilt rows and blocks that
+    cut through them give the results of one block for the whole batch, to the bit."""
     from aldmp_torch.primitives import dmp
 
     rng = np.random.default_rng(11)
     lengths = rng.choice([9, 40, 60, 61], size=900, p=[0.02, 0.5, 0.4, 0.08])
+    if rare:
+        lengths[rng.choice(900, size=5, replace=False)] = 59
+    fast = dmp._fast_lengths(torch.zeros(900, 61, 3), torch.tensor(lengths), DMPConfig())
+    assert bool(fast[torch.tensor(lengths)].all()) is not rare
     pos = _uniform_batch(rng, lengths, 3, dtype, True)
     t = None if clock is None else (0.01 * torch.arange(61.0)).expand(len(lengths), 61)
     cfg = DMPConfig(n_basis=9)

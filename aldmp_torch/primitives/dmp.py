@@ -434,9 +434,10 @@ UNIFORM_TOL = 8 * 2.0**-52
 #: 0.21-0.37 s (calls of 0.3 ms of work took 1-4 ms; probably the kernel's threads waiting for
 #: cores that torch's OpenMP threads still spun on after a product, not proven).
 UNIFORM_BLOCK_BYTES = 1 << 20
-#: The same with timestamps, where the kernel decides row by row whether the samples are
-#: uniform (the others take the spline path, which needs the kernel's threads): blocks of this
-#: size on the kernel threads, so that the copy stays under glibc's mmap threshold and is reused.
+#: The same where rows may take the spline path (timestamps, where the kernel decides row by row
+#: whether the samples are uniform, or lengths without the fast path): blocks of this size on
+#: the kernel threads, which the spline rows need, so that the copy stays under glibc's mmap
+#: threshold and is reused.
 TIMED_BLOCK_BYTES = 24 << 20
 
 
@@ -461,9 +462,9 @@ def _fast_lengths(positions: Tensor, lengths, cfg: DMPConfig) -> Tensor | None:
 
 
 def _dmp_kernel_targets(pos, t, lengths, cfg: DMPConfig, dt: float, fast_lengths=None):
-    """Run ``dmp_targets`` over a chunk (contiguous ``pos``, ``t``): on the kernel threads, or
-    with a fast path and no timestamps block by block on the calling thread
-    (:data:`UNIFORM_BLOCK_BYTES`; with timestamps :data:`TIMED_BLOCK_BYTES`).
+    """Run ``dmp_targets`` over a chunk (contiguous ``pos``, ``t``): on the kernel threads, or,
+    when every row's length takes the fast path and there are no timestamps, block by block on
+    the calling thread (:data:`UNIFORM_BLOCK_BYTES`; else :data:`TIMED_BLOCK_BYTES`).
 
     Returns ``f`` (B, d, J), ``L``, ``tau`` (B,), ``z0`` (B, d), ``status`` (B,) and, where
     ``fast_lengths`` lets any, ``raw`` (B, d, N + 1), float64: for the trajectories of status
@@ -491,14 +492,18 @@ def _dmp_kernel_targets(pos, t, lengths, cfg: DMPConfig, dt: float, fast_lengths
         float(torch.finfo(pos.dtype).eps),
     )
     outputs = (f.numpy(), L.numpy(), tau.numpy(), z0.numpy(), status.numpy())
+    one_thread = False
     if fast_lengths is None:
         table, block = torch.zeros(k + 1, dtype=torch.bool), b
         x = torch.empty(1, 1, 1, dtype=f64)
         raw = None
     else:
-        # without timestamps every valid row takes the fast path: small blocks on one thread;
-        # with timestamps the kernel decides row by row (spline rows need its threads)
-        size = UNIFORM_BLOCK_BYTES if t is None else TIMED_BLOCK_BYTES
+        # Without timestamps and with every length in the table, every valid row takes the
+        # fast path: small blocks on one thread. Else the kernel decides row by row and the
+        # rows of the spline path need its threads.
+        n_rows = lengths.to(torch.long).clamp(0, k)
+        one_thread = t is None and bool(fast_lengths[n_rows].all())
+        size = UNIFORM_BLOCK_BYTES if one_thread else TIMED_BLOCK_BYTES
         table, block = fast_lengths, max(256, size // (8 * d * k))
         x = torch.empty(min(b, block), d, k, dtype=f64)
         raw = torch.empty(b, d, cfg.n_basis + 1, dtype=f64)
@@ -509,7 +514,7 @@ def _dmp_kernel_targets(pos, t, lengths, cfg: DMPConfig, dt: float, fast_lengths
         run_in_threads(
             lambda i, j, lo=lo: dmp_targets(*args, lo + i, lo + j, *options, *fast, lo, *outputs),
             hi - lo,
-            1 if raw is not None and t is None else None,  # UNIFORM_BLOCK_BYTES
+            1 if one_thread else None,  # UNIFORM_BLOCK_BYTES
         )
         if raw is None:
             continue
