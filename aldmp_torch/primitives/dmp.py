@@ -492,6 +492,7 @@ def _dmp_kernel_targets(pos, t, lengths, cfg: DMPConfig, dt: float, fast_lengths
         float(torch.finfo(pos.dtype).eps),
     )
     outputs = (f.numpy(), L.numpy(), tau.numpy(), z0.numpy(), status.numpy())
+    n_all = lengths.to(torch.long)
     one_thread = False
     if fast_lengths is None:
         table, block = torch.zeros(k + 1, dtype=torch.bool), b
@@ -501,14 +502,12 @@ def _dmp_kernel_targets(pos, t, lengths, cfg: DMPConfig, dt: float, fast_lengths
         # Without timestamps and with every length in the table, every valid row takes the
         # fast path: small blocks on one thread. Else the kernel decides row by row and the
         # rows of the spline path need its threads.
-        n_rows = lengths.to(torch.long).clamp(0, k)
-        one_thread = t is None and bool(fast_lengths[n_rows].all())
+        one_thread = t is None and bool(fast_lengths[n_all.clamp(0, k)].all())
         size = UNIFORM_BLOCK_BYTES if one_thread else TIMED_BLOCK_BYTES
         table, block = fast_lengths, max(256, size // (8 * d * k))
         x = torch.empty(min(b, block), d, k, dtype=f64)
         raw = torch.empty(b, d, cfg.n_basis + 1, dtype=f64)
     fast = (table.numpy(), UNIFORM_TOL, x.numpy())
-    n_all = lengths.to(torch.long)
     for lo in range(0, b, block):
         hi = min(b, lo + block)
         run_in_threads(
