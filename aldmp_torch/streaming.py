@@ -274,6 +274,31 @@ def _local_tables(source: Any, transformers: Mapping[str, Any], workers: int = 1
         fitted.close()
 
 
+def _prepare(specs: Mapping[str, Mapping[str, Any]], n_dims: int) -> np.dtype | None:
+    """Build the transformers of ``specs`` (which checks their parameters) and return the dtype
+    they fit the positions in (:func:`_fit_dtype`): the first task of a Ray run, so that the
+    driver needs neither torch nor scikit-learn and a bad parameter stops the run before any
+    data is read."""
+    return _fit_dtype(build_transformers(specs, n_dims))
+
+
+def _project_error(exc: BaseException, wrapper: type) -> ALDMPError | None:
+    """The project error that made a Ray task fail, or None. Ray raises it wrapped (``wrapper``,
+    Ray's ``RayError``, in a class derived from both whose text holds the remote traceback);
+    the original is its ``cause`` (or ``__cause__``)."""
+    seen: set[int] = set()
+    todo: list[Any] = [exc]
+    while todo:
+        e = todo.pop(0)
+        if not isinstance(e, BaseException) or id(e) in seen:
+            continue
+        seen.add(id(e))
+        if isinstance(e, ALDMPError) and not isinstance(e, wrapper):
+            return e
+        todo += [getattr(e, "cause", None), e.__cause__, e.__context__]
+    return None
+
+
 def _ray_tables(
     source: Any,
     source_args: Mapping[str, Any],
@@ -282,6 +307,12 @@ def _ray_tables(
     address: str | None,
     num_cpus: int | None,
 ) -> Iterator[Any]:
+    """The output tables of every unit of ``source``, in order, fitted by Ray workers.
+
+    This process (the driver) only plans, collects and writes: it imports neither torch nor
+    scikit-learn nor numba, which saves about 250 MB beside the workers'. The transformers are
+    built in the workers (:func:`_prepare` first, then :func:`unit_features` per unit).
+    """
     try:
         import ray
     except ImportError:
@@ -298,12 +329,15 @@ def _ray_tables(
         ray.init(**kwargs)
         started = True
     try:
+        args, feature_specs_ = dict(source_args), dict(specs)
+        if "positions_dtype" not in args:  # the batches in the fits' dtype, as the local engine
+            prepare = ray.remote(num_cpus=1)(_prepare)
+            args["positions_dtype"] = ray.get(prepare.remote(feature_specs_, len(args["coords"])))
         context = ray.data.DataContext.get_current()
         context.execution_options.preserve_order = True
         context.enable_progress_bars = False
         items = [{"unit": i} for i in range(len(source.units))]
         units = list(source.units)
-        args, feature_specs_ = dict(source_args), dict(specs)
 
         def compute(batch: dict[str, np.ndarray]) -> Any:
             import pyarrow as pa
@@ -316,6 +350,11 @@ def _ray_tables(
         ds = ray.data.from_items(items, override_num_blocks=max(1, len(items)))
         ds = ds.map_batches(compute, batch_size=1, batch_format="numpy")
         yield from ds.iter_batches(batch_size=None, batch_format="pyarrow")
+    except Exception as exc:
+        error = _project_error(exc, ray.exceptions.RayError)
+        if error is None:
+            raise
+        raise error from None  # one line for the command line, not the remote traceback
     finally:
         if started:
             ray.shutdown()
@@ -353,7 +392,7 @@ def write_features(
     progress : bool
         A progress bar over the input rows.
     torch_threads : int or None
-        Torch's intra-op threads during the run (restored after it); None leaves them. The
+        Torch's intra-op threads during a local run (restored after it); None leaves them. The
         numba kernels take as many threads as torch has, in each fit thread (``workers``). The
         default 1: the ``workers`` fit threads share the cores instead, and torch's own (OpenMP)
         pool around the kernels only competed for them (``scripts/bench_streaming.py``: 10^5
@@ -379,7 +418,6 @@ def write_features(
     from tqdm.auto import tqdm
 
     from aldmp_torch.datasets.streaming import ParquetTrajectorySource
-    from aldmp_torch.primitives import intra_op_threads
 
     if engine not in ("local", "ray"):
         raise ConfigError(f"engine must be 'local' or 'ray', got {engine!r}")
@@ -390,30 +428,29 @@ def write_features(
         raise ConfigError(f"workers must be >= 1 or None, got {workers}")
     specs = feature_specs(features, config_dir)
     start = time.perf_counter()
+    if torch_threads is not None and int(torch_threads) < 1:
+        raise ConfigError(f"torch_threads must be >= 1 or None, got {torch_threads}")
     source = ParquetTrajectorySource(source_path, **source_options)
-    transformers = build_transformers(specs, len(source.coord_names))
-    if "positions_dtype" not in source_options:  # the batches in the fits' dtype: no cast there
-        source.positions_dtype = _fit_dtype(transformers)
-    # workers resolve nothing themselves: the same columns (and dtype) in every unit
-    source_args = {
-        **source_options,
-        "path": str(source.path),
-        "coords": source.coord_names,
-        "positions_dtype": source.positions_dtype,
-    }
+    threads: Any = contextlib.nullcontext()
     if engine == "local":
+        from aldmp_torch.primitives import intra_op_threads
+
+        transformers = build_transformers(specs, len(source.coord_names))
+        if "positions_dtype" not in source_options:  # the batches in the fits' dtype: no cast
+            source.positions_dtype = _fit_dtype(transformers)
+        threads = intra_op_threads(torch_threads)
         tables = _local_tables(source, transformers, int(workers))
-    else:
+    else:  # this process plans and writes; the workers fit (see _ray_tables)
+        # workers resolve nothing themselves: the same columns (and dtype) in every unit
+        source_args = {**source_options, "path": str(source.path), "coords": source.coord_names}
         tables = _ray_tables(source, source_args, specs, address=address, num_cpus=num_cpus)
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
     n = n_invalid = 0
     writer = None
     bar = tqdm(total=source.n_rows, unit="rows", disable=not progress, desc="features")
-    if torch_threads is not None and int(torch_threads) < 1:
-        raise ConfigError(f"torch_threads must be >= 1 or None, got {torch_threads}")
     restore = contextlib.ExitStack()  # torch's thread count, restored however the run ends
-    restore.enter_context(intra_op_threads(torch_threads))
+    restore.enter_context(threads)
     try:
         pending: list[Any] = []  # batches' tables written together, one row group
         for table in tables:

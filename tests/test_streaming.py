@@ -236,6 +236,72 @@ def test_ray_engine_gives_the_local_output(request, tmp_path, features, layout):
     assert not ray.is_initialized()  # the local instance it started is stopped
 
 
+@pytest.mark.slow
+def test_ray_engine_reports_a_bad_parameter_in_one_line(long_file, tmp_path, capsys):
+    """The transformers are built in a worker (the driver imports no torch): a bad parameter
+    stops the run before any unit is read, as the project's error, not Ray's wrapper with the
+    remote traceback, and the command line prints one line."""
+    pytest.importorskip("ray.data")
+    configs = tmp_path / "configs" / "features"
+    configs.mkdir(parents=True)
+    spec = {"aldmp": {**feature_specs(["aldmp"])["aldmp"], "n_basis": 0}}
+    (configs / "aldmp.yaml").write_text(__import__("yaml").safe_dump(spec))
+    out = tmp_path / "out.parquet"
+    with pytest.raises(ConfigError, match="n_basis") as info:
+        write_features(
+            long_file, out, engine="ray", num_cpus=2, progress=False, config_dir=configs.parent
+        )
+    assert type(info.value) is ConfigError and "Traceback" not in str(info.value)
+    assert not out.exists()
+    import ray
+
+    assert not ray.is_initialized()
+
+
+def test_planning_loads_no_compiled_code(long_file):
+    """A process that only plans (the driver of a Ray run) imports neither torch, numba nor
+    scikit-learn (about 250 MB beside the workers')."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from aldmp_torch.datasets.streaming import ParquetTrajectorySource\n"
+        "from aldmp_torch.streaming import feature_specs, write_features\n"
+        f"source = ParquetTrajectorySource({str(long_file)!r}, rows_per_unit=300)\n"
+        "assert len(source.units) > 1 and source.n_rows > 0\n"
+        "feature_specs(['aldmp', 'dmp'])\n"
+        "print(sorted({'torch', 'numba', 'sklearn'} & set(sys.modules)))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "[]"
+
+
+def test_project_errors_are_unwrapped_from_ray_errors():
+    """What Ray raises for a failed task (a class derived from its error and the cause's, or a
+    user-code error whose cause is the project's) gives back the project's own error."""
+    from aldmp_torch.streaming import _project_error
+
+    class RayError(Exception):
+        pass
+
+    class Wrapped(RayError, ConfigError):
+        def __init__(self, cause):
+            super().__init__(f"ray::task()\nTraceback ...\n{cause}")
+            self.cause = cause
+
+    cause = ConfigError("n_basis and n_speed_basis must be >= 1")
+    assert _project_error(Wrapped(cause), RayError) is cause
+    try:
+        try:
+            raise DataError("cannot read Parquet file x")
+        except DataError as exc:
+            raise RayError("UserCodeException") from exc
+    except RayError as chained:
+        assert isinstance(_project_error(chained, RayError), DataError)
+    assert _project_error(RayError("worker died"), RayError) is None
+
+
 # ---------------------------------------------------------------- one set of rules (load_long)
 
 
@@ -770,18 +836,20 @@ def test_changes_within_trajectories_chunk_by_chunk_as_on_the_merged_column():
 
 @pytest.mark.parametrize("dtype", [np.int32, np.int64])
 def test_run_starts_as_numpy(dtype):
-    """Planning's runs of equal ids by the one-pass kernel, as numpy's reference finds them."""
-    from aldmp_torch.datasets._gather import run_starts
+    """The runs of equal values by the one-pass kernel and by numpy (the reference, planning's),
+    as the definition gives them."""
+    from aldmp_torch.datasets._gather import run_starts, run_starts_reference
 
     rng = np.random.default_rng(4)
     for n in (1, 2, 3, 17, 1000):
         for p in (0.0, 0.05, 0.5, 1.0):
             codes = np.cumsum(rng.random(n) < p).astype(dtype) % 7 - 1  # -1: null codes too
-            expected = np.concatenate(([0], np.flatnonzero(codes[1:] != codes[:-1]) + 1))
-            got = run_starts(codes)
-            assert got.dtype == np.int64
-            np.testing.assert_array_equal(got, expected)
+            expected = [r for r in range(n) if r == 0 or codes[r] != codes[r - 1]]
+            for got in (run_starts(codes), run_starts_reference(codes)):
+                assert got.dtype == np.int64
+                np.testing.assert_array_equal(got, expected)
     assert run_starts(np.zeros(0, dtype)).size == 0
+    assert run_starts_reference(np.zeros(0, dtype)).size == 0
 
 
 def test_the_reader_decodes_into_its_pool(long_file, monkeypatch):

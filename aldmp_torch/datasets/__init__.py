@@ -9,18 +9,22 @@ trajectory id, row, sample): ``on_error="raise"`` raises a :class:`~aldmp_torch.
 listing them all, ``"skip"`` loads the good trajectories, warns once and lists the skipped ones in
 ``ts.metadata["skipped"]``.
 
-Loader modules (and the simulated data sets and time warps) are imported on first use.
+Loader modules (and the simulated data sets and time warps) are imported on first use, and so
+is :class:`TrajectorySet` (torch): the streaming reader and planning need neither.
 """
 
 from __future__ import annotations
 
 import importlib
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from aldmp_torch.datasets._paths import ENV_VAR, resolve_data_path
 from aldmp_torch.datasets._report import SkippedTrajectoriesWarning
-from aldmp_torch.datasets.trajectory_set import TrajectorySet, concat, find_sample_problems
+from aldmp_torch.datasets._samples import find_sample_problems
+
+if TYPE_CHECKING:
+    from aldmp_torch.datasets.trajectory_set import TrajectorySet, concat
 
 __all__ = [
     "TrajectorySet",
@@ -49,6 +53,9 @@ __all__ = [
 
 # public name -> "module:attribute" (module relative to this package), imported on first use
 _LAZY: dict[str, str] = {
+    # torch: imported on first use, so that the streaming reader (a Ray driver) needs none
+    "TrajectorySet": "trajectory_set:TrajectorySet",
+    "concat": "trajectory_set:concat",
     "load_long": "long_format:load_long",
     "load_csv": "long_format:load_csv",
     "load_parquet": "long_format:load_parquet",

@@ -9,16 +9,18 @@ rises within every trajectory), so that the checks need no further pass when the
 good. The numpy code in ``streaming.py`` stays the reference and finds
 the trajectories to report when a check fails.
 
-:func:`run_starts` finds the runs of equal ids of an id column (planning's pass over every
-file), in one pass without the temporaries of numpy's ``flatnonzero(codes[1:] != codes[:-1])``,
-its reference.
+:func:`run_starts` finds the runs of equal values of a column chunk (a batch's labels), in one
+pass without the temporaries of numpy's ``flatnonzero(codes[1:] != codes[:-1])``, its reference
+:func:`run_starts_reference`. Planning (the id column of every file) uses the reference: there it
+took the same time (0.58-0.72 s for the 10^6 benchmark set either way, reading dominates), and a
+process that only plans (the driver of a Ray run) then loads neither numba nor torch.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["put_rows", "run_starts"]
+__all__ = ["put_rows", "run_starts", "run_starts_reference"]
 
 
 def _put_rows_py(a, b, c, m, j, out, starts, lengths, row0, rising):  # pragma: no cover - jitted
@@ -174,6 +176,16 @@ def _run_starts_py(codes):  # pragma: no cover - jitted
             out[q] = r
             q += 1
     return out
+
+
+def run_starts_reference(codes: np.ndarray) -> np.ndarray:
+    """First rows (int64, rising) of the runs of equal values of a 1-D array, by numpy: 0 and
+    every ``r`` with ``codes[r] != codes[r - 1]``; an empty array has none. The reference of
+    :func:`run_starts`; it imports no compiled code."""
+    if codes.shape[0] == 0:
+        return np.zeros(0, dtype=np.int64)
+    changes = np.flatnonzero(codes[1:] != codes[:-1]).astype(np.int64, copy=False) + 1
+    return np.concatenate((np.zeros(1, dtype=np.int64), changes))
 
 
 _runs_kernel = None

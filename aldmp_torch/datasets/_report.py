@@ -13,13 +13,15 @@ import dataclasses
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from aldmp_torch.datasets._samples import find_sample_problems
-from aldmp_torch.datasets.trajectory_set import TrajectorySet
 from aldmp_torch.errors import DataError, TrajectoryProblem, check_on_error
+
+if TYPE_CHECKING:  # torch, imported where a set is built (a streaming reader needs none)
+    from aldmp_torch.datasets.trajectory_set import TrajectorySet
 
 __all__ = [
     "SkippedTrajectoriesWarning",
@@ -203,6 +205,8 @@ def build_set(
     timed = {c.timestamps is not None for c in candidates}
     if len(timed) > 1:
         raise DataError(f"{dataset}: some trajectories have timestamps and others not")
+    from aldmp_torch.datasets.trajectory_set import TrajectorySet
+
     return TrajectorySet(
         positions=[c.positions for c in good],
         timestamps=[c.timestamps for c in good] if timed != {False} else None,

@@ -2,22 +2,30 @@
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 import numpy as np
-import torch
 
 from aldmp_torch.errors import DataError
 
 __all__ = ["normalize_values", "as_float_array", "value_kind", "kind_dtype", "group_rows"]
 
 
+def _detached(x: Any) -> Any:
+    """A torch tensor as a numpy array, anything else unchanged. torch is not imported here: a
+    tensor exists only once torch is (the streaming reader and planning run without it)."""
+    torch = sys.modules.get("torch")
+    if torch is not None and isinstance(x, torch.Tensor):
+        return x.detach().cpu().numpy()
+    return x
+
+
 def normalize_values(values: Any, n: int, what: str) -> np.ndarray | None:
     """Labels or groups as an array of one kind: int64, float64, bool or str."""
     if values is None:
         return None
-    if isinstance(values, torch.Tensor):
-        values = values.detach().cpu().numpy()
+    values = _detached(values)
     if isinstance(values, str) or not hasattr(values, "__len__"):
         raise DataError(f"{what} must be a sequence of length {n}, got {type(values).__name__}")
     if isinstance(values, np.ndarray):
@@ -56,9 +64,7 @@ def normalize_values(values: Any, n: int, what: str) -> np.ndarray | None:
 
 def as_float_array(x: Any, what: str = "values") -> np.ndarray:
     """``x`` as a floating numpy array (float32 stays float32; ints become float64)."""
-    if isinstance(x, torch.Tensor):
-        x = x.detach().cpu().numpy()
-    arr = np.asarray(x)
+    arr = np.asarray(_detached(x))
     if arr.dtype.kind == "c":
         raise DataError(
             f"{what} are complex ({arr.dtype}); trajectories must be real-valued (take np.real "

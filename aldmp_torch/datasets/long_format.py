@@ -28,7 +28,7 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -37,9 +37,11 @@ from aldmp_torch.datasets._paths import package_resource
 from aldmp_torch.datasets._report import Candidate, build_set
 from aldmp_torch.datasets._samples import runs
 from aldmp_torch.datasets._values import group_rows
-from aldmp_torch.datasets.trajectory_set import TrajectorySet
 from aldmp_torch.errors import ConfigError, TrajectoryProblem, check_on_error
 from aldmp_torch.problems import Problem
+
+if TYPE_CHECKING:  # torch, imported where a set is built (a streaming reader needs none)
+    from aldmp_torch.datasets.trajectory_set import TrajectorySet
 
 __all__ = [
     "load_long",
@@ -614,6 +616,7 @@ def frame_to_set(frame: Any, *, coords: Sequence[str] | None = None) -> Trajecto
         When the frame lacks the id column or the chosen coordinates, or has rows without id.
     """
     from aldmp_torch.datasets._report import raise_problems
+    from aldmp_torch.datasets.trajectory_set import TrajectorySet
 
     has_time = "t" in frame.columns and bool(frame["t"].notna().any())
     candidates, file_problems, info = read_long_candidates(

@@ -66,12 +66,11 @@ import threading
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch
 
-from aldmp_torch.datasets._gather import put_rows
+from aldmp_torch.datasets._gather import put_rows, run_starts_reference
 from aldmp_torch.datasets._gather import run_starts as runs_of
 from aldmp_torch.datasets._report import apply_policy
 from aldmp_torch.datasets._samples import find_sample_problems
@@ -84,6 +83,9 @@ from aldmp_torch.datasets.long_format import (
 )
 from aldmp_torch.errors import ConfigError, DataError, TrajectoryProblem
 from aldmp_torch.problems import Problem
+
+if TYPE_CHECKING:  # torch only in to_padded: planning (a Ray driver) imports none
+    import torch
 
 __all__ = [
     "TrajectoryBatch",
@@ -149,13 +151,16 @@ class TrajectoryBatch:
 
     def to_padded(
         self,
-        dtype: torch.dtype = torch.float64,
+        dtype: torch.dtype | None = None,
         device: torch.device | str | None = None,
         time_dtype: torch.dtype | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor]:
         """``positions (B, K, d)``, ``timestamps (B, K)`` or None, ``lengths (B,)`` as tensors
-        (``time_dtype``, default ``dtype``: the timestamps' dtype). Positions already in
-        ``dtype`` on the CPU are a view of the batch's buffer, not a copy."""
+        in ``dtype`` (None: float64; ``time_dtype``, default ``dtype``: the timestamps' dtype).
+        Positions already in ``dtype`` on the CPU are a view of the batch's buffer, not a copy."""
+        import torch
+
+        dtype = torch.float64 if dtype is None else dtype
         pos = torch.from_numpy(self.padded_positions).to(dtype=dtype, device=device)
         tim = None
         if self.padded_timestamps is not None:
@@ -747,7 +752,7 @@ def _layout(
             if n == 0:
                 continue
             codes, values = _codes(chunk)
-            first = runs_of(codes)  # the runs: flatnonzero(codes[1:] != codes[:-1]) + 1
+            first = run_starts_reference(codes)  # numpy: planning loads no compiled code
             if values is None:
                 run = pa.array(codes[first])
             else:
