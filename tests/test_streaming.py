@@ -164,10 +164,14 @@ def test_written_features_equal_the_in_memory_transform(long_file, tmp_path, fea
     assert list(table.trajectory_id) == list(ts.ids)
     assert list(table.label) == list(ts.labels)
     assert (table.n_samples.to_numpy() == ts.lengths).all() and table.valid.all()
+    from aldmp_torch._specs import build
+
     specs = feature_specs(features)
     for name, transformer in build_transformers(specs, ts.dim).items():
-        expected = transformer.transform(ts)
-        columns = [f"{name}.{c}" for c in transformer.get_feature_names_out()]
+        estimator = build(specs[name]).fit(ts)  # the scikit-learn transformer of the same spec
+        assert type(estimator).__name__ == transformer.transformer_name
+        expected = estimator.transform(ts)
+        columns = [f"{name}.{c}" for c in estimator.get_feature_names_out()]
         np.testing.assert_array_equal(table[columns].to_numpy(), expected)
 
 
