@@ -191,7 +191,10 @@ elif job["kind"] == "experiment":
     out["accuracy"] = final["accuracy/aldmp/lin/r0.5/mean"]
 else:
     from aldmp_torch.streaming import write_features
-    if job["engine"] == "local":  # warm the kernel's compilation up outside the timing
+    if job["engine"] == "local":  # one-time costs outside the timing, as for the kernel's figure:
+        # the kernel's compilation (or cache load) and the reader's imports (pyarrow.dataset loads
+        # pandas, 0.2-0.3 s; before 8cfc0c5 scikit-learn had loaded it with the transformers)
+        import pyarrow.dataset  # noqa: F401
         from aldmp_torch.streaming import build_transformers, feature_specs
         tr = build_transformers(feature_specs(["aldmp"]), job["dim"])["aldmp"]
         tr.extract(np.cumsum(np.ones((4, 50, job["dim"])), axis=1))
