@@ -344,6 +344,9 @@ def _ray_tables(
         context = ray.data.DataContext.get_current()
         context.execution_options.preserve_order = True
         context.enable_progress_bars = False
+        # a worker's error as itself (Ray Data's UserCodeException would carry only its text:
+        # the cause does not survive the trip to the driver), so that _project_error finds it
+        context.raise_original_map_exception = True
         items = [{"unit": i} for i in range(len(source.units))]
         units = list(source.units)
 

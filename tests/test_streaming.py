@@ -260,6 +260,15 @@ def test_ray_engine_reports_a_bad_parameter_in_one_line(long_file, tmp_path, cap
     import ray
 
     assert not ray.is_initialized()
+    # an error in a unit's task (the worker's reader refuses an option the driver passed on)
+    from aldmp_torch.streaming import _ray_tables
+
+    source = ParquetTrajectorySource(long_file, rows_per_unit=300)
+    args = {"path": str(long_file), "coords": source.coord_names, "positions_dtype": "int8"}
+    with pytest.raises(ConfigError, match="positions_dtype") as info:
+        list(_ray_tables(source, args, feature_specs(["aldmp"]), address=None, num_cpus=2))
+    assert type(info.value) is ConfigError and "Traceback" not in str(info.value)
+    assert not ray.is_initialized()
 
 
 def test_planning_loads_no_compiled_code(long_file):
