@@ -565,30 +565,56 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+@contextlib.contextmanager
+def _quiet_ray_console() -> Iterator[None]:
+    """Ray Data's console log silenced for a run of the command line: its execution plans and,
+    when a map task fails, the task's remote traceback. Its log files (``ray-data.log`` under the
+    Ray session's ``logs`` folder) keep every record; what goes wrong ends the run as one
+    ``error:`` line (a project error) or Python's traceback (anything else)."""
+    import logging
+
+    try:
+        import ray.data  # noqa: F401  (configures its logger on import)
+    except ImportError:  # write_features says what to install
+        yield
+        return
+    handlers = [h for h in logging.getLogger("ray.data").handlers if h.get_name() == "console"]
+    levels = [h.level for h in handlers]
+    for handler in handlers:
+        handler.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        for handler, level in zip(handlers, levels, strict=True):
+            handler.setLevel(level)
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     """Console script ``aldmp-features``."""
     args = _parser().parse_args(argv)
     time_column = None if str(args.time_column).lower() == "none" else args.time_column
+    quiet = _quiet_ray_console() if args.engine == "ray" else contextlib.nullcontext()
     try:
-        summary = write_features(
-            args.input,
-            args.output,
-            features=args.features,
-            engine=args.engine,
-            address=args.address,
-            num_cpus=args.num_cpus,
-            progress=not args.no_progress,
-            batch_trajectories=args.batch_size,
-            coords=args.coords,
-            id_column=args.id_column,
-            time_column=time_column,
-            label_column=args.label_column,
-            group_column=args.group_column,
-            min_samples=args.min_samples,
-            dt=args.dt,
-            torch_threads=args.torch_threads,
-            workers=args.workers,
-        )
+        with quiet:
+            summary = write_features(
+                args.input,
+                args.output,
+                features=args.features,
+                engine=args.engine,
+                address=args.address,
+                num_cpus=args.num_cpus,
+                progress=not args.no_progress,
+                batch_trajectories=args.batch_size,
+                coords=args.coords,
+                id_column=args.id_column,
+                time_column=time_column,
+                label_column=args.label_column,
+                group_column=args.group_column,
+                min_samples=args.min_samples,
+                dt=args.dt,
+                torch_threads=args.torch_threads,
+                workers=args.workers,
+            )
     except ALDMPError as exc:
         _fail(str(exc))
     for problem in summary["file_problems"]:

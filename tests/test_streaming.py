@@ -271,6 +271,43 @@ def test_ray_engine_reports_a_bad_parameter_in_one_line(long_file, tmp_path, cap
     assert not ray.is_initialized()
 
 
+def _spoilt_value_column(tiny_set, folder):
+    """The tiny set in row groups of 300 rows with one data page of a coordinate column
+    overwritten: the footer and the id column read (planning works), that row group does not."""
+    path = folder / "spoilt.parquet"
+    tiny_set.to_parquet(path)
+    pq.write_table(pq.read_table(path), path, row_group_size=300)
+    meta = pq.ParquetFile(path).metadata
+    names = [meta.schema.column(j).name for j in range(meta.num_columns)]
+    chunk = meta.row_group(1).column(names.index(tiny_set.coord_names[0]))
+    raw = bytearray(path.read_bytes())
+    start = chunk.data_page_offset
+    raw[start + 8 : start + chunk.total_compressed_size - 4] = b"\xff" * (
+        chunk.total_compressed_size - 12
+    )
+    path.write_bytes(bytes(raw))
+    return path
+
+
+@pytest.mark.parametrize("engine", ["local", pytest.param("ray", marks=pytest.mark.slow)])
+def test_an_unreadable_row_group_is_one_error_line(tiny_set, tmp_path, capfd, engine):
+    """A file whose footer and ids read but whose values do not: exit 2 with one line
+    ``error: cannot read Parquet file ...`` (pyarrow's text spans lines), no traceback, Ray's
+    included (its console log is silenced for the command line; its log files keep it)."""
+    if engine == "ray":
+        pytest.importorskip("ray.data")
+    path = _spoilt_value_column(tiny_set, tmp_path)
+    argv = [str(path), str(tmp_path / "out.parquet"), "--no-progress", "--engine", engine]
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--num-cpus", "2"] if engine == "ray" else argv)
+    err = capfd.readouterr().err.strip()
+    assert exc.value.code == 2 and "Traceback" not in err
+    last = err.splitlines()[-1]
+    assert last.startswith(f"error: cannot read Parquet file {path}: ")
+    if engine == "local":
+        assert "\n" not in err
+
+
 def test_planning_loads_no_compiled_code(long_file):
     """A process that only plans (the driver of a Ray run) imports neither torch, numba nor
     scikit-learn (about 250 MB beside the workers')."""

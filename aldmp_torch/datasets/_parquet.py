@@ -28,6 +28,7 @@ __all__ = [
     "long_columns",
     "write_parquet",
     "read_parquet",
+    "unreadable",
     "FORMAT_VERSION",
     "RESERVED_COLUMNS",
     "SCHEMA_KEY",
@@ -152,6 +153,13 @@ def write_parquet(ts: Any, path: str | Path) -> Path:
     return path
 
 
+def unreadable(path: str | Path, exc: BaseException) -> DataError:
+    """The error for a Parquet file pyarrow cannot read (it raises several types), worded once
+    for every reader; pyarrow's text can span lines, the message is one line."""
+    reason = " ".join(str(exc).split())
+    return DataError(f"cannot read Parquet file {path}: {reason}")
+
+
 def read_parquet(cls: type, path: str | Path) -> Any:
     """Read a file written by :func:`write_parquet` into a ``cls`` (the container class)."""
     import pyarrow.parquet as pq
@@ -160,7 +168,7 @@ def read_parquet(cls: type, path: str | Path) -> Any:
     try:
         table = pq.read_table(path)
     except Exception as exc:  # pyarrow raises several types for unreadable files
-        raise DataError(f"cannot read Parquet file {path}: {exc}") from exc
+        raise unreadable(path, exc) from exc
     meta = table.schema.metadata or {}
     if SCHEMA_KEY not in meta:
         raise DataError(

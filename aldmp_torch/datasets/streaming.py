@@ -72,6 +72,7 @@ import numpy as np
 
 from aldmp_torch.datasets._gather import put_rows, run_starts_reference
 from aldmp_torch.datasets._gather import run_starts as runs_of
+from aldmp_torch.datasets._parquet import unreadable
 from aldmp_torch.datasets._report import apply_policy
 from aldmp_torch.datasets._samples import find_sample_problems
 from aldmp_torch.datasets.long_format import (
@@ -238,7 +239,7 @@ def _read_footer(path: str | Path) -> tuple[Any, Any]:
         file = pq.ParquetFile(path)
         return file.metadata, file.schema_arrow
     except Exception as exc:  # pyarrow raises several types for unreadable files
-        raise DataError(f"cannot read Parquet file {path}: {exc}") from exc
+        raise unreadable(path, exc) from exc
 
 
 @functools.lru_cache(maxsize=1)
@@ -316,7 +317,7 @@ def _scan(
                 memory_pool=read_memory_pool(),
             )
     except Exception as exc:  # pyarrow raises several types for unreadable files
-        raise DataError(f"cannot read Parquet file {path}: {exc}") from exc
+        raise unreadable(path, exc) from exc
 
 
 def _single(column: Any) -> Any:
