@@ -293,17 +293,14 @@ def _prepare(specs: Mapping[str, Mapping[str, Any]], n_dims: int) -> np.dtype | 
 def _project_error(exc: BaseException, wrapper: type) -> ALDMPError | None:
     """The project error that made a Ray task fail, or None. Ray raises it wrapped (``wrapper``,
     Ray's ``RayError``, in a class derived from both whose text holds the remote traceback);
-    the original is its ``cause`` (or ``__cause__``)."""
-    seen: set[int] = set()
-    todo: list[Any] = [exc]
-    while todo:
-        e = todo.pop(0)
-        if not isinstance(e, BaseException) or id(e) in seen:
-            continue
-        seen.add(id(e))
+    the original is its ``cause`` (else ``__cause__``)."""
+    e: Any = exc
+    for _ in range(8):  # a few wrappers deep at most
         if isinstance(e, ALDMPError) and not isinstance(e, wrapper):
             return e
-        todo += [getattr(e, "cause", None), e.__cause__, e.__context__]
+        e = getattr(e, "cause", None) or getattr(e, "__cause__", None)
+        if not isinstance(e, BaseException):
+            return None
     return None
 
 
