@@ -290,18 +290,27 @@ def _spoilt_value_column(tiny_set, folder):
 
 
 @pytest.mark.parametrize("engine", ["local", pytest.param("ray", marks=pytest.mark.slow)])
-def test_an_unreadable_row_group_is_one_error_line(tiny_set, tmp_path, capfd, engine):
+def test_an_unreadable_row_group_is_one_error_line(tiny_set, tmp_path, engine):
     """A file whose footer and ids read but whose values do not: exit 2 with one line
     ``error: cannot read Parquet file ...`` (pyarrow's text spans lines), no traceback, Ray's
-    included (its console log is silenced for the command line; its log files keep it)."""
+    included (its console log is silenced for the command line; its log files keep it).
+
+    The command runs in a process of its own, as a user runs it: in pytest's process, logging
+    handlers that Ray set up during an earlier test write to that test's closed capture stream,
+    and logging's report of that ("--- Logging error --- Traceback ...") lands in this one."""
+    import subprocess
+    import sys
+
     if engine == "ray":
         pytest.importorskip("ray.data")
     path = _spoilt_value_column(tiny_set, tmp_path)
     argv = [str(path), str(tmp_path / "out.parquet"), "--no-progress", "--engine", engine]
-    with pytest.raises(SystemExit) as exc:
-        main([*argv, "--num-cpus", "2"] if engine == "ray" else argv)
-    err = capfd.readouterr().err.strip()
-    assert exc.value.code == 2 and "Traceback" not in err
+    argv += ["--num-cpus", "2"] if engine == "ray" else []
+    done = subprocess.run(
+        [sys.executable, "-m", "aldmp_torch.streaming", *argv], capture_output=True, text=True
+    )
+    err = done.stderr.strip()
+    assert done.returncode == 2 and "Traceback" not in err
     last = err.splitlines()[-1]
     assert last.startswith(f"error: cannot read Parquet file {path}: ")
     if engine == "local":
