@@ -40,7 +40,7 @@ def main(argv=None) -> None:
 
     @njit
     def run(smov, t, lengths, centers, widths, alpha_x, reg, v):
-        scratch = speed_scratch(centers.shape[0], smov.shape[1])
+        scratch = speed_scratch(centers, widths, np.finfo(t.dtype).eps, smov.shape[1])
         ok = 0
         for b in range(smov.shape[0]):
             n = lengths[b]

@@ -247,10 +247,11 @@ def test_speed_solve_reports_a_matrix_it_cannot_factor():
     smov = np.array([0.0, 0.5, np.nan, 1.0])
     out = np.full((1, 5), 7.0)
     args = (np.zeros((1, 1)), 0, False, 0.1, 4, 1.0, c.numpy(), basis_widths(c).numpy(), 2.0, 1e-8)
-    assert not speed_weights(smov, *args, speed_scratch(5, 4), out)
+    scratch = speed_scratch(c.numpy(), basis_widths(c).numpy(), np.finfo(np.float64).eps, 4)
+    assert not speed_weights(smov, *args, scratch, out)
     assert (out == 7.0).all()
     smov[2] = 0.75
-    assert speed_weights(smov, *args, speed_scratch(5, 4), out)
+    assert speed_weights(smov, *args, scratch, out)
     assert np.isfinite(out).all()
 
 
@@ -276,7 +277,8 @@ def test_speed_basis_sums_match_the_softmax(m, alpha_x, dtype):
     c = basis_centers(m, alpha_x)
     out = np.empty((1, m))
     args = (t, 0, True, 0.0, k, smov[-1], c.numpy(), basis_widths(c).numpy(), alpha_x, 1e-8)
-    assert speed_weights(smov, *args, speed_scratch(m, k), out)
+    scratch = speed_scratch(c.numpy(), basis_widths(c).numpy(), np.finfo(dtype).eps, k)
+    assert speed_weights(smov, *args, scratch, out)
     cfg = ALDMPConfig(n_speed_basis=m, alpha_x=alpha_x)
     s, ct = torch.tensor(smov)[None], torch.tensor(t).double()
     ref = _fit_speed(s, ct, torch.tensor([k]), s[:, -1], cfg)
@@ -364,6 +366,7 @@ def test_band_solve_equals_a_dense_ridge_solve(m, q):
     an extended matrix for the window's half bandwidth) against numpy's dense solve of the same
     ridge system, with garbage in the band entries outside the matrix."""
     from aldmp_torch.primitives._uniform_kernel import _band_solve, speed_scratch
+    from aldmp_torch.primitives.basis import basis_centers, basis_widths
 
     q = min(q, m - 1)
     rng = np.random.default_rng(m * 10 + q)
@@ -373,7 +376,8 @@ def test_band_solve_equals_a_dense_ridge_solve(m, q):
     g = a.T @ a
     g[np.abs(i[:, None] - i[None]) > q] = 0.0
     f = rng.normal(size=m)
-    band, rhs = speed_scratch(m, 4)[:2]
+    c = basis_centers(m, 2.0)
+    band, rhs = speed_scratch(c.numpy(), basis_widths(c).numpy(), 1e-16, 4)[:2]
     band[:] = rng.normal(size=band.shape) * 1e3
     rhs[:] = rng.normal(size=rhs.shape) * 1e3
     for o in range(q + 1):

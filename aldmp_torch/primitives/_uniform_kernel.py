@@ -162,11 +162,10 @@ def uniform_targets(
     cp = np.empty(k_pad)
     first = np.empty(d)
     last = np.empty(d)
-    n_speed = centers.shape[0]
     grid = np.empty(n_out)
     for q in range(n_out):
         grid[q] = q / (n_out - 1)
-    speed_buf = speed_scratch(n_speed, k_pad if want_speed else 0)
+    speed_buf = speed_scratch(centers, widths, np.finfo(t.dtype).eps, k_pad if want_speed else 0)
     for b in range(lo, hi):
         n = lengths[b]
         status[b] = STATUS_DEFER
@@ -443,12 +442,21 @@ def negligible_logit(eps, m):
 
 
 @kernel_jit
-def speed_scratch(m, k):
-    """The scratch arrays of :func:`speed_weights` for ``m`` basis functions and ``k`` samples,
-    one tuple (allocate once, reuse for every trajectory)."""
+def speed_scratch(centers, widths, eps, k):
+    """The scratch arrays of :func:`speed_weights` for the speed basis ``centers``, ``widths``
+    (M,), data of machine epsilon ``eps`` (the dtype of the timestamps :func:`speed_weights`
+    is given) and ``k`` samples, one tuple: allocate once, reuse for every trajectory fitted
+    with that basis and dtype. It holds ``lim``, where each basis function matters
+    (:func:`speed_weights`), which depends on nothing else."""
+    m = centers.shape[0]
     w = max(m, _BAND)
+    lim = np.empty((2, m))
+    cut = -negligible_logit(eps, m)
+    for i in range(m):
+        reach = math.sqrt(cut / widths[i])
+        lim[0, i], lim[1, i] = centers[i] - reach, centers[i] + reach
     return (
-        np.empty((w, m + _BAND)),  # band: the normal matrix, then its Cholesky factor
+        np.empty((w, m + _BAND)),  # band: the normal matrix, then its L D L^T factors
         np.empty(m + _BAND),  # rhs: right-hand side, then the solution
         np.empty((m, k)),  # basis: per basis function (runs)
         np.empty(_BAND * k + _PAD),  # vals: the windows' basis terms, a function at a time
@@ -457,7 +465,7 @@ def speed_scratch(m, k):
         np.empty(_BAND * k, dtype=np.int64),  # bits: exponent bits of the exponentials
         np.empty((2, m), dtype=np.int64),  # span: the runs (windows: offsets in vals)
         np.empty(max(k, m) + 1, dtype=np.int64),  # start: the runs of the windows
-        np.empty((2, m)),  # lim: where each basis function matters
+        lim,  # where each basis function matters: c_i -+ sqrt(cut / h_i)
     )
 
 
@@ -491,7 +499,7 @@ def speed_weights(
     ``u`` in [0, 1], between two centres has logit ``-2 u^2`` for ``c_i``; with M = 1 the logit
     is ``-(1 - x)^2 > -1``. So the softmax needs no shift by its maximum, and a sum below 0.13
     (which the basis cannot give) is deferred. Two basis functions meet only where both matter,
-    so the normal matrix is banded; it is factored (Cholesky) and solved in its band.
+    so the normal matrix is banded; it is factored (``L D L^T``) and solved in its band.
 
     Where the basis functions that matter at any phase fit in a window of ``_BAND`` (float32
     data and M = 20, alpha_x = 2: at most 7), each sample gets the window that starts at its
@@ -504,8 +512,9 @@ def speed_weights(
     softmax in the data's dtype), so the basis is the same to float32 rounding; the sums, the
     normal matrix, the factorisation and the solves stay float64.
 
-    ``scratch`` is :func:`speed_scratch` ``(M, K)``. Returns False (and writes nothing) when a
-    sum of basis terms is below 0.13, the Cholesky factorisation meets a non-positive pivot or
+    ``scratch`` is :func:`speed_scratch` of ``centers``, ``widths``, the eps of ``t.dtype`` and
+    ``K`` (its ``lim`` is that basis's and dtype's). Returns False (and writes nothing) when a
+    sum of basis terms is below 0.13, the factorisation meets a non-positive pivot or
     the solution is not finite; the inputs are checked beforehand, so none of these should
     happen.
     """
@@ -513,9 +522,7 @@ def speed_weights(
     m = centers.shape[0]
     if not alpha_x <= 700.0:  # the phase would underflow (exp_into's range): torch decides
         return False
-    eps = np.finfo(t.dtype).eps
-    single = eps > 1e-10  # float32 data
-    cut = -negligible_logit(eps, m)
+    single = np.finfo(t.dtype).eps > 1e-10  # float32 data
     arg, xk, target = work[0], work[1], work[2]
     per_length = -alpha_x / length
     for k in range(n):
@@ -539,9 +546,6 @@ def speed_weights(
         for k in range(n - 1):
             ys[k] = ((sk[k + 1] - sk[k]) * rate - 1.0) / xs[k]
         ys[n - 1] = ((sk[n - 1] - sk[n - 2]) * rate - 1.0) / xs[n - 1]
-    for i in range(m):
-        reach = math.sqrt(cut / widths[i])
-        lim[0, i], lim[1, i] = centers[i] - reach, centers[i] + reach
     q = -1
     if m >= _BAND:
         q = _band_normal_equations(
@@ -604,8 +608,9 @@ def _band_normal_equations(
     for w in range(nw - 1):  # window w takes the samples above lim[0, w] after window w - 1
         start[w] = k
         down = lim[0, w]
-        while k < n and xk[k] > down:
-            k += 1
+        while k + 8 <= n and xk[k + 7] > down:  # whole blocks of 8 above it
+            k += 8
+        k += _count_above(xk, k, min(k + 8, n), down)
     start[nw - 1] = k
     start[nw] = n
     q = 0
@@ -639,6 +644,17 @@ def _band_normal_equations(
     if good != n:  # a sum of basis terms below 0.13
         return -2
     return _BAND - 1
+
+
+@kernel_jit(inline="always")
+def _count_above(xk, lo, hi, down):
+    """How many of ``xk[lo:hi]`` are above ``down``: for the falling phases, the length of the
+    run from ``lo`` that is above it (a branch-free count, which vectorises)."""
+    xr = xk[lo:hi]
+    count = 0
+    for j in range(hi - lo):
+        count += xr[j] > down
+    return count
 
 
 @kernel_jit(fastmath={"contract"})
@@ -849,11 +865,14 @@ def _band_solve(band, rhs, m, q, regularization):
     """Solve ``(G + lam I) v = rhs`` in place (``v`` in ``rhs``) for the symmetric ``G`` of half
     bandwidth ``q`` stored by diagonals, ``band[o, i] = G[i, i + o]``; ``lam`` is
     ``regularization`` times the mean diagonal (at least 1e-12), as the torch reference's.
-    Banded Cholesky, right-looking (column ``j`` of the factor, then the update of the rows
-    below it: independent multiply-adds), overwriting the band: ``L[i, j]`` in
-    ``band[i - j, j]``, ``1 / L[i, i]`` on the diagonal so that the sweeps multiply; then the two
-    triangular solves. ``band`` and ``rhs`` need ``m + q`` columns (:func:`speed_scratch`).
-    False on a non-positive pivot or a solution that is not finite.
+
+    Banded ``L D L^T`` factorisation (no square roots), right-looking: column ``j`` (pivot
+    ``D[j]``, then ``L[j + o, j]``), then the update of the rows below it (independent
+    multiply-adds), overwriting the band: ``L[i, j]`` in ``band[i - j, j]``, ``1 / D[j]`` on the
+    diagonal; then the unit triangular solves around the scaling by ``1 / D``. The chain from one
+    pivot to the next is a division and two multiply-adds (a Cholesky factor adds a square root
+    to it). ``band`` and ``rhs`` need ``m + q`` columns (:func:`speed_scratch`). False on a
+    non-positive pivot or a solution that is not finite.
     """
     trace = 0.0
     for i in range(m):
@@ -874,48 +893,46 @@ def _band_solve(band, rhs, m, q, regularization):
             d = band[0, j]
             if not d > 0.0:
                 return False
-            r = 1.0 / math.sqrt(d)
-            band[0, j] = r
-            for o in range(1, _BAND):
-                band[o, j] *= r
+            inv = 1.0 / d
+            band[0, j] = inv
             for o1 in range(1, _BAND):
-                l1 = band[o1, j]
+                l1 = band[o1, j] * inv
                 for o2 in range(o1, _BAND):
                     band[o2 - o1, j + o1] -= l1 * band[o2, j]
+                band[o1, j] = l1
         for j in range(m):
-            z = rhs[j] * band[0, j]
-            rhs[j] = z
+            z = rhs[j]
             for o in range(1, _BAND):
                 rhs[j + o] -= band[o, j] * z
+            rhs[j] = z * band[0, j]
         for i in range(m - 1, -1, -1):
             acc = rhs[i]
             for o in range(_BAND - 1, 0, -1):
                 acc -= band[o, i] * rhs[i + o]
-            rhs[i] = acc * band[0, i]
+            rhs[i] = acc
     else:
         for j in range(m):  # right-looking: column j of L, then the update of what follows
             d = band[0, j]
             if not d > 0.0:
                 return False
-            r = 1.0 / math.sqrt(d)
-            band[0, j] = r
+            inv = 1.0 / d
+            band[0, j] = inv
             top = min(q, m - 1 - j)
-            for o in range(1, top + 1):
-                band[o, j] *= r
             for o1 in range(1, top + 1):
-                l1 = band[o1, j]
+                l1 = band[o1, j] * inv
                 for o2 in range(o1, top + 1):
                     band[o2 - o1, j + o1] -= l1 * band[o2, j]
-        for j in range(m):  # forward: L z = rhs, a column at a time
-            z = rhs[j] * band[0, j]
-            rhs[j] = z
+                band[o1, j] = l1
+        for j in range(m):  # forward: L z = rhs, a column at a time, then z / D
+            z = rhs[j]
             for o in range(1, min(q, m - 1 - j) + 1):
                 rhs[j + o] -= band[o, j] * z
-        for i in range(m - 1, -1, -1):  # backward: L^T v = z, the newest term last
+            rhs[j] = z * band[0, j]
+        for i in range(m - 1, -1, -1):  # backward: L^T v = z / D, the newest term last
             acc = rhs[i]
             for o in range(min(q, m - 1 - i), 0, -1):
                 acc -= band[o, i] * rhs[i + o]
-            rhs[i] = acc * band[0, i]
+            rhs[i] = acc
     for i in range(m):
         if not math.isfinite(rhs[i]):
             return False
