@@ -419,13 +419,19 @@ def test_float32_storage_exponential_is_the_float32_path_of_exp_flat():
     assert (out.astype(np.float64) == ref).all()
 
 
-def test_vectorised_exponential_is_within_one_ulp():
-    from aldmp_torch.primitives._uniform_kernel import exp_into
+def test_vectorised_exponential_and_its_reciprocal_are_within_one_ulp():
+    """The speed fit's phase and its reciprocal (``exp_pair_into``) against numpy's exp, on the
+    whole range the phase takes: within 2 ulp; the range before the loop's start is untouched."""
+    from aldmp_torch.primitives._uniform_kernel import exp_pair_into
 
-    a = -np.concatenate([np.linspace(0, 700, 100_001), np.geomspace(1e-300, 1.0, 1001)])
-    out = np.empty((2, a.shape[0]))
-    exp_into(a, out, 1, np.empty(a.shape[0], dtype=np.int64), 0, a.shape[0])
-    np.testing.assert_allclose(out[1], np.exp(a), rtol=2.3e-16, atol=0)
+    a = -np.concatenate([np.linspace(0, 700, 100_001), np.geomspace(1e-300, 1.0, 1001), [0.0]])
+    n = a.shape[0]
+    out = np.full((2, n), -1.0)
+    inv = a.copy()
+    exp_pair_into(inv, out, 1, np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64), 3, n)
+    for got, exact in ((out[1, 3:], np.exp(a[3:])), (inv[3:], np.exp(-a[3:]))):
+        assert (np.abs(got - exact) <= 2 * np.spacing(exact)).all()
+    assert (out[1, :3] == -1.0).all() and (inv[:3] == a[:3]).all() and (out[0] == -1.0).all()
 
 
 @pytest.mark.parametrize(

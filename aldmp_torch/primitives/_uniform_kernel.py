@@ -361,26 +361,59 @@ def _exp_parts_f32(x):
     return p, (ni + _BIAS_F32) << _SHIFT_F32
 
 
+@kernel_jit(fastmath={"contract"}, inline="always")
+def _exp_pair_parts(x):
+    """``exp(x) = p * 2^n`` and ``exp(-x) = p' * 2^-n`` for ``-700 < x <= 0``, from one range
+    reduction (that of :func:`_exp_parts`): the Taylor polynomial of degree 13 split into its
+    even and odd parts, ``E(r^2) +- r O(r^2)`` (the same terms, so the same truncation below
+    1e-17 relative; ``E >= 1 > r O`` here, so the difference loses no digits). The exponent
+    bits of both powers of two."""
+    ni = -np.int64(0.5 - x * _LOG2E)  # round half up (x <= 0): truncation of a positive
+    nf = float(ni)
+    r = (x - nf * _LN2_HI) - nf * _LN2_LO
+    s = r * r
+    e = 1.0 / 479001600.0
+    e = e * s + 1.0 / 3628800.0
+    e = e * s + 1.0 / 40320.0
+    e = e * s + 1.0 / 720.0
+    e = e * s + 1.0 / 24.0
+    e = e * s + 0.5
+    e = e * s + 1.0
+    o = 1.0 / 6227020800.0
+    o = o * s + 1.0 / 39916800.0
+    o = o * s + 1.0 / 362880.0
+    o = o * s + 1.0 / 5040.0
+    o = o * s + 1.0 / 120.0
+    o = o * s + 1.0 / 6.0
+    o = o * s + 1.0
+    ro = r * o
+    return e + ro, (ni + 1023) << 52, e - ro, (1023 - ni) << 52
+
+
 @kernel_jit(fastmath={"contract"})
-def exp_into(a, out, row, bits, lo, hi):
-    """``out[row, k] = exp(a[k])`` for ``lo <= k < hi``, ``-700 < a[k] <= 0``; ``out`` is 2-D
-    and is not ``a``.
+def exp_pair_into(a, out, row, up, down, lo, hi):
+    """``out[row, k] = exp(a[k])`` and, in place, ``a[k] = exp(-a[k])`` for ``lo <= k < hi``,
+    ``-700 < a[k] <= 0``; ``out`` is 2-D and is not ``a``.
 
     Written so that LLVM vectorises it (``math.exp`` is a scalar library call, about 4x slower
-    per value here): the polynomial of :func:`_exp_parts`, and ``2^n`` built in the exponent
-    bits of a float64 (``bits``, int64 scratch of length >= hi). Within 1 ulp of ``math.exp``
-    on that range (tests/test_uniform_kernel.py).
+    per value here): the polynomials of :func:`_exp_pair_parts`, and the powers of two built in
+    the exponent bits of a float64 (``up``, ``down``: int64 scratch of length >= hi). Both
+    within 2 ulp of numpy's exp on that range (3.2e-16 relative; tests/test_uniform_kernel.py).
+    The speed fit's phase and its reciprocal (eq. 24; the targets of eq. 28 divide by the
+    phase): one range reduction, and a product in place of a division a sample.
     """
     for k in range(lo, hi):
-        out[row, k], bits[k] = _exp_parts(a[k])
-    scale = bits.view(np.float64)
+        out[row, k], up[k], a[k], down[k] = _exp_pair_parts(a[k])
+    scale_up = up.view(np.float64)
+    scale_down = down.view(np.float64)
     for k in range(lo, hi):
-        out[row, k] *= scale[k]
+        out[row, k] *= scale_up[k]
+        a[k] *= scale_down[k]
 
 
 @kernel_jit(fastmath={"contract"})
 def exp_flat(a, bits, n, single):
-    """``a[k] = exp(a[k])`` in place for ``k < n``, ``-700 < a[k] <= 0`` (as :func:`exp_into`);
+    """``a[k] = exp(a[k])`` in place for ``k < n``, ``-700 < a[k] <= 0`` (as :func:`exp_pair_into`);
     with ``single``, ``exp(float32(a[k]))`` in float32 arithmetic (:func:`_exp_parts_f32`,
     ``-87 < a[k]``), within 2 ulp of float32 of its exact value (tests/test_uniform_kernel.py).
     ``bits``: int64 scratch of length >= n."""
@@ -520,32 +553,33 @@ def speed_weights(
     """
     band, rhs, basis, vals, vals32, work, bits, span, start, lim = scratch
     m = centers.shape[0]
-    if not alpha_x <= 700.0:  # the phase would underflow (exp_into's range): torch decides
+    if not alpha_x <= 700.0:  # the phase would underflow (exp_pair_into's range): torch decides
         return False
     single = np.finfo(t.dtype).eps > 1e-10  # float32 data
     arg, xk, target = work[0], work[1], work[2]
     per_length = -alpha_x / length
     for k in range(n):
         arg[k] = smov[k] * per_length
-    exp_into(arg, work, 1, bits, 0, n)  # the phase, eq. (24), in xk
+    # The phase, eq. (24), in xk and its reciprocal (exp of the opposite) in arg.
+    exp_pair_into(arg, work, 1, bits[:n], bits[n : 2 * n], 0, n)
     # Sample k < n - 1 starts segment k; the last repeats segment n - 2. Views from 0 up and
     # no branch in the loops, so that they vectorise.
-    sk, xs, ys = smov[:n], xk[:n], target[:n]
+    sk, ix, ys = smov[:n], arg[:n], target[:n]
     if has_t:
         tb = t[b, :n]
         for k in range(n - 1):
             dt_k = tb[k + 1] - tb[k]
             dt_k = dt_k if dt_k > 1e-300 else 1e-300
-            ys[k] = ((sk[k + 1] - sk[k]) / dt_k - 1.0) / xs[k]
+            ys[k] = ((sk[k + 1] - sk[k]) / dt_k - 1.0) * ix[k]
         dt_k = tb[n - 1] - tb[n - 2]
         dt_k = dt_k if dt_k > 1e-300 else 1e-300
-        ys[n - 1] = ((sk[n - 1] - sk[n - 2]) / dt_k - 1.0) / xs[n - 1]
+        ys[n - 1] = ((sk[n - 1] - sk[n - 2]) / dt_k - 1.0) * ix[n - 1]
     else:  # one step: times its reciprocal (a division a sample is the pass's cost)
         dt_k = dt if dt > 1e-300 else 1e-300
         rate = 1.0 / dt_k
         for k in range(n - 1):
-            ys[k] = ((sk[k + 1] - sk[k]) * rate - 1.0) / xs[k]
-        ys[n - 1] = ((sk[n - 1] - sk[n - 2]) * rate - 1.0) / xs[n - 1]
+            ys[k] = ((sk[k + 1] - sk[k]) * rate - 1.0) * ix[k]
+        ys[n - 1] = ((sk[n - 1] - sk[n - 2]) * rate - 1.0) * ix[n - 1]
     q = -1
     if m >= _BAND:
         q = _band_normal_equations(
