@@ -419,7 +419,7 @@ def test_float32_storage_exponential_is_the_float32_path_of_exp_flat():
     assert (out.astype(np.float64) == ref).all()
 
 
-def test_vectorised_exponential_and_its_reciprocal_are_within_one_ulp():
+def test_vectorised_exponential_and_its_reciprocal_are_within_two_ulp():
     """The speed fit's phase and its reciprocal (``exp_pair_into``) against numpy's exp, on the
     whole range the phase takes: within 2 ulp; the range before the loop's start is untouched."""
     from aldmp_torch.primitives._uniform_kernel import exp_pair_into

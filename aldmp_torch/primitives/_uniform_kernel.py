@@ -642,7 +642,9 @@ def _band_normal_equations(
     for w in range(nw - 1):  # window w takes the samples above lim[0, w] after window w - 1
         start[w] = k
         down = lim[0, w]
-        while k + 8 <= n and xk[k + 7] > down:  # whole blocks of 8 above it
+        # The phases fall along the samples: whole blocks of 8 above it, then the count of
+        # those above it in the next block (its first ones).
+        while k + 8 <= n and xk[k + 7] > down:
             k += 8
         k += _count_above(xk, k, min(k + 8, n), down)
     start[nw - 1] = k
