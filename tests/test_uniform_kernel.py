@@ -286,6 +286,47 @@ def test_speed_basis_sums_match_the_softmax(m, alpha_x, dtype):
     torch.testing.assert_close(torch.tensor(out), ref, rtol=tol, atol=tol * float(ref.abs().max()))
 
 
+@pytest.mark.parametrize("wider", [1.0, 16.0])
+def test_speed_fit_of_the_runs_equals_a_dense_ridge_solve(wider):
+    """The per-basis-function path of the speed fit (float64 data: the window is too narrow)
+    against a dense float64 ridge solve of eq. (28) with the same basis, both for a half
+    bandwidth its one-pass sums cover (the default basis) and for a wider one that takes a dot
+    product a pair (widths / 16)."""
+    from aldmp_torch.primitives._uniform_kernel import (
+        _QMAX,
+        negligible_logit,
+        speed_scratch,
+        speed_weights,
+    )
+    from aldmp_torch.primitives.basis import basis_centers, basis_widths
+
+    m, alpha_x, k = 20, 2.0, 180
+    rng = np.random.default_rng(7)
+    smov = np.concatenate([[0.0], np.cumsum(rng.uniform(0.0, 0.02, k - 1))])
+    t = np.cumsum(rng.uniform(0.01, 0.03, k))[None]
+    c = basis_centers(m, alpha_x).numpy()
+    h = basis_widths(basis_centers(m, alpha_x)).numpy() / wider
+    out = np.empty((1, m))
+    scratch = speed_scratch(c, h, np.finfo(np.float64).eps, k)
+    reg = 1e-4  # a ridge that keeps the system well conditioned: the comparison is of the sums
+    assert speed_weights(smov, t, 0, True, 0.0, k, smov[-1], c, h, alpha_x, reg, scratch, out)
+    # which sums ran: the farthest pair of basis functions whose ranges overlap
+    reach = np.sqrt(-negligible_logit(float(np.finfo(np.float64).eps), m) / h)
+    x = np.exp(-alpha_x * smov / smov[-1])
+    inside = (x[:, None] > c - reach) & (x[:, None] < c + reach)  # (k, m)
+    both = inside.T.astype(int) @ inside.astype(int)
+    q = max(j - i for i in range(m) for j in range(i, m) if both[i, j])
+    assert (q <= _QMAX) == (wider == 1.0)
+    phi = np.exp(-h * (x[:, None] - c) ** 2)
+    psi = phi / phi.sum(axis=1, keepdims=True)
+    speed = np.diff(smov) / np.diff(t[0])
+    target = (np.append(speed, speed[-1]) - 1.0) / x
+    g = psi.T @ psi
+    lam = max(reg * np.trace(g) / m, 1e-12)
+    ref = np.linalg.solve(g + lam * np.eye(m), psi.T @ target)
+    np.testing.assert_allclose(out[0], ref, rtol=0, atol=1e-11 * np.abs(ref).max())
+
+
 @pytest.mark.parametrize("eps", [float(np.finfo(np.float64).eps), float(np.finfo(np.float32).eps)])
 @pytest.mark.parametrize("alpha_x", [0.5, 2.0, 8.0, 40.0])
 @pytest.mark.parametrize("m", [1, 2, 5, 7, 8, 20, 60])

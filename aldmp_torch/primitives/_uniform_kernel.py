@@ -316,6 +316,9 @@ _BAND = 7
 #: Lanes of the sums' vectorised loop: each window's run is rounded up to a multiple of it
 #: (:func:`_window_sums`), so the scratch arrays hold this many entries past their data.
 _PAD = 4
+#: The largest half bandwidth of the sums of :func:`_run_normal_equations` done in one pass a
+#: basis function (float64 data and M = 20, alpha_x = 2: 9); wider bands take a dot product a pair.
+_QMAX = 10
 
 
 @kernel_jit(fastmath={"contract"}, inline="always")
@@ -402,13 +405,16 @@ def exp_pair_into(a, out, row, up, down, lo, hi):
     The speed fit's phase and its reciprocal (eq. 24; the targets of eq. 28 divide by the
     phase): one range reduction, and a product in place of a division a sample.
     """
-    for k in range(lo, hi):
-        out[row, k], up[k], a[k], down[k] = _exp_pair_parts(a[k])
-    scale_up = up.view(np.float64)
-    scale_down = down.view(np.float64)
-    for k in range(lo, hi):
-        out[row, k] *= scale_up[k]
-        a[k] *= scale_down[k]
+    # Views indexed from 0 up: indices from a run-time ``lo`` would each be checked for
+    # numba's wraparound of negative indices, which keeps LLVM from vectorising the loops.
+    o, x, u, d = out[row, lo:hi], a[lo:hi], up[lo:hi], down[lo:hi]
+    for k in range(hi - lo):
+        o[k], u[k], x[k], d[k] = _exp_pair_parts(x[k])
+    scale_up = u.view(np.float64)
+    scale_down = d.view(np.float64)
+    for k in range(hi - lo):
+        o[k] *= scale_up[k]
+        x[k] *= scale_down[k]
 
 
 @kernel_jit(fastmath={"contract"})
@@ -437,27 +443,30 @@ def exp_flat(a, bits, n, single):
 def gaussian_into(x, c, h, out, row, bits, total, lo, hi, single):
     """``out[row, k] = exp(-h (x[k] - c)^2)`` as :func:`exp_flat` (the logit must be above
     -700, or -87 with ``single``), added to ``total[k]``, for ``lo <= k < hi``: one basis
-    function of eqs. (25)-(26) over a run of samples."""
+    function of eqs. (25)-(26) over a run of samples. Views indexed from 0 up, as in
+    :func:`exp_pair_into` (3x faster than indices from ``lo``)."""
+    xs, o, ts = x[lo:hi], out[row, lo:hi], total[lo:hi]
     if single:
-        bits32 = bits.view(np.int32)
-        for k in range(lo, hi):
-            e = x[k] - c
+        bits32 = bits[: hi - lo].view(np.int32)
+        for k in range(hi - lo):
+            e = xs[k] - c
             p, bits32[k] = _exp_parts_f32(np.float32(-h * (e * e)))
-            out[row, k] = p
+            o[k] = p
         scale32 = bits32.view(np.float32)
-        for k in range(lo, hi):
-            value = out[row, k] * scale32[k]
-            out[row, k] = value
-            total[k] += value
+        for k in range(hi - lo):
+            value = o[k] * scale32[k]
+            o[k] = value
+            ts[k] += value
     else:
-        for k in range(lo, hi):
-            e = x[k] - c
-            out[row, k], bits[k] = _exp_parts(-h * (e * e))
-        scale = bits.view(np.float64)
-        for k in range(lo, hi):
-            value = out[row, k] * scale[k]
-            out[row, k] = value
-            total[k] += value
+        bs = bits[: hi - lo]
+        for k in range(hi - lo):
+            e = xs[k] - c
+            o[k], bs[k] = _exp_parts(-h * (e * e))
+        scale = bs.view(np.float64)
+        for k in range(hi - lo):
+            value = o[k] * scale[k]
+            o[k] = value
+            ts[k] += value
 
 
 @kernel_jit(inline="always")
@@ -482,7 +491,7 @@ def speed_scratch(centers, widths, eps, k):
     with that basis and dtype. It holds ``lim``, where each basis function matters
     (:func:`speed_weights`), which depends on nothing else."""
     m = centers.shape[0]
-    w = max(m, _BAND)
+    w = max(m, _BAND, _QMAX + 1)
     lim = np.empty((2, m))
     cut = -negligible_logit(eps, m)
     for i in range(m):
@@ -491,7 +500,7 @@ def speed_scratch(centers, widths, eps, k):
     return (
         np.empty((w, m + _BAND)),  # band: the normal matrix, then its L D L^T factors
         np.empty(m + _BAND),  # rhs: right-hand side, then the solution
-        np.empty((m, k)),  # basis: per basis function (runs)
+        np.empty((m + _QMAX, k)),  # basis: per basis function (runs), zero rows past m
         np.empty(_BAND * k + _PAD),  # vals: the windows' basis terms, a function at a time
         np.empty(_BAND * k + _PAD, dtype=np.float32),  # vals32: the same for float32 data
         np.empty((4, k + _PAD)),  # work: logits, phases, targets, sums
@@ -858,6 +867,9 @@ def _run_normal_equations(
     m = centers.shape[0]
     for k in range(n):
         total[k] = 0.0
+    for i in range(m + _QMAX):  # zero outside the runs: the one-pass sums read every row there
+        for k in range(n):
+            basis[i, k] = 0.0
     lo, hi = 0, 0
     prev_up, prev_down = math.inf, math.inf
     for i in range(m):
@@ -879,21 +891,60 @@ def _run_normal_equations(
             return -2
         total[k] = 1.0 / total[k]
     for i in range(m):
-        for k in range(span[0, i], span[1, i]):
-            basis[i, k] *= total[k]
+        row, inv = basis[i, span[0, i] : span[1, i]], total[span[0, i] : span[1, i]]
+        for k in range(row.shape[0]):  # from 0 up (see exp_pair_into)
+            row[k] *= inv[k]
     q = 0
     for i in range(m):
         for j in range(m - 1, i + q, -1):
             if max(span[0, i], span[0, j]) < min(span[1, i], span[1, j]):
                 q = j - i
                 break
+    if q <= _QMAX:
+        _run_sums(basis, work[2], span, m, band, rhs)  # work[2]: the targets
+        return q
     for i in range(m):
         lo, hi = span[0, i], span[1, i]
-        rhs[i] = _dot(basis, i, work, 2, lo, hi)  # work[2]: the targets
+        rhs[i] = _dot(basis, i, work, 2, lo, hi)
         for j in range(i, min(m, i + q + 1)):
             a, z = max(lo, span[0, j]), min(hi, span[1, j])
             band[j - i, i] = _dot(basis, i, basis, j, a, z) if z > a else 0.0
     return q
+
+
+@kernel_jit(fastmath={"reassoc", "contract"})
+def _run_sums(basis, y, span, m, band, rhs):
+    """The sums of :func:`_run_normal_equations` for a half bandwidth of at most ``_QMAX``: for
+    each basis function ``i`` one pass over its run, ``G[i, i + o] = sum_k basis[i, k]
+    basis[i + o, k]`` for ``o = 0 .. _QMAX`` and ``rhs[i] = sum_k basis[i, k] y[k]`` (a loop
+    LLVM vectorises along the samples, summed in any order). ``basis`` is zero outside the runs
+    and in its rows past ``m``, so the pairs that do not overlap there, and the diagonals past
+    the half bandwidth, sum to 0 exactly."""
+    for i in range(m):
+        lo, hi = span[0, i], span[1, i]
+        g0 = g1 = g2 = g3 = g4 = g5 = g6 = g7 = g8 = g9 = g10 = r = 0.0
+        x0, x1, x2 = basis[i, lo:hi], basis[i + 1, lo:hi], basis[i + 2, lo:hi]
+        x3, x4, x5 = basis[i + 3, lo:hi], basis[i + 4, lo:hi], basis[i + 5, lo:hi]
+        x6, x7, x8 = basis[i + 6, lo:hi], basis[i + 7, lo:hi], basis[i + 8, lo:hi]
+        x9, x10, yk = basis[i + 9, lo:hi], basis[i + 10, lo:hi], y[lo:hi]
+        for k in range(hi - lo):
+            v = x0[k]
+            g0 += v * v
+            g1 += v * x1[k]
+            g2 += v * x2[k]
+            g3 += v * x3[k]
+            g4 += v * x4[k]
+            g5 += v * x5[k]
+            g6 += v * x6[k]
+            g7 += v * x7[k]
+            g8 += v * x8[k]
+            g9 += v * x9[k]
+            g10 += v * x10[k]
+            r += v * yk[k]
+        band[0, i], band[1, i], band[2, i], band[3, i] = g0, g1, g2, g3
+        band[4, i], band[5, i], band[6, i], band[7, i] = g4, g5, g6, g7
+        band[8, i], band[9, i], band[10, i] = g8, g9, g10
+        rhs[i] = r
 
 
 @kernel_jit(fastmath={"contract"})
@@ -977,8 +1028,10 @@ def _band_solve(band, rhs, m, q, regularization):
 
 @kernel_jit(fastmath={"contract", "reassoc"})
 def _dot(a, i, b, j, lo, hi):
-    """``sum(a[i, lo:hi] * b[j, lo:hi])``, summed in any order (vectorised)."""
+    """``sum(a[i, lo:hi] * b[j, lo:hi])``, summed in any order (vectorised; views from 0 up,
+    see :func:`exp_pair_into`)."""
+    x, y = a[i, lo:hi], b[j, lo:hi]
     acc = 0.0
-    for k in range(lo, hi):
-        acc += a[i, k] * b[j, k]
+    for k in range(hi - lo):
+        acc += x[k] * y[k]
     return acc
