@@ -309,6 +309,8 @@ _LN2_HI_F32 = np.float32(0.693359375)
 _LN2_LO_F32 = np.float32(-2.12194440054690583e-04)
 _HALF_F32 = np.float32(0.5)
 _T0, _T1, _T2, _T3, _T4, _T5, _T6, _T7 = (np.float32(1.0 / math.factorial(q)) for q in range(8))
+#: ``1 / k!`` for k = 0 .. 13: the Taylor polynomial of degree 13 of float64's exp.
+_INV_FACTORIAL = tuple(1.0 / math.factorial(k) for k in range(14))
 _BIAS_F32 = np.int32(127)
 _SHIFT_F32 = np.int32(23)
 #: Width of the window of basis functions the banded speed fit evaluates at each sample.
@@ -322,27 +324,23 @@ _QMAX = 10
 
 
 @kernel_jit(fastmath={"contract"}, inline="always")
+def _reduce_ln2(x):
+    """``n = round(x / ln 2)`` (half up, for ``x <= 0``) and ``r = x - n ln 2`` with ln 2 in
+    two parts (Cody and Waite: ``n ln2_hi`` is exact), ``|r| <= ln(2) / 2``."""
+    ni = -np.int64(0.5 - x * _LOG2E)  # round half up (x <= 0): truncation of a positive
+    nf = float(ni)
+    return ni, (x - nf * _LN2_HI) - nf * _LN2_LO
+
+
+@kernel_jit(fastmath={"contract"}, inline="always")
 def _exp_parts(x):
     """``exp(x) = p * 2^n`` for ``-700 < x <= 0``: ``n = round(x / ln 2)`` and the Taylor
     polynomial of degree 13 of ``exp(r)``, ``|r| <= ln(2) / 2`` (truncation below 1e-17
     relative). Inlined into its callers, whose loops LLVM then vectorises."""
-    ni = -np.int64(0.5 - x * _LOG2E)  # round half up (x <= 0): truncation of a positive
-    nf = float(ni)
-    r = (x - nf * _LN2_HI) - nf * _LN2_LO
-    p = 1.0 / 6227020800.0
-    p = p * r + 1.0 / 479001600.0
-    p = p * r + 1.0 / 39916800.0
-    p = p * r + 1.0 / 3628800.0
-    p = p * r + 1.0 / 362880.0
-    p = p * r + 1.0 / 40320.0
-    p = p * r + 1.0 / 5040.0
-    p = p * r + 1.0 / 720.0
-    p = p * r + 1.0 / 120.0
-    p = p * r + 1.0 / 24.0
-    p = p * r + 1.0 / 6.0
-    p = p * r + 0.5
-    p = p * r + 1.0
-    p = p * r + 1.0
+    ni, r = _reduce_ln2(x)
+    p = _INV_FACTORIAL[13]
+    for k in range(12, -1, -1):  # Horner
+        p = p * r + _INV_FACTORIAL[k]
     return p, (ni + 1023) << 52
 
 
@@ -371,24 +369,12 @@ def _exp_pair_parts(x):
     even and odd parts, ``E(r^2) +- r O(r^2)`` (the same terms, so the same truncation below
     1e-17 relative; ``E >= 1 > r O`` here, so the difference loses no digits). The exponent
     bits of both powers of two."""
-    ni = -np.int64(0.5 - x * _LOG2E)  # round half up (x <= 0): truncation of a positive
-    nf = float(ni)
-    r = (x - nf * _LN2_HI) - nf * _LN2_LO
+    ni, r = _reduce_ln2(x)
     s = r * r
-    e = 1.0 / 479001600.0
-    e = e * s + 1.0 / 3628800.0
-    e = e * s + 1.0 / 40320.0
-    e = e * s + 1.0 / 720.0
-    e = e * s + 1.0 / 24.0
-    e = e * s + 0.5
-    e = e * s + 1.0
-    o = 1.0 / 6227020800.0
-    o = o * s + 1.0 / 39916800.0
-    o = o * s + 1.0 / 362880.0
-    o = o * s + 1.0 / 5040.0
-    o = o * s + 1.0 / 120.0
-    o = o * s + 1.0 / 6.0
-    o = o * s + 1.0
+    e, o = _INV_FACTORIAL[12], _INV_FACTORIAL[13]
+    for k in range(10, -1, -2):  # Horner in r^2: the even terms, and the odd ones over r
+        e = e * s + _INV_FACTORIAL[k]
+        o = o * s + _INV_FACTORIAL[k + 1]
     ro = r * o
     return e + ro, (ni + 1023) << 52, e - ro, (1023 - ni) << 52
 
